@@ -1,0 +1,284 @@
+"""SUMO backend through libsumo.
+
+libsumo runs ONE simulation per process, so a `SumoBackend` is a handle: the simulation it
+describes is either the one loaded in libsumo ("active") or a saved state file. Stepping an
+inactive handle saves the active one and reloads its own state. Exact branching (measured in
+BACKEND-FACTS.md): an in-run ``loadState`` is not repeatable with random traffic, a full
+``libsumo.load(args + ["--load-state", f])`` with ``--save-state.rng`` is, but a simulation
+saved and reloaded in the middle of a run does not continue exactly as it would have (measured:
+0.4 m after 2 s). So every handle's simulation is defined as "reload of its origin state, then
+its own ego moves since": `branch()` saves the state, and the parent and the child both take it
+as their origin; a handle that is switched out and back in is reloaded from its origin and its
+logged ego moves are replayed (a few ms per step). Identical commands give identical futures
+(max difference 0.0) however the handles' steps are interleaved.
+
+The ego is epgsim's (`epgsim.sim.ego`): placed every SUMO step with ``moveToXY`` (keepRoute=2,
+lateral position included), never by SUMO's driver model. Its collisions with other vehicles
+are checked here geometrically as well as by SUMO.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import shutil
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import libsumo
+import numpy as np
+
+from epgsim.scenario import Scenario
+from epgsim.sim.base import STEP_S, Category, EgoCommand, KEEP, Scene
+from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry, step_ego
+from epgsim.sim.sumo_net import EGO_TYPE, SIM_STEP_S, TYPE_BY_ID, sumo_args, write_network, write_routes
+
+SUBSTEPS = round(STEP_S / SIM_STEP_S)
+EGO = "ego"
+
+
+class SumoError(RuntimeError):
+    pass
+
+
+class _Process:
+    """Which handle's simulation is loaded in this process's libsumo."""
+
+    active: "SumoBackend | None" = None
+    started: bool = False
+
+
+def ego_limits(s: Scenario) -> EgoLimits:
+    return EgoLimits(accel_max_mps2=s.ego.comfort.accel_max_mps2, decel_max_mps2=s.ego.comfort.decel_max_mps2,
+                     idm_desired_speed_mps=s.road.speed_limit_mps)
+
+
+class SumoBackend:
+    """`Backend` on SUMO. Construct with a validated `Scenario`."""
+
+    name = "sumo"
+    _handles = itertools.count()
+
+    def __init__(self, scenario: Scenario, workdir: str | Path | None = None):
+        self.scenario = scenario
+        self.road = RoadGeometry(scenario.road.lanes, scenario.road.lane_width_m)
+        self.limits = ego_limits(scenario)
+        self._own_dir = workdir is None
+        self.workdir = Path(tempfile.mkdtemp(prefix="epgsim-sumo-")) if workdir is None else Path(workdir)
+        self.net = write_network(scenario, self.workdir)
+        self._shared = {"refs": 1}  # workdir lifetime shared by branches
+        self._origin: Path | None = None  # state file this handle's simulation restarts from
+        self._log: list[EgoState] = []  # the ego's placements since the origin, one per SUMO step
+        self._args: list[str] = []
+        self._id_of: dict[str, int] = {}
+        self._statics: dict[str, tuple[int, int, float, float]] = {}
+        self._ego: EgoState | None = None
+        self._scene: Scene | None = None
+        self._t = 0.0
+        self._closed = False
+
+    # -- lifecycle -----------------------------------------------------------------------
+    def reset(self, seed: int) -> Scene:
+        routes, ids = write_routes(self.scenario, self.workdir, seed)
+        self._args = sumo_args(self.scenario, self.net, routes, seed)
+        if _Process.started:
+            libsumo.load(self._args[1:])
+        else:
+            libsumo.start(self._args)
+            _Process.started = True
+        _Process.active = self
+        self._id_of, self._statics = {EGO: 0, **ids}, {}
+        warm = round(self.scenario.traffic.warmup_s / SIM_STEP_S)
+        for _ in range(warm):
+            libsumo.simulationStep()
+        self._insert_ego()
+        self._origin, self._log = self._save_state(), []
+        _Process.active = None  # restart from the origin too, as every branch will
+        self._t = 0.0
+        self._scene = self._read_scene(np.zeros((0, 2), np.int64), np.zeros(0, np.int64))
+        return self._scene
+
+    def _insert_ego(self) -> None:
+        s = self.scenario
+        x0 = s.ego_start_x_m
+        y0 = self.road.lane_center_y(s.ego.lane)
+        L = s.ego.length_m
+        speeds = []
+        for vid in libsumo.vehicle.getIDList():
+            fx, fy = libsumo.vehicle.getPosition(vid)
+            length = libsumo.vehicle.getLength(vid)
+            cx = fx - length / 2.0
+            if abs(fy - y0) < self.road.lane_width_m / 2:
+                if abs(cx - x0) < (length + L) / 2.0 + 3.0:
+                    libsumo.vehicle.remove(vid)  # make room: nothing overlaps the ego at t = 0
+                elif abs(cx - x0) < 60.0:
+                    speeds.append(libsumo.vehicle.getSpeed(vid))
+        v0 = s.ego.speed_mps if s.ego.speed_mps is not None else (float(np.mean(speeds)) if speeds else 0.6 * s.road.speed_limit_mps)
+        libsumo.vehicle.add(EGO, "r_main", typeID=EGO_TYPE, depart="now", departSpeed=str(min(v0, 45.0)))
+        self._ego = EgoState(x_m=x0, y_m=y0, speed_mps=v0, lane=s.ego.lane, length_m=L, width_m=s.ego.width_m)
+        self._apply_ego_settings()
+        self._place_ego(self._ego)
+        libsumo.simulationStep()
+
+    def _apply_ego_settings(self) -> None:
+        # TraCI settings are not in SUMO's state files: set again after every (re)load.
+        libsumo.vehicle.setLaneChangeMode(EGO, 0)
+        libsumo.vehicle.setSpeedMode(EGO, 0)
+
+    def _place_ego(self, e: EgoState) -> None:
+        h = e.heading_rad
+        fx = e.x_m + e.length_m / 2.0 * math.cos(h)
+        fy = e.y_m + e.length_m / 2.0 * math.sin(h)
+        libsumo.vehicle.moveToXY(EGO, "", -1, fx, fy, 90.0 - math.degrees(h), 2)
+        libsumo.vehicle.setSpeed(EGO, e.speed_mps)
+
+    def activate(self) -> None:
+        """Make this handle's simulation the one loaded in libsumo: reload its origin and
+        replay its logged ego moves (nothing to do when it is loaded already)."""
+        if self._closed:
+            raise SumoError("this SUMO backend was closed")
+        if _Process.active is self:
+            return
+        if self._origin is None:
+            raise SumoError("reset() first")
+        libsumo.load(self._args[1:] + ["--load-state", str(self._origin)])
+        self._apply_ego_settings()
+        for e in self._log:
+            self._place_ego(e)
+            libsumo.simulationStep()
+        _Process.active = self
+
+    def _save_state(self) -> Path:
+        path = self.workdir / f"state-{next(self._handles)}.xml"
+        libsumo.simulation.saveState(str(path))
+        return path
+
+    # -- stepping ------------------------------------------------------------------------
+    def step(self, command: EgoCommand = KEEP) -> Scene:
+        self.activate()
+        states = step_ego(self._ego, command, self.limits, self.road, self._scene, SUBSTEPS)
+        collisions: set[tuple[int, int]] = set()
+        teleports: list[int] = []
+        for e in states:
+            self._place_ego(e)
+            libsumo.simulationStep()
+            self._log.append(e)
+            for c in libsumo.simulation.getCollisions():
+                a, b = self._int_id(c.collider), self._int_id(c.victim)
+                collisions.add((min(a, b), max(a, b)))
+            teleports.extend(self._int_id(v) for v in libsumo.simulation.getStartingTeleportIDList())
+        self._ego = states[-1]
+        self._t += STEP_S
+        scene = self._read_scene(np.array(sorted(collisions), np.int64).reshape(-1, 2),
+                                 np.array(sorted(set(teleports)), np.int64))
+        self._scene = scene
+        return scene
+
+    def bare_step(self) -> None:
+        """The bare simulator loop for benchmarks: SUMO steps, nothing of epgsim."""
+        self.activate()
+        for _ in range(SUBSTEPS):
+            self._place_ego(self._ego)
+            libsumo.simulationStep()
+            self._log.append(self._ego)
+
+    def _int_id(self, sumo_id: str) -> int:
+        i = self._id_of.get(sumo_id)
+        if i is None:
+            raise SumoError(f"vehicle {sumo_id!r} is not one epgsim inserted")
+        return i
+
+    def _read_scene(self, collisions: np.ndarray, teleports: np.ndarray) -> Scene:
+        V = libsumo.vehicle
+        ids = V.getIDList()
+        n = len(ids)
+        out_id = np.empty(n, np.int64)
+        cat = np.empty(n, np.int8)
+        size = np.empty((n, 2))
+        front = np.empty((n, 2))
+        angle = np.empty(n)
+        speed = np.empty(n)
+        statics = self._statics
+        for k, vid in enumerate(ids):
+            st = statics.get(vid)
+            if st is None:
+                st = statics[vid] = self._static(vid)
+            out_id[k], cat[k], size[k, 0], size[k, 1] = st
+            front[k] = V.getPosition(vid)
+            angle[k] = V.getAngle(vid)
+            speed[k] = V.getSpeed(vid)
+        heading = np.radians(90.0 - angle)
+        c, s = np.cos(heading), np.sin(heading)
+        xy = front - 0.5 * size[:, :1] * np.stack([c, s], axis=1)
+        vel = speed[:, None] * np.stack([c, s], axis=1)
+        ego_k = np.flatnonzero(out_id == 0)
+        if ego_k.size:  # the ego's exact state (SUMO rounds the angle of moved vehicles)
+            k, e = int(ego_k[0]), self._ego
+            xy[k] = (e.x_m, e.y_m)
+            vel[k] = (e.speed_mps, e.lateral_speed_mps)
+            heading[k] = e.heading_rad
+            collisions = self._ego_overlaps(out_id, xy, size, k, collisions)
+        order = np.argsort(out_id, kind="stable")
+        return Scene(
+            t=round(self._t, 6), ids=out_id[order], category=cat[order], xy=xy[order], velocity=vel[order],
+            heading=heading[order], size=size[order], lane=self.road.lane_of_y(xy[order, 1]),
+            collisions=collisions, teleports=teleports,
+        )
+
+    def _static(self, vid: str) -> tuple[int, int, float, float]:
+        type_id = libsumo.vehicle.getTypeID(vid)
+        if type_id == EGO_TYPE:
+            cat = Category.CAR
+        else:
+            cls = TYPE_BY_ID.get(type_id.split("@")[0])
+            if cls is None:
+                raise SumoError(f"unknown vehicle type {type_id!r} of {vid!r}")
+            cat = cls.category
+        return (self._int_id(vid), int(cat), libsumo.vehicle.getLength(vid), libsumo.vehicle.getWidth(vid))
+
+    @staticmethod
+    def _ego_overlaps(ids: np.ndarray, xy: np.ndarray, size: np.ndarray, k: int, collisions: np.ndarray) -> np.ndarray:
+        """Add ego-vs-others footprint overlaps (rectangles in the road frame: headings are small)."""
+        dx = np.abs(xy[:, 0] - xy[k, 0])
+        dy = np.abs(xy[:, 1] - xy[k, 1])
+        hit = (dx < (size[:, 0] + size[k, 0]) / 2.0) & (dy < (size[:, 1] + size[k, 1]) / 2.0)
+        hit[k] = False
+        if not hit.any():
+            return collisions
+        pairs = {tuple(p) for p in collisions.tolist()}
+        pairs |= {(min(int(ids[k]), int(o)), max(int(ids[k]), int(o))) for o in ids[hit]}
+        return np.array(sorted(pairs), np.int64).reshape(-1, 2)
+
+    # -- branching -----------------------------------------------------------------------
+    def branch(self) -> "SumoBackend":
+        self.activate()
+        origin = self._save_state()
+        child = object.__new__(SumoBackend)
+        child.__dict__.update(self.__dict__)
+        child._statics = dict(self._statics)
+        for h in (self, child):
+            h._origin, h._log = origin, []
+        self._shared["refs"] += 1
+        _Process.active = None  # both restart from the origin: identical futures
+        return child
+
+    @property
+    def vehicle_count(self) -> int:
+        return len(self._scene) if self._scene is not None else 0
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        if _Process.active is self:
+            _Process.active = None
+        self._shared["refs"] -= 1
+        if self._shared["refs"] == 0 and self._own_dir:
+            shutil.rmtree(self.workdir, ignore_errors=True)
+
+    def __enter__(self) -> "SumoBackend":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,194 @@
+"""SUMO input files generated from a scenario: network (netconvert from plain XML), vehicle
+types, flows and the simulation arguments. No libsumo here; see `epgsim.sim.sumo`.
+
+Geometry: SUMO's frame is used as the world frame directly. Every mainline node lies at
+y = n_lanes * lane_width and SUMO spreads lanes to the right of the edge line, so the mainline
+covers 0 <= y <= n_lanes * lane_width and the acceleration lane -lane_width <= y <= 0, exactly
+the world frame of `epgsim.sim.base`.
+"""
+
+from __future__ import annotations
+
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import sumolib
+
+from epgsim.scenario import Scenario, demand_per_lane_vph
+from epgsim.sim.base import Category
+
+SIM_STEP_S = 0.1  # SUMO step; two per epgsim step
+
+
+@dataclass(frozen=True)
+class VehicleClass:
+    """One SUMO vType variant of a category (sizes from NGSIM-like fleets)."""
+
+    type_id: str
+    category: Category
+    share: float  # within its category
+    length_m: float
+    width_m: float
+    accel_scale: float = 1.0
+    max_speed_mps: float = 45.0
+    speed_factor_scale: float = 1.0
+    vclass: str = "passenger"
+
+
+VEHICLE_CLASSES = (
+    VehicleClass("car_compact", Category.CAR, 0.35, 4.3, 1.75),
+    VehicleClass("car_mid", Category.CAR, 0.45, 4.8, 1.85),
+    VehicleClass("car_large", Category.CAR, 0.20, 5.4, 2.0),
+    VehicleClass("truck_box", Category.TRUCK, 0.4, 12.0, 2.5, 0.5, 27.0, 0.9, "truck"),
+    VehicleClass("truck_semi", Category.TRUCK, 0.6, 16.0, 2.55, 0.4, 25.0, 0.88, "trailer"),
+    VehicleClass("motorcycle", Category.MOTORCYCLE, 1.0, 2.2, 0.8, 1.4, 45.0, 1.05, "motorcycle"),
+)
+TYPE_BY_ID = {v.type_id: v for v in VEHICLE_CLASSES}
+EGO_TYPE = "ego"
+
+
+def _segments(s: Scenario) -> list[tuple[float, float, int, float]]:
+    """Mainline pieces (x_from, x_to, lanes, speed limit) split at the merge and bottleneck."""
+    road = s.road
+    cuts = {0.0, road.length_m}
+    if road.ramp is not None:
+        cuts |= {road.ramp.merge_x_m, road.ramp.merge_x_m + road.ramp.accel_lane_length_m}
+    if road.bottleneck is not None:
+        b = road.bottleneck
+        cuts |= {b.start_x_m, min(b.start_x_m + b.length_m, road.length_m)}
+    xs = sorted(cuts)
+    out = []
+    for a, b in zip(xs[:-1], xs[1:]):
+        mid = (a + b) / 2
+        lanes = road.lanes
+        if road.ramp is not None and road.ramp.merge_x_m <= mid < road.ramp.merge_x_m + road.ramp.accel_lane_length_m:
+            lanes += 1
+        speed = road.speed_limit_mps
+        bn = road.bottleneck
+        if bn is not None and bn.start_x_m <= mid < bn.start_x_m + bn.length_m:
+            speed = min(speed, bn.speed_limit_mps)
+        out.append((a, b, lanes, speed))
+    return out
+
+
+def write_network(s: Scenario, workdir: Path) -> Path:
+    """Plain XML -> netconvert -> ``net.net.xml``. Returns the network path."""
+    road = s.road
+    w = road.lane_width_m
+    y0 = road.lanes * w
+    segs = _segments(s)
+    nodes = [f'<node id="n{i}" x="{a:.2f}" y="{y0:.2f}"/>' for i, (a, _, _, _) in enumerate(segs)]
+    nodes.append(f'<node id="n{len(segs)}" x="{road.length_m:.2f}" y="{y0:.2f}"/>')
+    edges = [
+        f'<edge id="m{i}" from="n{i}" to="n{i + 1}" numLanes="{lanes}" speed="{speed:.3f}" width="{w:.3f}"/>'
+        for i, (_, _, lanes, speed) in enumerate(segs)
+    ]
+    if road.ramp is not None:
+        r = road.ramp
+        merge_idx = next(i for i, seg in enumerate(segs) if abs(seg[0] - r.merge_x_m) < 1e-6)
+        # The ramp's last segment must meet the acceleration lane at an angle: a parallel one
+        # gets wired into the leftmost lane, a long straight angle pulls the junction back.
+        xs, ys = r.merge_x_m - r.ramp_length_m, -8.0 * w
+        nodes.append(f'<node id="r0" x="{xs:.2f}" y="{ys:.2f}"/>')
+        shape = f"{xs:.2f},{ys:.2f} {r.merge_x_m - 0.25 * r.ramp_length_m:.2f},{-2.0 * w:.2f} {r.merge_x_m:.2f},{-0.5 * w:.2f}"
+        edges.append(
+            f'<edge id="ramp" from="r0" to="n{merge_idx}" numLanes="1" speed="{min(road.speed_limit_mps, 22.0):.3f}" '
+            f'width="{w:.3f}" shape="{shape}"/>'
+        )
+    workdir.mkdir(parents=True, exist_ok=True)
+    (workdir / "net.nod.xml").write_text("<nodes>\n" + "\n".join(nodes) + "\n</nodes>\n")
+    (workdir / "net.edg.xml").write_text("<edges>\n" + "\n".join(edges) + "\n</edges>\n")
+    net = workdir / "net.net.xml"
+    cmd = [sumolib.checkBinary("netconvert"), "-n", str(workdir / "net.nod.xml"), "-e", str(workdir / "net.edg.xml"),
+           "-o", str(net), "--no-turnarounds", "--offset.disable-normalization", "true", "--no-warnings", "true"]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"netconvert failed: {done.stderr.strip()}")
+    return net
+
+
+def mainline_edges(s: Scenario) -> list[str]:
+    return [f"m{i}" for i in range(len(_segments(s)))]
+
+
+def write_routes(s: Scenario, workdir: Path, seed: int) -> tuple[Path, dict[str, int]]:
+    """vTypes and every vehicle's departure, drawn here from ``seed`` (Poisson arrivals per
+    lane and on the ramp, class, desired-speed factor). Drawing them in epgsim rather than with
+    SUMO's flow randomness keeps a reloaded state exact: SUMO's insertion RNG is not restored.
+    Also returns epgsim's integer id of every vehicle (1, 2, ... in departure order; the ego is
+    0), the same in every branch.
+    """
+    import numpy as np
+
+    b = s.traffic.behaviour
+    mix = {Category.CAR: s.traffic.mix.car, Category.TRUCK: s.traffic.mix.truck,
+           Category.MOTORCYCLE: s.traffic.mix.motorcycle}
+    types = []
+    for v in VEHICLE_CLASSES:
+        types.append(
+            f'<vType id="{v.type_id}" vClass="{v.vclass}" length="{v.length_m}" width="{v.width_m}" '
+            f'minGap="{b.min_gap_m}" accel="{b.accel_mps2 * v.accel_scale:.3f}" decel="{b.decel_mps2}" '
+            f'emergencyDecel="9.0" sigma="{b.imperfection}" tau="{b.time_headway_s}" maxSpeed="{v.max_speed_mps}" '
+            f'speedFactor="1" speedDev="0" '
+            f'lcStrategic="{b.lc_strategic}" lcCooperative="{b.lc_cooperative}" lcSpeedGain="{b.lc_speed_gain}" '
+            f'lcKeepRight="{b.lc_keep_right}"/>'
+        )
+    ego = s.ego
+    types.append(
+        f'<vType id="{EGO_TYPE}" vClass="passenger" length="{ego.length_m}" width="{ego.width_m}" minGap="0.5" '
+        f'accel="{ego.comfort.accel_max_mps2}" decel="{ego.comfort.decel_max_mps2}" emergencyDecel="9.0" sigma="0" '
+        f'maxSpeed="50" speedFactor="1" speedDev="0"/>'
+    )
+    edges = " ".join(mainline_edges(s))
+    routes = [f'<route id="r_main" edges={quoteattr(edges)}/>']
+    sources = [(f"l{lane}", "r_main", str(s.road.lanes - 1 - lane), vph)
+               for lane, vph in enumerate(demand_per_lane_vph(s))]
+    if s.road.ramp is not None:
+        ramp_edges = "ramp " + " ".join(mainline_edges(s)[_merge_segment(s):])
+        routes.append(f'<route id="r_ramp" edges={quoteattr(ramp_edges)}/>')
+        sources.append(("r", "r_ramp", "0", s.road.ramp.demand_vph))
+    rng = np.random.default_rng([seed, 0x5EED])
+    shares = np.array([mix[v.category] * v.share for v in VEHICLE_CLASSES])
+    shares = shares / shares.sum()
+    end_s = s.traffic.warmup_s + s.duration_s + 30.0
+    vehicles = []
+    for tag, route, lane, vph in sources:
+        if vph <= 0:
+            continue
+        t = rng.exponential(3600.0 / vph)
+        k = 0
+        while t < end_s:
+            v = VEHICLE_CLASSES[int(rng.choice(len(VEHICLE_CLASSES), p=shares))]
+            sf = float(np.clip(rng.normal(b.speed_factor_mean, b.speed_factor_dev), 0.5, 1.6)) * v.speed_factor_scale
+            vehicles.append((round(t, 1), f"{tag}.{k}", v.type_id, route, lane, sf))
+            k += 1
+            t += rng.exponential(3600.0 / vph)
+    vehicles.sort(key=lambda r: (r[0], r[1]))
+    rows = [
+        f'<vehicle id="{vid}" type="{typ}" route="{route}" depart="{t:.1f}" departLane="{lane}" '
+        f'departSpeed="max" departPos="base" speedFactor="{sf:.4f}"/>'
+        for t, vid, typ, route, lane, sf in vehicles
+    ]
+    text = "<routes>\n" + "\n".join(types + routes + rows) + "\n</routes>\n"
+    path = workdir / f"routes-{seed}.rou.xml"
+    path.write_text(text)
+    return path, {vid: k + 1 for k, (_, vid, *_rest) in enumerate(vehicles)}
+
+
+def _merge_segment(s: Scenario) -> int:
+    return next(i for i, seg in enumerate(_segments(s)) if abs(seg[0] - s.road.ramp.merge_x_m) < 1e-6)
+
+
+def sumo_args(s: Scenario, net: Path, routes: Path, seed: int) -> list[str]:
+    """Command line of the simulation. Exact branching relies on ``--save-state.rng`` and a
+    full reload (see BACKEND-FACTS.md); collisions are kept ("warn") so they can be reported."""
+    return [
+        "sumo", "-n", str(net), "-r", str(routes), "--step-length", str(SIM_STEP_S), "--seed", str(seed),
+        "--lanechange.duration", str(s.traffic.behaviour.lane_change_duration_s),
+        "--collision.action", "warn", "--collision.check-junctions", "true", "--collision.mingap-factor", "0",
+        "--save-state.rng", "true", "--save-state.precision", "17",
+        "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
+        "--default.speeddev", "0", "--time-to-teleport", "300", "--max-depart-delay", "5",
+    ]

@@ -1,0 +1,134 @@
+"""SUMO backend on a small on-ramp road (3 lanes, 1 km): determinism, exact branching, reaction."""
+
+import numpy as np
+import pytest
+
+from epgsim.scenario import parse_scenario
+from epgsim.sim.base import Category, EgoCommand, KEEP
+from epgsim.sim.sumo import SumoBackend
+
+SCENARIO = parse_scenario({
+    "name": "tiny", "backend": "sumo", "duration_s": 20,
+    "road": {"type": "onramp", "lanes": 3, "length_m": 1200,
+             "ramp": {"merge_x_m": 250, "accel_lane_length_m": 120, "demand_vph": 500},
+             "bottleneck": {"start_x_m": 1000, "length_m": 150, "speed_limit_mps": 9.0}},
+    "traffic": {"demand_vph_per_lane": [1900, 2000, 2100], "warmup_s": 70,
+                "mix": {"car": 0.7, "truck": 0.2, "motorcycle": 0.1}},
+    "ego": {"lane": 1, "start_x_m": 500},
+})
+
+
+@pytest.fixture(scope="module")
+def env():
+    b = SumoBackend(SCENARIO)
+    b.reset(3)
+    for _ in range(5):
+        b.step(KEEP)
+    yield b
+    b.close()
+
+
+def play(backend, commands):
+    return [backend.step(c) for c in commands]
+
+
+def max_diff(a, b):
+    assert len(a) == len(b)
+    d = 0.0
+    for sa, sb in zip(a, b):
+        assert np.array_equal(sa.ids, sb.ids)
+        d = max(d, float(np.abs(sa.xy - sb.xy).max()), float(np.abs(sa.velocity - sb.velocity).max()))
+    return d
+
+
+def test_determinism_same_seed_same_tracks():
+    runs = []
+    for _ in range(2):
+        b = SumoBackend(SCENARIO)
+        runs.append([b.reset(11)] + play(b, [KEEP] * 15))
+        b.close()
+    assert max_diff(*runs) == 0.0
+    assert len(runs[0][0]) > 20
+
+
+def test_exact_and_independent_branching(env):
+    b1, b2 = env.branch(), env.branch()
+    cmds = [EgoCommand(acceleration=-1.0)] * 10 + [EgoCommand(acceleration=0.5, lane_change=1)] + [EgoCommand(acceleration=0.5)] * 14
+    r1 = play(b1, cmds[:12])
+    play(env, [KEEP] * 3)  # stepping the parent in between changes neither branch
+    r1 += play(b1, cmds[12:])
+    r2 = play(b2, cmds)
+    assert max_diff(r1, r2) == 0.0
+    b3 = b1.branch()  # a branch of a branch is exact too
+    assert max_diff(play(b3, [KEEP] * 5), play(b1, [KEEP] * 5)) == 0.0
+    for b in (b1, b2, b3):
+        b.close()
+
+
+def follower_of_ego(scene):
+    e = scene.ego_index
+    same = (scene.lane == scene.lane[e]) & (scene.xy[:, 0] < scene.xy[e, 0]) & (scene.ids != 0)
+    assert same.any(), "no follower behind the ego"
+    return int(scene.ids[same][np.argmax(scene.xy[same, 0])])
+
+
+def test_follower_reacts_to_braking(env):
+    scene = env.branch().step(KEEP)
+    fid = follower_of_ego(scene)
+    brake, keep = env.branch(), env.branch()
+    sb = play(brake, [EgoCommand(acceleration=-2.0)] * 25)[-1]
+    sk = play(keep, [EgoCommand(acceleration=0.0)] * 25)[-1]
+    back = sk.xy[sk.index_of(fid), 0] - sb.xy[sb.index_of(fid), 0]
+    assert back >= 5.0, back
+    brake.close()
+    keep.close()
+
+
+def test_classes_and_sizes_present(env):
+    scene = env.branch().step(KEEP)
+    cats = set(scene.category.tolist())
+    assert cats == {Category.CAR, Category.TRUCK, Category.MOTORCYCLE}
+    trucks = scene.size[scene.category == Category.TRUCK, 0]
+    motos = scene.size[scene.category == Category.MOTORCYCLE]
+    assert trucks.min() >= 12.0 and trucks.max() <= 16.0
+    assert np.allclose(motos, [2.2, 0.8])
+    e = scene.ego_index
+    assert scene.ids[e] == 0 and np.allclose(scene.size[e], [4.8, 1.9])
+
+
+def test_ego_in_middle_of_traffic_and_world_frame(env):
+    scene = env.branch().step(KEEP)
+    e = scene.ego_index
+    ex, ey = scene.xy[e]
+    assert ey == pytest.approx(SCENARIO.road.lanes * 3.7 - 1.5 * 3.7)  # lane 1 centre
+    assert scene.lane[e] == 1
+    lane = scene.lane == 1
+    assert (lane & (scene.xy[:, 0] > ex)).any() and (lane & (scene.xy[:, 0] < ex)).any()
+    main = scene.lane < SCENARIO.road.lanes
+    assert (scene.xy[main, 1] > 0).all() and (scene.xy[main, 1] < 3 * 3.7).all()
+    assert (np.abs(scene.heading[main]) < 0.3).all()
+
+
+def test_ego_lane_change_is_executed_and_smooth(env):
+    b = env.branch()
+    s0 = b.step(KEEP)
+    y0 = s0.xy[s0.ego_index, 1]
+    scenes = play(b, [EgoCommand(acceleration=0.0, lane_change=-1, lane_change_s=3.0)] + [EgoCommand(acceleration=0.0)] * 16)
+    ys = np.array([s.xy[s.ego_index, 1] for s in scenes])
+    assert ys[-1] == pytest.approx(y0 - 3.7)
+    assert np.all(np.diff(ys) <= 1e-9) and np.abs(np.diff(ys)).max() < 0.8
+    assert scenes[-1].lane[scenes[-1].ego_index] == 2
+    b.close()
+
+
+def test_ego_collision_reported(env):
+    """Drive the ego into its leader at full throttle: the collision must show in the Scene."""
+    b = env.branch()
+    hits = []
+    for _ in range(60):
+        s = b.step(EgoCommand(acceleration=2.0))
+        hits += [tuple(p) for p in s.collisions.tolist() if 0 in p]
+        if hits:
+            break
+    assert hits, "ego rammed its leader without a collision being reported"
+    b.close()
