@@ -144,6 +144,17 @@ def _default_plans() -> list[PlanSpec]:
                                                  "change_right", "decelerate_left")]
 
 
+class Generation(_Model):
+    """Training-data generation (`epgsim generate`)."""
+
+    planned_share: Range(0.0, 1.0) = 0.5  # share of the ego's decision segments that follow a drawn plan
+    decision_period_s: Range(1.0, 20.0) = 5.0  # a new plan (or natural driving) every ... [s]
+    branches_per_decision: Range(0, 5, int) = 1  # counterfactual branches played at each decision
+    other_egos_radius_m: Range(0.0, 500.0) = 60.0  # other vehicles this close to the ego also serve as egos
+    other_egos_stride_s: Range(0.2, 10.0) = 1.0  # ... every ... seconds (natural windows)
+    vary_traffic: bool = True  # draw demand, bottleneck speed and driver imperfection per episode
+
+
 class Predictor(_Model):
     checkpoint: str = "default"  # "default" or a path
 
@@ -164,6 +175,7 @@ class Scenario(_Model):
     neighbourhood: Neighbourhood = Neighbourhood()
     plans: list[PlanSpec] = Field(default_factory=_default_plans)
     planner: str | None = None  # "module:Class"; default: the plan library of `planners`
+    generation: Generation = Generation()
     predictor: Predictor = Predictor()
     output: Output = Output()
 

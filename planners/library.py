@@ -1,0 +1,122 @@
+"""The plan library: named ego plans with magnitudes, and how they become backend commands.
+
+A `Plan` is a recipe (kind, acceleration, lane change and its timing); `realise` turns it into
+an `EgoPlan` for a given ego state: the ego's future centre at 5 Hz for 5 s in the world frame
+and the 25 `EgoCommand`s that produce exactly that path in either backend (the ego kinematics
+are epgsim's own, `epgsim.sim.ego`, so the path the predictor is given is the path driven).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from epgsim.sim.base import STEP_S, EgoCommand
+from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry, step_ego
+
+HORIZON_STEPS = 25  # 5 s at 5 Hz
+
+#: kind -> (default acceleration [m/s^2], lane change: +1 left, -1 right, 0 none)
+KINDS: dict[str, tuple[float, int]] = {
+    "keep": (0.0, 0),
+    "accelerate": (1.0, 0),
+    "decelerate": (-2.0, 0),
+    "change_left": (0.0, +1),
+    "change_right": (0.0, -1),
+    "decelerate_left": (-1.5, +1),
+    "decelerate_right": (-1.5, -1),
+    "accelerate_left": (1.0, +1),
+    "accelerate_right": (1.0, -1),
+}
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A named plan: constant ``accel_mps2`` for ``accel_duration_s`` (then hold speed), and a
+    lane change (``lane_change`` +1 left / -1 right) starting at ``lane_change_at_s``."""
+
+    name: str
+    kind: str
+    accel_mps2: float
+    lane_change: int = 0
+    lane_change_s: float = 3.0
+    lane_change_at_s: float = 0.0
+    accel_duration_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"unknown plan kind {self.kind!r}; known: {', '.join(KINDS)}")
+
+    @classmethod
+    def of(cls, kind: str, name: str | None = None, accel_mps2: float | None = None, **kw) -> "Plan":
+        a, lc = KINDS[kind] if kind in KINDS else (0.0, 0)
+        return cls(name=name or kind, kind=kind, accel_mps2=a if accel_mps2 is None else accel_mps2, lane_change=lc, **kw)
+
+    def commands(self, n_steps: int = HORIZON_STEPS) -> list[EgoCommand]:
+        """The backend commands, one per 0.2 s step."""
+        lc_step = round(self.lane_change_at_s / STEP_S)
+        accel_steps = round(self.accel_duration_s / STEP_S)
+        return [
+            EgoCommand(acceleration=self.accel_mps2 if k < accel_steps else 0.0,
+                       lane_change=self.lane_change if k == lc_step else 0,
+                       lane_change_s=self.lane_change_s)
+            for k in range(n_steps)
+        ]
+
+
+@dataclass(frozen=True)
+class EgoPlan:
+    """A plan realised from one ego state.
+
+    Shapes: future (25, 2) [m] world-frame centre at t + 0.2 s ... t + 5 s; speed (25,) [m/s].
+    ``leaves_road``: a lane change beyond the mainline was asked for (not executed);
+    ``breaks_comfort``: the plan's acceleration lies outside the comfort limits (clipped).
+    """
+
+    plan: Plan
+    future: np.ndarray
+    speed: np.ndarray
+    commands: tuple[EgoCommand, ...]
+    leaves_road: bool
+    breaks_comfort: bool
+
+    @property
+    def name(self) -> str:
+        return self.plan.name
+
+
+def realise(plan: Plan, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
+            n_steps: int = HORIZON_STEPS) -> EgoPlan:
+    """Play ``plan`` on the ego's own kinematics (no leader): the exact path a backend drives."""
+    cmds = plan.commands(n_steps)
+    xy = np.empty((n_steps, 2))
+    speed = np.empty(n_steps)
+    state = ego
+    for k, c in enumerate(cmds):
+        state = step_ego(state, c, limits, road, None, substeps=1)[-1]
+        xy[k] = (state.x_m, state.y_m)
+        speed[k] = state.speed_mps
+    target = ego.lane - plan.lane_change
+    leaves = plan.lane_change != 0 and not 0 <= target < road.n_lanes
+    comfort = not -limits.decel_max_mps2 <= plan.accel_mps2 <= limits.accel_max_mps2
+    return EgoPlan(plan, xy, speed, tuple(cmds), leaves, comfort)
+
+
+def random_plan(rng: np.random.Generator, kinds: tuple[str, ...] | None = None) -> Plan:
+    """A plan with randomised kind, magnitude and timing (for plan diversity in training data)."""
+    kinds = tuple(kinds or KINDS)
+    kind = kinds[int(rng.integers(len(kinds)))]
+    a0, lc = KINDS[kind]
+    if a0 > 0:
+        a = float(rng.uniform(0.4, 2.0))
+    elif a0 < 0:
+        a = float(rng.uniform(-3.5, -0.5))
+    else:
+        a = float(rng.uniform(-0.3, 0.3))
+    return Plan(
+        name=kind, kind=kind, accel_mps2=round(a, 3), lane_change=lc,
+        lane_change_s=round(float(rng.uniform(2.0, 4.0)), 1),
+        lane_change_at_s=round(float(rng.uniform(0.0, 1.6)) / STEP_S) * STEP_S,
+        accel_duration_s=round(float(rng.uniform(1.5, 5.0)) / STEP_S) * STEP_S,
+    )
