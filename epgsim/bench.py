@@ -79,3 +79,50 @@ def bench_sim(quick: bool = False, log: Callable[[str], None] = print) -> dict:
             "scenarios": per,
         }
     return out
+
+
+GEN_SCENARIOS = {"sumo": "us101_onramp", "highway_env": "highway_env_mixed"}
+
+
+def bench_generate(quick: bool = False, log: Callable[[str], None] = print, workdir: str | None = None) -> dict:
+    """Per backend: windows per wall second of `generate` with 1 and 2 workers, and the
+    simulated seconds per wall second of generation next to the bare simulator doing the same
+    simulation (`bare_episode`: warm-up, main line and branches), in the same run."""
+    import shutil
+    import tempfile
+
+    from epgsim.data.episodes import bare_episode, simulated_seconds
+    from epgsim.data.generate import episode_seed, generate
+
+    duration = 20.0 if quick else 40.0
+    eps = {1: 2, 2: 4} if quick else {1: 3, 2: 6}
+    root = Path(workdir or tempfile.mkdtemp(prefix="epgsim-bench-gen-"))
+    out: dict = {"quick": quick, "duration_s_per_episode": duration, "backends": {}}
+    try:
+        for backend, name in GEN_SCENARIOS.items():
+            path = SCENARIO_DIR / f"{name}.yaml"
+            sc = load_scenario(path, overrides={"duration_s": duration})
+            r: dict = {"scenario": name}
+            for workers, n in eps.items():
+                m = generate(sc, str(path), root / f"{backend}-{workers}", n, sc.seed, workers=workers, progress=False)
+                r[f"windows_per_s_{workers}w"] = m["total_windows"] / m["wall_s"]
+                r[f"wall_s_{workers}w"] = m["wall_s"]
+                r[f"episodes_{workers}w"] = n
+                if workers == 1:
+                    t0 = time.perf_counter()
+                    for i in range(n):
+                        bare_episode(sc, episode_seed(sc.seed, i))
+                    bare_wall = time.perf_counter() - t0
+                    sim_s = n * (simulated_seconds(sc) + getattr(sc.traffic, "warmup_s"))
+                    r["generation_sim_s_per_s"] = sim_s / m["wall_s"]
+                    r["bare_sim_s_per_s"] = sim_s / bare_wall
+                    r["ratio"] = bare_wall / m["wall_s"]
+            r["speedup_2w"] = r["windows_per_s_2w"] / r["windows_per_s_1w"]
+            out["backends"][backend] = r
+            log(f"{backend:<12} {r['windows_per_s_1w']:7.1f} windows/s (1 worker) {r['windows_per_s_2w']:7.1f} (2 workers, "
+                f"x{r['speedup_2w']:.2f}); generation {r['generation_sim_s_per_s']:.1f} vs bare {r['bare_sim_s_per_s']:.1f} "
+                f"sim-s/s, ratio {r['ratio']:.2f}")
+    finally:
+        if workdir is None:
+            shutil.rmtree(root, ignore_errors=True)
+    return out

@@ -122,6 +122,62 @@ def generate(file, out, episodes, seed, workers, executor, ray_address, duration
     return 0
 
 
+@cli.command()
+@click.option("--data", required=True, type=click.Path(exists=True), help="generated dataset directory or NGSIM CSV")
+@click.option("--config", "config_file", type=click.Path(dir_okay=False, exists=True), default=None, help="training config YAML")
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="checkpoint to write")
+@click.option("--model", default=None, help="epg_mgcn | no_plan | vlstm | A1..A6 (overrides the config)")
+@click.option("--epochs", type=int, default=None, help="overrides the config")
+@click.option("--max-windows", type=int, default=None, help="deterministic subsample of the data")
+@click.option("--seed", type=int, default=None)
+@click.option("--resume", is_flag=True, help="continue from OUT and OUT.state")
+def train(data, config_file, out, model, epochs, max_windows, seed, resume) -> int:
+    """Train a predictor (Adam, step decay, validation split by episode, early stopping)."""
+    from epgsim.predict.train import load_train_config, train as run
+
+    cfg = load_train_config(config_file, model=model, epochs=epochs, max_windows=max_windows, seed=seed)
+    meta = run(cfg, data, out, resume=resume, progress=sys.stderr.isatty(), log=click.echo)
+    click.echo(f"best validation ADE {meta['val']['ade']:.3f} m on {meta['data']['val_windows']} windows; wrote {out}")
+    return 0
+
+
+@cli.command("eval")
+@click.option("--checkpoint", "checkpoints", multiple=True, default=("default",), show_default=True,
+              help="checkpoint path or 'default'; repeat to compare several (NAME=PATH names a row)")
+@click.option("--data", required=True, type=click.Path(exists=True), help="generated dataset directory or NGSIM CSV")
+@click.option("--json", "json_out", type=click.Path(dir_okay=False), default=None)
+@click.option("--plots", type=click.Path(file_okay=False), default=None, help="directory for the error-versus-horizon PNG")
+@click.option("--max-windows", type=int, default=None, help="deterministic subsample of the data")
+def eval_cmd(checkpoints, data, json_out, plots, max_windows) -> int:
+    """ADE, FDE and RMSE at 1-5 s of the checkpoint(s) and constant velocity, side by side."""
+    from epgsim.data.dataset import open_windows
+    from epgsim.evaluate.prediction import cv_predictor, evaluate, format_table, plot_error_vs_horizon, torch_predictor
+    from epgsim.predict import checkpoint as ck
+    from epgsim.predict.train import subsample
+
+    predictors = {"cv": cv_predictor()}
+    for spec in checkpoints:
+        name, _, path = spec.rpartition("=")
+        try:
+            model, _cfg, extra = ck.load(ck.resolve(path))
+        except ck.CheckpointError as e:
+            raise UserError(str(e)) from None
+        predictors[name or extra.get("model_name", Path(path).stem)] = torch_predictor(model)
+    windows = subsample(open_windows(data), max_windows, 0)
+    if not windows:
+        raise UserError(f"{data}: no windows")
+    report = evaluate(predictors, windows)
+    report["data"] = data
+    click.echo(format_table(report))
+    if json_out:
+        write_json(json_out, report)
+        click.echo(f"wrote {json_out}")
+    if plots:
+        plot_error_vs_horizon(report, Path(plots) / "error_vs_horizon.png")
+        click.echo(f"wrote {plots}/error_vs_horizon.png")
+    return 0
+
+
 def _reference_windows(path: str):
     from epgsim.data.dataset import open_windows
 
@@ -185,6 +241,19 @@ def bench() -> None:
 def bench_sim(quick: bool, json_out: str) -> int:
     """Simulated seconds per wall second: epgsim's loop against the bare simulator loop."""
     from epgsim.bench import bench_sim as run
+
+    result = run(quick=quick, log=click.echo)
+    write_json(json_out, result)
+    click.echo(f"wrote {json_out}")
+    return 0
+
+
+@bench.command("generate")
+@click.option("--quick", is_flag=True, help="fewer and shorter episodes")
+@click.option("--json", "json_out", type=click.Path(dir_okay=False), default="results/bench/generate.json", show_default=True)
+def bench_generate(quick: bool, json_out: str) -> int:
+    """Windows per wall second with 1 and 2 workers; generation against the bare simulator."""
+    from epgsim.bench import bench_generate as run
 
     result = run(quick=quick, log=click.echo)
     write_json(json_out, result)

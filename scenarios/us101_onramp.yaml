@@ -19,10 +19,20 @@ road:
   bottleneck:
     start_x_m: 1900
     length_m: 300
-    speed_limit_mps: 8.0
+    speed_limit_mps: 5.0
 traffic:
   preset: moderate
+  # Tuned against the real US-101 excerpts (../shared/data/ngsim_us101_dev; results/realism/):
+  # demand above the bottleneck's capacity, short headways, imperfect drivers (SUMO sigma 1.0)
+  # whose desired speeds centre on 21 m/s as in the real peak (95% of real speeds < 20 m/s).
+  demand_vph_per_lane: [2300, 2300, 2300, 2300, 2300]
   mix: {car: 0.88, truck: 0.09, motorcycle: 0.03}
+  behaviour:
+    imperfection: 1.0
+    time_headway_s: 0.9
+    min_gap_m: 1.5
+    accel_mps2: 1.5
+    speed_factor_mean: 0.72
   warmup_s: 200
 ego:
   lane: 2                     # 0 = leftmost

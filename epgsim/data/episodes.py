@@ -158,3 +158,33 @@ def _other_windows(tracks: Tracks, s: Scenario, scene_id: str) -> list[Window]:
     stride = max(1, round_steps(g.other_egos_stride_s))
     return cut_windows(tracks, ego_ids=ids, stride=stride, kind="natural", scene_id=scene_id, source=s.backend,
                        longitudinal_m=s.neighbourhood.longitudinal_m, adjacent_lanes=s.neighbourhood.adjacent_lanes)
+
+
+def simulated_seconds(scenario: Scenario) -> float:
+    """Simulated time of one episode after the warm-up: the main line plus its branches [s]."""
+    g = scenario.generation
+    period, n_steps = round_steps(g.decision_period_s), round_steps(scenario.duration_s)
+    decisions = sum(1 for k in range(0, n_steps, period) if k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps)
+    return scenario.duration_s + decisions * g.branches_per_decision * N_FUTURE * STEP_S
+
+
+def bare_episode(scenario: Scenario, seed: int) -> None:
+    """The simulator work of `run_episode` with nothing of epgsim's around it (benchmarks):
+    the same warm-up, main-line steps and branches, stepped bare."""
+    g = scenario.generation
+    rng = np.random.default_rng([seed, 0xE715])
+    s = vary_traffic(scenario, rng) if g.vary_traffic else scenario
+    backend = make_backend(s)
+    period, n_steps = round_steps(g.decision_period_s), round_steps(scenario.duration_s)
+    try:
+        backend.reset(seed)
+        for k in range(n_steps):
+            if k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps:
+                for _ in range(g.branches_per_decision):
+                    b = backend.branch()
+                    for _ in range(N_FUTURE):
+                        b.bare_step()
+                    b.close()
+            backend.bare_step()
+    finally:
+        backend.close()

@@ -1,0 +1,1 @@
+"""Metrics and scores: pure functions of recorded arrays."""

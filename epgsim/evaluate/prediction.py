@@ -1,0 +1,121 @@
+"""`epgsim eval`: predictors side by side on the same windows and metrics.
+
+Which points count: every non-ego agent's valid future steps (the ego's future is its plan,
+an input). Subsets reported for each model:
+
+- ``all`` windows, and per category (car, truck, motorcycle), and the category-weighted ADE
+  (the mean of the per-category ADEs of the categories present);
+- ``planned``: windows whose ego follows a planned (not natural) future;
+- ``planned_behind``: in those, the neighbours behind the ego (local x < 0 at the current
+  frame; every neighbour is in the ego's or an adjacent lane by construction).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from epgsim.data.windows import Window, stack_windows
+from epgsim.evaluate import metrics as M
+from epgsim.sim.base import CATEGORY_NAMES
+
+#: batch (stacked arrays) -> predictions (B, N, 25, 2) in the windows' local frame
+BatchPredictor = Callable[[dict], np.ndarray]
+
+
+def cv_predictor() -> BatchPredictor:
+    from epgsim.predict.baselines import constant_velocity_kalman
+
+    return lambda b: constant_velocity_kalman(b["history"], b["history_valid"])
+
+
+def torch_predictor(model) -> BatchPredictor:
+    import torch
+
+    def run(b: dict) -> np.ndarray:
+        with torch.no_grad():
+            t = {k: torch.from_numpy(np.ascontiguousarray(b[k])) for k in
+                 ("history", "history_valid", "category", "agent_mask", "ego_plan")}
+            out = model(t["history"].float(), t["history_valid"], t["category"].long(), t["agent_mask"],
+                        t["ego_plan"].float())
+        return out.numpy().astype(np.float64)
+
+    model.eval()
+    return run
+
+
+def predict_all(predictors: dict[str, BatchPredictor], windows: list[Window], batch_size: int = 512):
+    """Errors of every predictor: ({name: err (W, Nmax, 25)}, valid, category, behind, planned)."""
+    n_max = max(w.n_agents for w in windows)
+    errs = {k: [] for k in predictors}
+    valid, cat, behind, planned = [], [], [], []
+    for i in range(0, len(windows), batch_size):
+        chunk = windows[i:i + batch_size]
+        b = stack_windows(chunk, n_max=n_max)
+        v = b["future_valid"] & b["agent_mask"][..., None]
+        v[:, 0] = False
+        for name, p in predictors.items():
+            errs[name].append(M.displacement(p(b), b["future"]))
+        valid.append(v)
+        cat.append(b["category"])
+        behind.append(b["history"][:, :, -1, 0] < 0)
+        planned.append(np.array([w.kind == "planned" for w in chunk]))
+    return ({k: np.concatenate(v) for k, v in errs.items()}, np.concatenate(valid), np.concatenate(cat),
+            np.concatenate(behind), np.concatenate(planned))
+
+
+def evaluate(predictors: dict[str, BatchPredictor], windows: list[Window], batch_size: int = 512) -> dict:
+    """The eval report (module docstring); JSON-ready."""
+    if not windows:
+        raise ValueError("no windows to evaluate")
+    errs, valid, cat, behind, planned = predict_all(predictors, windows, batch_size)
+    report: dict = {"windows": len(windows), "windows_planned": int(planned.sum()), "models": {}}
+    for name, err in errs.items():
+        r = M.summary(err, valid)
+        r["per_category"] = {}
+        cat_ades = []
+        for c, cname in enumerate(CATEGORY_NAMES):
+            vc = valid & (cat == c)[..., None]
+            if vc.any():
+                r["per_category"][cname] = M.summary(err, vc)
+                cat_ades.append(r["per_category"][cname]["ade"])
+        r["category_weighted_ade"] = float(np.mean(cat_ades))
+        vp = valid & planned[:, None, None]
+        r["planned"] = M.summary(err, vp)
+        r["planned_behind"] = M.summary(err, vp & behind[..., None])
+        r["error_by_step"] = M.error_by_step(err, valid).tolist()
+        report["models"][name] = r
+    return report
+
+
+def plot_error_vs_horizon(report: dict, path, title: str = "") -> None:
+    from epgsim.plots import plt, save_figure
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    t = np.arange(1, 26) * 0.2
+    for name, r in report["models"].items():
+        ax[0].plot(t, r["error_by_step"], label=name)
+        ks = sorted(r["rmse_s"], key=int)
+        ax[1].plot([int(k) for k in ks], [r["rmse_s"][k] for k in ks], "o-", label=name)
+    ax[0].set_xlabel("horizon [s]")
+    ax[0].set_ylabel("mean displacement [m]")
+    ax[1].set_xlabel("horizon [s]")
+    ax[1].set_ylabel("RMSE [m]")
+    ax[0].legend()
+    ax[0].grid(alpha=0.3)
+    ax[1].grid(alpha=0.3)
+    fig.suptitle(title or f"error versus horizon ({report['windows']} windows)")
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def format_table(report: dict) -> str:
+    lines = [f"{'model':<12}{'ADE':>8}" + "".join(f"{'FDE' + k + 's':>8}" for k in "12345")
+             + "".join(f"{'RMSE' + k + 's':>9}" for k in "15") + f"{'catADE':>8}{'plan ADE':>10}{'behind':>8}"]
+    for name, r in report["models"].items():
+        lines.append(f"{name:<12}{r['ade']:>8.3f}" + "".join(f"{r['fde_s'][k]:>8.3f}" for k in "12345")
+                     + "".join(f"{r['rmse_s'][k]:>9.3f}" for k in "15")
+                     + f"{r['category_weighted_ade']:>8.3f}{r['planned']['ade']:>10.3f}{r['planned_behind']['ade']:>8.3f}")
+    lines.append(f"{report['windows']} windows ({report['windows_planned']} planned)")
+    return "\n".join(lines)

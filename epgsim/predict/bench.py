@@ -1,0 +1,66 @@
+"""Latency of one EPG-MGCN call on a synthetic highway scene: ``python -m epgsim.predict.bench``.
+
+K=1 and K=5 calls are interleaved so that a busy machine slows both alike; medians over the
+timed calls after a warm-up."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from epgsim.predict.model import EPGMGCN, ModelConfig
+
+
+def synthetic_scene(n_agents: int = 30, seed: int = 0):
+    """history (1, N, 16, 2), history_valid, category, agent_mask and 5 plans (1, 5, 25, 2)."""
+    rng = np.random.default_rng(seed)
+    lane = rng.integers(0, 4, n_agents)
+    x0 = rng.uniform(-27, 27, n_agents)
+    x0[0], lane[0] = 0.0, 1
+    speed = rng.uniform(20, 30, n_agents)
+    t = (np.arange(16) - 15) * 0.2
+    hist = np.stack([x0[:, None] + speed[:, None] * t, np.broadcast_to(3.7 * (lane - 1.0)[:, None], (n_agents, 16))], -1)
+    hist = hist - hist[0, -1]
+    tf = np.arange(1, 26) * 0.2
+    plans = np.stack([np.stack([v * tf, lat * np.clip(tf / 3.0, 0, 1)], -1)
+                      for v, lat in [(25, 0.0), (28, 0.0), (20, 0.0), (25, 3.7), (25, -3.7)]])
+    f32 = lambda a: torch.tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
+    return (f32(hist[None]), torch.ones(1, n_agents, 16, dtype=torch.bool),
+            torch.tensor(rng.integers(0, 3, (1, n_agents))), torch.ones(1, n_agents, dtype=torch.bool),
+            f32(plans[None]))
+
+
+def measure(model: torch.nn.Module, n_agents: int = 30, n_calls: int = 50, warmup: int = 10):
+    """{K: median ms per call} for K = 1 and 5."""
+    h, hv, cat, am, plans = synthetic_scene(n_agents)
+    times = {1: [], 5: []}
+    model.eval()
+    with torch.no_grad():
+        for i in range(warmup + n_calls):
+            for k in (1, 5):
+                t0 = time.perf_counter()
+                model(h, hv, cat, am, plans[:, :k])
+                if i >= warmup:
+                    times[k].append(time.perf_counter() - t0)
+    return {k: 1e3 * float(np.median(v)) for k, v in times.items()}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--agents", type=int, default=30)
+    ap.add_argument("--calls", type=int, default=50)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--hidden", type=int, default=ModelConfig.hidden)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+    ms = measure(EPGMGCN(ModelConfig(hidden=args.hidden)), args.agents, args.calls)
+    print(f"N={args.agents} threads={args.threads} hidden={args.hidden}: "
+          f"K=1 {ms[1]:.2f} ms, K=5 {ms[5]:.2f} ms, ratio {ms[5] / ms[1]:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,216 @@
+"""Building blocks of EPG-MGCN: graph convolution block, plan encoder, GRU encoder-decoder.
+
+Feature layout everywhere: (..., T, N, C) -- time, then agents, then channels -- so that the
+spatial graph convolution is a plain batched matmul with (..., T, N, n_hops * N) hop operators
+(`epgsim.predict.graphs_torch.hop_operator`) and the temporal 3x1 convolution is a linear map of
+three neighbouring time slices.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+#: input scaling: positions [m] and velocities [m/s] are divided by these before entering a layer
+POS_SCALE_M = 20.0
+VEL_SCALE_MPS = 10.0
+
+
+def temporal_window(y: torch.Tensor) -> torch.Tensor:
+    """(..., T, N, C) -> (..., T, N, 3C): slices t-1, t, t+1 (zero padded at both ends)."""
+    yp = F.pad(y, (0, 0, 0, 0, 1, 1))
+    return torch.cat([yp[..., :-2, :, :], yp[..., 1:-1, :, :], yp[..., 2:, :, :]], dim=-1)
+
+
+class GraphConvBlock(nn.Module):
+    """Graph convolution in space, then a 3x1 convolution in time, with a residual.
+
+    ``y = ReLU(sum_k A^k Z W_k + b)`` (the paper's ``f(norm(E^) Z W)`` with one weight per hop),
+    ``out = ReLU(TemporalConv3x1(y) + R(Z))``. No normalisation layer: BatchNorm statistics would
+    mix padded agents and other windows of the batch into a window's prediction (breaking the
+    padding and K-plan equalities in training mode), and two blocks on O(1) inputs train fine.
+
+    Shapes: z (..., T, N, c_in), hops (..., T, N, n_hops * N) -> (..., T, N, c_out). Leading
+    dimensions broadcast, e.g. z (B, 1, T, N, c) with hops (B, K, T, N, n_hops * N).
+    """
+
+    def __init__(self, c_in: int, c_out: int, n_hops: int):
+        super().__init__()
+        self.c_out, self.n_hops = c_out, n_hops
+        self.spatial = nn.Linear(c_in, n_hops * c_out, bias=False)
+        self.spatial_bias = nn.Parameter(torch.zeros(c_out))
+        self.temporal = nn.Linear(3 * c_out, c_out)
+        self.residual = nn.Linear(c_in, c_out, bias=False) if c_in != c_out else None
+
+    def forward(self, z: torch.Tensor, hops: torch.Tensor) -> torch.Tensor:
+        *lead, t, n, _ = z.shape
+        y = self.spatial(z).view(*lead, t, n, self.n_hops, self.c_out)
+        y = y.transpose(-3, -2).reshape(*lead, t, self.n_hops * n, self.c_out)
+        y = torch.relu(hops @ y + self.spatial_bias)
+        y = self.temporal(temporal_window(y))
+        return torch.relu(y + (z if self.residual is None else self.residual(z)))
+
+
+class PlanEncoder(nn.Module):
+    """Planning-guided prediction, first half: ego plan (2 x F) -> 1-D conv (kernel 3) -> ReLU
+    -> GRU -> last hidden state (C).
+
+    Shapes: plans (M, F, 2) [m] local frame -> (M, C)."""
+
+    def __init__(self, hidden: int):
+        super().__init__()
+        self.conv = nn.Conv1d(2, hidden, kernel_size=3, padding=1)
+        self.gru = nn.GRU(hidden, hidden, batch_first=True)
+
+    def forward(self, plans: torch.Tensor) -> torch.Tensor:
+        x = torch.relu(self.conv((plans / POS_SCALE_M).transpose(1, 2)))
+        _, h = self.gru(x.transpose(1, 2))
+        return h[0]
+
+
+class TrajectoryDecoder(nn.Module):
+    """One GRU encoder-decoder (the paper's CS-GRU has one per category).
+
+    Encoder: GRU over the agent's fused features F_in (T_obs x C) -> hidden h. Decoder: a GRU
+    cell started from h whose first input is the agent's current position and velocity; each
+    step's output is fed back as the next input, for F steps.
+
+    Output (a choice; the paper does not say): the head gives, per future step k, a velocity
+    CORRECTION to the agent's last observed velocity, ``v_k = v_0 + 10 m/s * head(h_k)``, and
+    positions are integrated, ``p_k = p_{k-1} + v_k dt``. Displacements rather than absolute
+    positions because the motion, not the place, is what generalises across the local frame
+    (absolute targets would make the head learn every agent's offset from the ego); as a
+    correction to constant velocity so that the untrained network already is the CV baseline
+    (head initialised near zero), which makes short training runs meaningful and keeps
+    long-horizon errors from starting at random speeds. The decoder input carries the
+    absolute local position (so that lane / ego-relative position can shape the rollout).
+
+    Shapes: feats (R, T, C), pos0 (R, 2) [m], vel0 (R, 2) [m/s] -> (R, F, 2) [m].
+    """
+
+    def __init__(self, c_in: int, hidden: int, future_steps: int, dt_s: float):
+        super().__init__()
+        self.future_steps, self.dt_s = future_steps, dt_s
+        self.encoder = nn.GRU(c_in, hidden, batch_first=True)
+        self.cell = nn.GRUCell(4, hidden)
+        self.head = nn.Linear(hidden, 2)
+        with torch.no_grad():
+            self.head.weight.mul_(0.1)
+            self.head.bias.zero_()
+
+    def forward(self, feats: torch.Tensor, pos0: torch.Tensor, vel0: torch.Tensor) -> torch.Tensor:
+        _, h = self.encoder(feats)
+        h = h[0]
+        p, v = pos0, vel0
+        out = []
+        for _ in range(self.future_steps):
+            h = self.cell(torch.cat([p / POS_SCALE_M, v / VEL_SCALE_MPS], dim=-1), h)
+            v = vel0 + VEL_SCALE_MPS * self.head(h)
+            p = p + v * self.dt_s
+            out.append(p)
+        return torch.stack(out, dim=1)
+
+
+def _gru_update(gi: torch.Tensor, gh: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+    """PyTorch's GRU equations (gate order r, z, n) from precomputed input / hidden gates:
+    ``r, z = sigmoid(gi_rz + gh_rz)``, ``n = tanh(gi_n + r * gh_n)``, ``h' = (1 - z) n + z h``
+    (written with few fused ops: on a CPU each op costs a few microseconds of overhead)."""
+    k = h.shape[-1]
+    rz = torch.sigmoid(gi[..., :2 * k] + gh[..., :2 * k])
+    n = torch.tanh(torch.addcmul(gi[..., 2 * k:], rz[..., :k], gh[..., 2 * k:]))
+    return torch.lerp(n, h, rz[..., k:])
+
+
+class GroupedDecoders(nn.Module):
+    """Runs several `TrajectoryDecoder` s (one per category) in ONE rollout.
+
+    Each decoder keeps its own parameters (``decoders[g]`` is category g's CS-GRU and its own
+    `TrajectoryDecoder.forward` gives the same result); for speed their weights are stacked at
+    call time and the rows of each category are gathered into a (G, M) layout (M = size of the
+    largest group, shorter groups padded with dummy rows that are dropped again), so that every
+    GRU step is one batched matmul for all categories instead of one small call per category.
+    On a CPU this Python/op overhead, not arithmetic, is what costs (25 decoder steps).
+
+    Shapes: rows (R, T, C), pos0 / vel0 (R, 2), group (R,) long -- the decoder of each row, -1
+    for rows not to decode (they come out as zeros) -> (R, F, 2).
+    """
+
+    def __init__(self, decoders: list[TrajectoryDecoder]):
+        super().__init__()
+        self.members = nn.ModuleList(decoders)
+
+    def __len__(self) -> int:
+        return len(self.members)
+
+    def __getitem__(self, g: int) -> TrajectoryDecoder:
+        return self.members[g]
+
+    def _stacked(self):
+        ds = self.members
+        enc = [d.encoder for d in ds]
+        cell = [d.cell for d in ds]
+        st = torch.stack
+        return dict(
+            e_wih=st([m.weight_ih_l0 for m in enc]).transpose(1, 2)[:, None],  # (G, 1, C, 3H)
+            e_bih=st([m.bias_ih_l0 for m in enc])[:, None, None],  # (G, 1, 1, 3H)
+            e_whh=st([m.weight_hh_l0 for m in enc]).transpose(1, 2),  # (G, H, 3H)
+            e_bhh=st([m.bias_hh_l0 for m in enc])[:, None],  # (G, 1, 3H)
+            c_wih=st([m.weight_ih for m in cell]).transpose(1, 2),
+            c_bih=st([m.bias_ih for m in cell])[:, None],
+            c_whh=st([m.weight_hh for m in cell]).transpose(1, 2),
+            c_bhh=st([m.bias_hh for m in cell])[:, None],
+            h_w=st([d.head.weight for d in ds]).transpose(1, 2),  # (G, H, 2)
+            h_b=st([d.head.bias for d in ds])[:, None],  # (G, 1, 2)
+        )
+
+    def forward(self, rows: torch.Tensor, pos0: torch.Tensor, vel0: torch.Tensor,
+                group: torch.Tensor) -> torch.Tensor:
+        first = self.members[0]
+        n_steps, dt = first.future_steps, first.dt_s
+        out = rows.new_zeros(rows.shape[0], n_steps, 2)
+        members = [(group == g).nonzero(as_tuple=True)[0] for g in range(len(self.members))]
+        m = max(int(idx.numel()) for idx in members)
+        if m == 0:
+            return out
+        gather = torch.zeros(len(members), m, dtype=torch.long, device=rows.device)
+        keep = torch.zeros(len(members), m, dtype=torch.bool, device=rows.device)
+        for g, idx in enumerate(members):
+            gather[g, :idx.numel()] = idx
+            keep[g, :idx.numel()] = True
+        w = self._stacked()
+        x, p0, v0 = rows[gather], pos0[gather], vel0[gather]  # (G, M, T, C), (G, M, 2)
+
+        gi = x @ w["e_wih"] + w["e_bih"]  # (G, M, T, 3H): input gates of every step at once
+        h = x.new_zeros(x.shape[0], m, w["e_whh"].shape[1])
+        for t in range(x.shape[2]):
+            h = _gru_update(gi[:, :, t], torch.baddbmm(w["e_bhh"], h, w["e_whh"]), h)
+        # Decoder step as ONE matmul: [p, v, h] @ W -> (pre-activation r|z, input part of n,
+        # hidden part of n), with the input scaling and the head's 10 m/s folded into the
+        # stacked weights (the same maths as `TrajectoryDecoder.forward`, fewer ops).
+        hid = h.shape[-1]
+        scale = torch.tensor([1 / POS_SCALE_M] * 2 + [1 / VEL_SCALE_MPS] * 2, dtype=x.dtype,
+                             device=x.device)[:, None]
+        w_x, w_h = w["c_wih"] * scale, w["c_whh"]  # (G, 4, 3H), (G, H, 3H)
+        zeros_x = w_x.new_zeros(w_x.shape[0], w_x.shape[1], hid)
+        zeros_h = w_h.new_zeros(w_h.shape[0], hid, hid)
+        w_step = torch.cat([
+            torch.cat([w_x[..., :2 * hid], w_x[..., 2 * hid:], zeros_x], -1),
+            torch.cat([w_h[..., :2 * hid], zeros_h, w_h[..., 2 * hid:]], -1),
+        ], 1)  # (G, 4 + H, 4H)
+        b_i, b_h = w["c_bih"], w["c_bhh"]
+        b_step = torch.cat([b_i[..., :2 * hid] + b_h[..., :2 * hid], b_i[..., 2 * hid:],
+                            b_h[..., 2 * hid:]], -1)
+        h_w, v_b = w["h_w"] * VEL_SCALE_MPS, v0 + VEL_SCALE_MPS * w["h_b"]
+        p, v = p0, v0
+        traj = []
+        for _ in range(n_steps):
+            g = torch.baddbmm(b_step, torch.cat([p, v, h], dim=-1), w_step)
+            rz = torch.sigmoid(g[..., :2 * hid])
+            n = torch.tanh(torch.addcmul(g[..., 2 * hid:3 * hid], rz[..., :hid], g[..., 3 * hid:]))
+            h = torch.lerp(n, h, rz[..., hid:])
+            v = torch.baddbmm(v_b, h, h_w)  # v0 + 10 m/s * head(h)
+            p = torch.add(p, v, alpha=dt)
+            traj.append(p)
+        traj = torch.stack(traj, dim=2)  # (G, M, F, 2)
+        return out.index_copy(0, gather[keep], traj[keep])

@@ -1,0 +1,241 @@
+"""`epgsim train`: Adam, step decay, validation split by episode, early stopping, resume.
+
+Deterministic on the CPU for a seed (seeded shuffling, deterministic kernels, no loader
+workers). The checkpoint (`epgsim.predict.checkpoint`) rebuilds its model on its own and
+carries the training config, the training data's content hash and the validation metrics;
+``CKPT.state`` beside it holds the optimizer, schedule and RNG states for ``--resume``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import time
+from pathlib import Path
+from typing import Callable, Literal
+
+import numpy as np
+import torch
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from epgsim.errors import UserError
+
+MODEL_NAMES = ("epg_mgcn", "no_plan", "vlstm", "A1", "A2", "A3", "A4", "A5", "A6")
+
+
+class TrainConfig(BaseModel):
+    """Training settings (a YAML file given with ``--config``; unknown keys are rejected)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, protected_namespaces=())
+
+    model: Literal[MODEL_NAMES] = "epg_mgcn"  # type: ignore[valid-type]
+    hidden: int = Field(32, ge=4, le=512)
+    lr: float = Field(1e-3, gt=0, le=1.0)
+    batch_size: int = Field(128, ge=1, le=8192)
+    epochs: int = Field(12, ge=1, le=1000)
+    lr_milestones: tuple[int, ...] = (8, 11)  # epochs after which the rate is multiplied by lr_gamma
+    lr_gamma: float = Field(0.1, gt=0, le=1.0)
+    val_fraction: float = Field(0.1, ge=0.0, lt=1.0)
+    patience: int = Field(3, ge=1, le=1000)  # epochs without a better validation ADE before stopping
+    max_windows: int | None = Field(None, ge=1)  # deterministic subsample of the data
+    grad_clip: float = Field(5.0, gt=0)
+    seed: int = Field(0, ge=0)
+    threads: int = Field(2, ge=1, le=256)
+    max_bad_batches: int = Field(20, ge=0)  # NaN guard: non-finite losses tolerated before aborting
+
+
+def load_train_config(path: str | None, **overrides) -> TrainConfig:
+    data: dict = {}
+    if path:
+        try:
+            data = yaml.safe_load(Path(path).read_text()) or {}
+        except (OSError, yaml.YAMLError) as e:
+            raise UserError(f"{path}: cannot read the training config: {e}") from None
+        if not isinstance(data, dict):
+            raise UserError(f"{path}: must be a mapping of keys to values")
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    try:
+        return TrainConfig.model_validate(data)
+    except ValidationError as e:
+        from epgsim.scenario import _format_error
+
+        raise UserError("\n".join(f"{path or '<options>'}: {_format_error(err)}" for err in e.errors())) from None
+
+
+def build_model(cfg: TrainConfig):
+    """(model, config) for a model name."""
+    from epgsim.predict.baselines import VLSTM, VLSTMConfig
+    from epgsim.predict.model import EPGMGCN, ModelConfig
+
+    if cfg.model == "vlstm":
+        mc = VLSTMConfig(hidden=cfg.hidden)
+        return VLSTM(mc), mc
+    if cfg.model == "epg_mgcn":
+        mc = ModelConfig(hidden=cfg.hidden)
+    elif cfg.model == "no_plan":
+        mc = ModelConfig.no_plan(hidden=cfg.hidden)
+    else:
+        mc = ModelConfig.ablation(cfg.model, hidden=cfg.hidden)
+    return EPGMGCN(mc), mc
+
+
+def data_fingerprint(path: str) -> str:
+    """The training data's identity: a generated dataset's content hash, or a hash of the NGSIM
+    files' bytes."""
+    from epgsim.data.generate import MANIFEST_NAME, load_manifest
+
+    p = Path(path)
+    if p.is_dir() and (p / MANIFEST_NAME).is_file():
+        return load_manifest(p)["content_hash"]
+    files = sorted(p.glob("*.csv")) if p.is_dir() else [p]
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def subsample(windows: list, n: int | None, seed: int) -> list:
+    if n is None or n >= len(windows):
+        return windows
+    idx = np.sort(np.random.default_rng([seed, 7]).choice(len(windows), n, replace=False))
+    return [windows[i] for i in idx]
+
+
+def batch_loss(model, b: dict) -> torch.Tensor:
+    from epgsim.predict.base import displacement_loss
+
+    pred = model(b["history"], b["history_valid"], b["category"], b["agent_mask"], b["ego_plan"])
+    return displacement_loss(pred, b["future"], b["future_valid"], b["agent_mask"])
+
+
+@torch.no_grad()
+def validation_ade(model, windows: list, batch_size: int) -> float:
+    """ADE [m] of the non-ego agents over ``windows`` (mean over valid points)."""
+    from epgsim.data.dataset import collate_windows
+
+    model.eval()
+    total, count = 0.0, 0
+    for i in range(0, len(windows), batch_size):
+        b = collate_windows(windows[i:i + batch_size])
+        pred = model(b["history"], b["history_valid"], b["category"], b["agent_mask"], b["ego_plan"])
+        m = b["future_valid"] & b["agent_mask"][..., None]
+        m[:, 0] = False
+        err = torch.linalg.vector_norm(pred - b["future"], dim=-1)
+        total += float(err[m].sum())
+        count += int(m.sum())
+    model.train()
+    return total / max(count, 1)
+
+
+def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress: bool = True,
+          log: Callable[[str], None] = print) -> dict:
+    """Train, write the checkpoint ``out`` (best validation ADE) and ``out.state``; returns the
+    checkpoint's metadata."""
+    from tqdm import tqdm
+
+    from torch.utils.data import DataLoader
+
+    from epgsim.data.dataset import collate_windows, open_windows, split_by_episode
+    from epgsim.predict import checkpoint
+
+    torch.set_num_threads(cfg.threads)
+    torch.use_deterministic_algorithms(True)
+    torch.manual_seed(cfg.seed)
+    windows = subsample(open_windows(data), cfg.max_windows, cfg.seed)
+    if len(windows) < 2:
+        raise UserError(f"{data}: needs at least 2 windows to train, found {len(windows)}")
+    train_w, val_w = split_by_episode(windows, cfg.val_fraction, cfg.seed)
+    if not val_w:
+        val_w = train_w[-max(1, len(train_w) // 10):]
+    fingerprint = data_fingerprint(data)
+    model, mcfg = build_model(cfg)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(cfg.lr_milestones), gamma=cfg.lr_gamma)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    state_path = Path(str(out) + ".state")
+    start_epoch, best, best_state, stale, history = 0, math.inf, None, 0, []
+    if resume:
+        if not state_path.is_file():
+            raise UserError(f"{state_path}: no training state to resume from")
+        try:
+            st = torch.load(state_path, map_location="cpu", weights_only=True)
+            model.load_state_dict(st["model"])
+            opt.load_state_dict(st["optimizer"])
+            sched.load_state_dict(st["scheduler"])
+            gen.set_state(st["generator"])
+            torch.set_rng_state(st["torch_rng"])
+        except Exception as e:  # noqa: BLE001 - any damage to the file is the user's to know
+            raise UserError(f"{state_path}: cannot resume: {e}") from None
+        same = {k: v for k, v in cfg.model_dump(mode="json").items() if k != "epochs"}
+        if st["data"] != fingerprint or {k: v for k, v in st["train_config"].items() if k != "epochs"} != same:
+            raise UserError(f"{state_path}: was trained on other data or with another config "
+                            f"(only epochs may change on resume); start afresh")
+        start_epoch, best, stale, history = st["epoch"], st["best"], st["stale"], st["history"]
+        best_state = st["best_model"]
+        log(f"resuming after epoch {start_epoch} (best validation ADE {best:.3f} m)")
+    loader = DataLoader(train_w, batch_size=cfg.batch_size, shuffle=True, generator=gen, collate_fn=collate_windows)
+    bad = 0
+    t0 = time.perf_counter()
+    model.train()
+    for epoch in range(start_epoch, cfg.epochs):
+        if stale >= cfg.patience:
+            break
+        bar = tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not progress, leave=False)
+        run_loss, n = 0.0, 0
+        for b in bar:
+            loss = batch_loss(model, b)
+            if not torch.isfinite(loss):
+                bad += 1
+                if bad > cfg.max_bad_batches:
+                    raise UserError(f"training diverged: {bad} non-finite losses (lower lr in --config)")
+                opt.zero_grad(set_to_none=True)
+                continue
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+            opt.step()
+            run_loss += loss.item()
+            n += 1
+            bar.set_postfix(loss=f"{run_loss / n:.3f}")
+        sched.step()
+        val = validation_ade(model, val_w, 512)
+        history.append({"epoch": epoch + 1, "train_loss": run_loss / max(n, 1), "val_ade": val,
+                        "lr": opt.param_groups[0]["lr"], "wall_s": round(time.perf_counter() - t0, 1)})
+        log(f"epoch {epoch + 1}: train loss {run_loss / max(n, 1):.3f} m, validation ADE {val:.3f} m")
+        if val < best - 1e-6:
+            best, stale = val, 0
+            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        else:
+            stale += 1
+        meta = _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad)
+        current = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        model.load_state_dict(best_state)
+        checkpoint.save(out, model, mcfg, meta)
+        model.load_state_dict(current)
+        _save_state(state_path, model, opt, sched, gen, epoch + 1, best, best_state, stale, history, fingerprint, cfg)
+    model.load_state_dict(best_state)
+    return _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad)
+
+
+def _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad) -> dict:
+    return {
+        "model_name": cfg.model,
+        "train_config": cfg.model_dump(mode="json"),
+        "data": {"path": str(data), "content_hash": fingerprint, "windows": len(windows),
+                 "train_windows": len(train_w), "val_windows": len(val_w)},
+        "val": {"ade": best},
+        "history": history,
+        "non_finite_batches": bad,
+    }
+
+
+def _save_state(path: Path, model, opt, sched, gen, epoch, best, best_state, stale, history, fingerprint, cfg) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                "generator": gen.get_state(), "torch_rng": torch.get_rng_state(), "epoch": epoch, "best": best,
+                "best_model": best_state, "stale": stale, "history": history, "data": fingerprint,
+                "train_config": cfg.model_dump(mode="json")}, tmp)
+    os.replace(tmp, path)

@@ -1,0 +1,128 @@
+"""Metrics, `epgsim train` and `epgsim eval` on tiny hand-built windows."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from epgsim.cli import main
+from epgsim.data.shards import write_shard
+from epgsim.data.windows import Window
+from epgsim.evaluate import metrics as M
+from epgsim.evaluate.prediction import cv_predictor, evaluate
+from epgsim.predict import checkpoint as ck
+from epgsim.predict.train import TrainConfig, train
+
+
+def straight_window(speeds, lanes_y=(0.0, 3.7, -3.7), gaps=(0.0, 15.0, -12.0), kind="natural", scene="s0", cat=(0, 1, 2)):
+    """Agents at constant speed along x: history and future exactly on a line."""
+    n = len(speeds)
+    th = np.arange(-15, 1) * 0.2
+    tf = np.arange(1, 26) * 0.2
+    hist = np.stack([np.stack([gaps[i] + speeds[i] * th, np.full(16, lanes_y[i])], -1) for i in range(n)])
+    fut = np.stack([np.stack([gaps[i] + speeds[i] * tf, np.full(25, lanes_y[i])], -1) for i in range(n)])
+    return Window(history=hist, history_valid=np.ones((n, 16), bool), future=fut, future_valid=np.ones((n, 25), bool),
+                  category=np.array(cat[:n], np.int8), ids=np.arange(n, dtype=np.int64), size=np.tile([4.8, 1.9], (n, 1)),
+                  lane=np.array([1, 0, 2][:n], np.int16), ego_plan=fut[0].copy(), origin=np.array([100.0, 5.55]),
+                  heading_rad=0.0, t_s=3.0, kind=kind, frame=15, scene_id=scene, source="test")
+
+
+def test_metrics_exact():
+    err = np.zeros((1, 2, 25))
+    err[0, 1, :] = np.arange(1, 26)  # agent 1: error grows 1 m per step
+    valid = np.zeros((1, 2, 25), bool)
+    valid[0, 1] = True
+    s = M.summary(err, valid)
+    assert s["ade"] == pytest.approx(13.0)
+    assert s["fde_s"]["1"] == 5.0 and s["fde_s"]["5"] == 25.0
+    assert s["rmse_s"]["2"] == 10.0
+    assert s["agents"] == 1 and s["points"] == 25
+
+
+def test_eval_cv_zero_error_on_straight_constant_speed():
+    ws = [straight_window([20.0, 18.0, 22.0]), straight_window([10.0, 12.5, 9.0], kind="planned")]
+    r = evaluate({"cv": cv_predictor()}, ws)
+    m = r["models"]["cv"]
+    assert m["ade"] == pytest.approx(0.0, abs=1e-5)  # float32 positions in batches
+    assert m["rmse_s"]["5"] == pytest.approx(0.0, abs=1e-5)
+    assert set(m["per_category"]) == {"truck", "motorcycle"}  # the ego (car) never counts
+    assert r["windows_planned"] == 1 and m["planned_behind"]["agents"] == 1
+
+
+def test_eval_counts_errors_of_a_wrong_predictor():
+    ws = [straight_window([20.0, 18.0, 22.0])]
+    still = lambda b: np.repeat(b["history"][:, :, -1:, :], 25, axis=2)  # noqa: E731 - predicts standing still
+    m = evaluate({"still": still}, ws)["models"]["still"]
+    # agent 1 at 18 m/s: error 18 * t; at 5 s 90 m
+    assert m["fde_s"]["5"] == pytest.approx((90.0 + 110.0) / 2)
+
+
+def tiny_dataset(tmp_path):
+    rng = np.random.default_rng(0)
+    windows = []
+    for scene in range(6):
+        for _ in range(12):
+            v = rng.uniform(8, 25, 3)
+            windows.append(straight_window(list(v), scene=f"s{scene}"))
+    write_shard(tmp_path / "tiny.npz", windows, {"test": True})
+    return tmp_path / "tiny.npz"
+
+
+def test_train_lowers_loss_checkpoint_round_trip_and_resume(tmp_path):
+    data = tiny_dataset(tmp_path)
+    cfg = TrainConfig(epochs=3, batch_size=16, hidden=8, lr=3e-3, val_fraction=0.34, patience=5, lr_milestones=(10,))
+    out = tmp_path / "m.pt"
+    meta = train(cfg, str(data), str(out), progress=False, log=lambda s: None)
+    h = meta["history"]
+    assert len(h) == 3 and h[-1]["train_loss"] < h[0]["train_loss"]
+    model, _, extra = ck.load(out)
+    assert extra["data"]["content_hash"] == meta["data"]["content_hash"]
+    assert extra["val"]["ade"] == min(e["val_ade"] for e in h)
+    # determinism: same seed, same weights
+    out2 = tmp_path / "m2.pt"
+    train(cfg, str(data), str(out2), progress=False, log=lambda s: None)
+    m2, _, _ = ck.load(out2)
+    for (k, a), (_, b) in zip(model.state_dict().items(), m2.state_dict().items()):
+        assert torch.equal(a, b), k
+    # resume: 2 epochs, then resume to 3 == 3 straight epochs
+    out3 = tmp_path / "m3.pt"
+    train(cfg.model_copy(update={"epochs": 2}), str(data), str(out3), progress=False, log=lambda s: None)
+    train(cfg, str(data), str(out3), resume=True, progress=False, log=lambda s: None)
+    m3, _, extra3 = ck.load(out3)
+    assert len(extra3["history"]) == 3
+    for (k, a), (_, b) in zip(model.state_dict().items(), m3.state_dict().items()):
+        assert torch.equal(a, b), k
+
+
+def test_cli_train_eval(tmp_path, capsys):
+    data = tiny_dataset(tmp_path)
+    cfg = tmp_path / "train.yaml"
+    cfg.write_text("epochs: 1\nbatch_size: 16\nhidden: 8\n")
+    out = tmp_path / "m.pt"
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--data", str(data), "--config", str(cfg), "--out", str(out)])
+    assert e.value.code == 0
+    with pytest.raises(SystemExit) as e:
+        main(["eval", "--checkpoint", str(out), "--data", str(data), "--json", str(tmp_path / "r.json"),
+              "--plots", str(tmp_path / "p")])
+    assert e.value.code == 0
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert set(r["models"]) == {"cv", "epg_mgcn"} and r["windows"] == 72
+    assert set(r["models"]["cv"]["rmse_s"]) == {"1", "2", "3", "4", "5"}
+    assert (tmp_path / "p" / "error_vs_horizon.png").is_file()
+
+
+def test_cli_bad_config_and_checkpoint(tmp_path, capsys):
+    data = tiny_dataset(tmp_path)
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("epochz: 1\n")
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--data", str(data), "--config", str(cfg), "--out", str(tmp_path / "m.pt")])
+    assert e.value.code == 2 and "epochz: unknown key" in capsys.readouterr().err
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(SystemExit) as e:
+        main(["eval", "--checkpoint", str(bad), "--data", str(data)])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and str(bad) in err and "Traceback" not in err
