@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Callable
 
 from epgsim.scenario import load_scenario
-from epgsim.sim import KEEP, STEP_S, make_backend
+from epgsim.sim import KEEP, STEP_S, make_backend, warmup_seconds
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 SIM_SCENARIOS = {"sumo": ["us101_onramp", "i80_congested"], "highway_env": ["highway_env_mixed"]}
@@ -113,7 +113,7 @@ def bench_generate(quick: bool = False, log: Callable[[str], None] = print, work
                     for i in range(n):
                         bare_episode(sc, episode_seed(sc.seed, i))
                     bare_wall = time.perf_counter() - t0
-                    sim_s = n * (simulated_seconds(sc) + getattr(sc.traffic, "warmup_s"))
+                    sim_s = n * (simulated_seconds(sc) + warmup_seconds(sc))
                     r["generation_sim_s_per_s"] = sim_s / m["wall_s"]
                     r["bare_sim_s_per_s"] = sim_s / bare_wall
                     r["ratio"] = bare_wall / m["wall_s"]

@@ -54,6 +54,101 @@ def validate(files: tuple[str, ...]) -> int:
     return 2 if bad else 0
 
 
+def _predictors(sc) -> dict:
+    from epgsim.loop import cv_plan_predictor, model_plan_predictor
+    from epgsim.predict import checkpoint as ck
+
+    path = ck.resolve(sc.predictor.checkpoint)
+    try:
+        model, _cfg, _extra = ck.load(path)
+    except ck.CheckpointError as e:
+        raise UserError(f"predictor.checkpoint: {e}") from None
+    return {"epg_mgcn": model_plan_predictor(model), "cv": cv_plan_predictor()}
+
+
+@cli.command()
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--out", type=click.Path(file_okay=False), default=None, help="default: results/runs/<scenario>-<time>/")
+@click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None)
+@click.option("--seconds", type=click.FloatRange(5, 3600), default=None, help="overrides the scenario's duration")
+def run(file: str, out: str | None, seed: int | None, seconds: float | None) -> int:
+    """The closed loop: at every decision, predict all candidate plans in one batch, branch the
+    simulator to play each for real, score them, let each selector pick; compare selectors."""
+    from tqdm import tqdm
+
+    from epgsim import report as R
+    from epgsim.loop import SELECTORS, closed_loop
+    from planners.base import load_planner
+
+    sc = load_scenario(file, overrides={"duration_s": seconds} if seconds else None)
+    seed = sc.seed if seed is None else seed
+    out_dir = Path(out) if out else Path(sc.output.dir) / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    planner = load_planner(sc.planner, sc)
+    predictors = _predictors(sc)
+    t0 = time.perf_counter()
+    bar = tqdm(total=sc.duration_s, unit="sim-s", desc="run", disable=not sys.stderr.isatty(), leave=False)
+    result = closed_loop(sc, seed, planner, sc.planner or "library", predictors, SELECTORS, progress=bar.update)
+    bar.close()
+    wall = time.perf_counter() - t0
+    if not result.decisions:
+        raise UserError(f"{file}: duration_s too short for a decision (needs at least 8 s)")
+    summ = R.summary(result, sc.name, seed, wall)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "summary.json", summ)
+    R.write_decisions_csv(result.decisions, out_dir / "decisions.csv")
+    typical = R.typical_decision(result.decisions)
+    R.what_if_figure(typical, out_dir / "what_if.png")
+    R.error_horizon_figure(result.decisions, out_dir / "error_vs_horizon.png")
+    R.safety_timeline_figure(result, out_dir / "safety_timeline.png")
+    click.echo(R.plans_table(typical))
+    click.echo("")
+    click.echo(R.selectors_table(summ["selectors"]))
+    click.echo("")
+    for name, c in summ["counterfactual"].items():
+        click.echo(f"counterfactual {name:<9} ADE {c['ade']:.2f} m  FDE {c['fde']:.2f} m  plan-effect error "
+                   f"{c['plan_effect_error']:.2f} m (true effect {c['true_plan_effect']:.2f} m; behind the ego "
+                   f"{c['plan_effect_error_behind']:.2f} of {c['true_plan_effect_behind']:.2f} m)")
+    click.echo(f"{len(result.decisions)} decisions in {wall:.1f} s wall; largest ego path deviation "
+               f"{summ['ego_path_max_deviation_m']:.2e} m; wrote {out_dir}")
+    return 0
+
+
+@cli.command()
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--at", "at_s", type=click.FloatRange(3.0, 3600), required=True, help="decision time [s] (>= 3 s of history)")
+@click.option("--plans", default=None, help="comma-separated plan names (default: all of the scenario's)")
+@click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None)
+@click.option("--out", type=click.Path(file_okay=False), default=None)
+def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: str | None) -> int:
+    """The what-if at one moment: drive with `keep` until --at, then predict and play every plan."""
+    from epgsim import report as R
+    from epgsim.loop import counterfactual_step
+    from epgsim.sim import KEEP, STEP_S, make_backend
+    from planners.base import load_planner
+
+    sc = load_scenario(file)
+    seed = sc.seed if seed is None else seed
+    names = [p.strip() for p in plans.split(",")] if plans else None
+    planner = load_planner(sc.planner, sc, names) if sc.planner is None else load_planner(sc.planner, sc)
+    if names and "keep" not in names:
+        raise UserError("--plans: must include 'keep' (the reference for plan effects)")
+    predictors = _predictors(sc)
+    backend = make_backend(sc)
+    try:
+        scenes = [backend.reset(seed)]
+        for _ in range(round(at_s / STEP_S)):
+            scenes.append(backend.step(KEEP))
+        d = counterfactual_step(backend, scenes, sc, planner, sc.planner or "library", predictors)
+    finally:
+        backend.close()
+    out_dir = Path(out) if out else Path(sc.output.dir) / f"{sc.name}-compare-{time.strftime('%Y%m%d-%H%M%S')}"
+    R.what_if_figure(d, out_dir / "what_if.png")
+    R.write_decisions_csv([d], out_dir / "plans.csv")
+    click.echo(R.plans_table(d))
+    click.echo(f"wrote {out_dir}/what_if.png, plans.csv")
+    return 0
+
+
 @cli.command()
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--seconds", type=click.FloatRange(0.2, 3600), default=None, help="simulated time [s] (default: the scenario's duration)")
@@ -256,6 +351,22 @@ def bench_generate(quick: bool, json_out: str) -> int:
     from epgsim.bench import bench_generate as run
 
     result = run(quick=quick, log=click.echo)
+    write_json(json_out, result)
+    click.echo(f"wrote {json_out}")
+    return 0
+
+
+@bench.command("predict")
+@click.option("--checkpoint", default="default", show_default=True)
+@click.option("--calls", type=click.IntRange(5, 10000), default=60, show_default=True)
+@click.option("--json", "json_out", type=click.Path(dir_okay=False), default="results/bench/predict.json", show_default=True)
+def bench_predict(checkpoint: str, calls: int, json_out: str) -> int:
+    """Milliseconds per predictor call, K = 1, 3, 5, 10 plans for N = 10, 30, 60 agents."""
+    from epgsim.predict.bench import bench_predict as run
+
+    result = run(checkpoint, calls=calls)
+    for n, row in result["ms"].items():
+        click.echo(f"N={n:>3}: " + "  ".join(f"K={k} {v:6.2f} ms" for k, v in row.items()))
     write_json(json_out, result)
     click.echo(f"wrote {json_out}")
     return 0

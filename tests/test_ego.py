@@ -64,3 +64,15 @@ def test_follow_leader_brakes_for_slow_leader():
     a_free = e.acceleration_for(EgoCommand(target_speed=20.0), LIM, scene_with_leader(12.0, 5.0))
     a_follow = e.acceleration_for(EgoCommand(target_speed=20.0, follow_leader=True), LIM, scene_with_leader(12.0, 5.0))
     assert a_free == 0.0 and a_follow < -4.0
+
+
+def test_keep_returns_to_cruise_speed_after_braking():
+    """KEEP brakes behind a slow leader, then (leader gone) accelerates back to its cruise speed."""
+    e = EgoState(x_m=0.0, y_m=6.0, speed_mps=20.0, lane=1)
+    slow = scene_with_leader(15.0, 5.0)
+    for _ in range(5):
+        e = step_ego(e, EgoCommand(follow_leader=True), LIM, ROAD, slow, 2)[-1]
+    assert e.speed_mps < 17.0
+    for _ in range(50):
+        e = step_ego(e, EgoCommand(follow_leader=True), LIM, ROAD, None, 2)[-1]
+    assert e.speed_mps == pytest.approx(20.0, abs=0.05) and e.cruise_mps == 20.0

@@ -39,14 +39,18 @@ def test_simulate_writes_ngsim_csv_that_reads_back(tmp_path):
     assert np.array_equal(back.valid, expected.valid)
     v = expected.valid
     err = np.abs(back.xy - expected.xy)
-    assert err[..., 0][v].max() < 5e-3  # 3 decimals in feet
     # NGSIM has no heading column: the reader re-derives it from motion to move the front
-    # bumper back to the centre, exact for vehicles that keep their lane, within
-    # length/2 * heading error for those that change lanes.
+    # bumper back to the centre: exact (3 decimals in feet) for vehicles that keep their lane,
+    # within length/2 * heading error for those that change lanes.
     keeps_lane = (np.abs(expected.heading) * v).max(axis=0) < 1e-9
     assert keeps_lane.sum() > 10
-    assert err[..., 1][v & keeps_lane].max() < 2e-3
-    assert err[..., 1][v].max() < 0.35 and err[..., 1][v].mean() < 2e-3
+    assert err[v & keeps_lane].max() < 2e-3
+    # lane changers: the error is exactly the front-to-centre offset under the two headings
+    half = expected.size[None, :, 0] / 2.0
+    h, h2 = expected.heading, back.heading
+    assert (err[..., 0] <= half * np.abs(np.cos(h) - np.cos(h2)) + 2e-3)[v].all()
+    assert (err[..., 1] <= half * np.abs(np.sin(h) - np.sin(h2)) + 2e-3)[v].all()
+    assert err[v].mean() < 5e-3
     assert np.abs(np.hypot(*back.velocity[v].T) - np.hypot(*expected.velocity[v].T)).max() < 2e-3
     assert np.array_equal(back.category, expected.category)
     assert np.array_equal(back.lane[v], expected.lane[v])

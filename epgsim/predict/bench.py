@@ -14,8 +14,9 @@ import torch
 from epgsim.predict.model import EPGMGCN, ModelConfig
 
 
-def synthetic_scene(n_agents: int = 30, seed: int = 0):
-    """history (1, N, 16, 2), history_valid, category, agent_mask and 5 plans (1, 5, 25, 2)."""
+def synthetic_scene(n_agents: int = 30, n_plans: int = 10, seed: int = 0):
+    """history (1, N, 16, 2), history_valid, category, agent_mask and plans (1, K, 25, 2):
+    agents at 20-30 m/s on 4 lanes within +/-27 m of the ego."""
     rng = np.random.default_rng(seed)
     lane = rng.integers(0, 4, n_agents)
     x0 = rng.uniform(-27, 27, n_agents)
@@ -25,27 +26,54 @@ def synthetic_scene(n_agents: int = 30, seed: int = 0):
     hist = np.stack([x0[:, None] + speed[:, None] * t, np.broadcast_to(3.7 * (lane - 1.0)[:, None], (n_agents, 16))], -1)
     hist = hist - hist[0, -1]
     tf = np.arange(1, 26) * 0.2
-    plans = np.stack([np.stack([v * tf, lat * np.clip(tf / 3.0, 0, 1)], -1)
-                      for v, lat in [(25, 0.0), (28, 0.0), (20, 0.0), (25, 3.7), (25, -3.7)]])
+    v = rng.uniform(18, 30, n_plans)
+    lat = rng.choice([-3.7, 0.0, 3.7], n_plans)
+    plans = np.stack([np.stack([v[k] * tf, lat[k] * np.clip(tf / 3.0, 0, 1)], -1) for k in range(n_plans)])
     f32 = lambda a: torch.tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
     return (f32(hist[None]), torch.ones(1, n_agents, 16, dtype=torch.bool),
             torch.tensor(rng.integers(0, 3, (1, n_agents))), torch.ones(1, n_agents, dtype=torch.bool),
             f32(plans[None]))
 
 
-def measure(model: torch.nn.Module, n_agents: int = 30, n_calls: int = 50, warmup: int = 10):
-    """{K: median ms per call} for K = 1 and 5."""
-    h, hv, cat, am, plans = synthetic_scene(n_agents)
-    times = {1: [], 5: []}
+def measure(model: torch.nn.Module, n_agents: int = 30, n_calls: int = 50, warmup: int = 10,
+            ks: tuple[int, ...] = (1, 5)) -> dict[int, float]:
+    """{K: median ms per call}; the K values are interleaved call by call."""
+    h, hv, cat, am, plans = synthetic_scene(n_agents, max(ks))
+    times: dict[int, list[float]] = {k: [] for k in ks}
     model.eval()
     with torch.no_grad():
         for i in range(warmup + n_calls):
-            for k in (1, 5):
+            for k in ks:
                 t0 = time.perf_counter()
                 model(h, hv, cat, am, plans[:, :k])
                 if i >= warmup:
                     times[k].append(time.perf_counter() - t0)
     return {k: 1e3 * float(np.median(v)) for k, v in times.items()}
+
+
+def bench_predict(checkpoint: str = "default", threads: int = 2, calls: int = 60,
+                  agents: tuple[int, ...] = (10, 30, 60), ks: tuple[int, ...] = (1, 3, 5, 10)) -> dict:
+    """`epgsim bench predict`: ms per call for N agents and K plans in one batch (JSON
+    ``ms.<N>.<K>``), CPU, ``threads`` threads, median of ``calls`` calls after warm-up."""
+    from epgsim.predict import checkpoint as ck
+
+    torch.set_num_threads(threads)
+    path = ck.resolve(checkpoint)
+    if path.is_file():
+        model, cfg, _ = ck.load(path)
+        source = str(checkpoint)
+    else:
+        torch.manual_seed(0)
+        cfg = ModelConfig()
+        model, source = EPGMGCN(cfg), "untrained default ModelConfig (no checkpoint file)"
+    out = {"threads": threads, "calls": calls, "model": source, "hidden": cfg.hidden, "ms": {}}
+    for n in agents:
+        ms = measure(model, n, calls, ks=ks)
+        out["ms"][str(n)] = {str(k): round(v, 3) for k, v in ms.items()}
+    r = out["ms"]["30"] if "30" in out["ms"] else None
+    if r and "5" in r and "1" in r:
+        out["k5_over_k1_at_n30"] = round(r["5"] / r["1"], 3)
+    return out
 
 
 def main() -> None:

@@ -17,3 +17,12 @@ def make_backend(scenario: Scenario) -> Backend:
     from epgsim.sim.highway import HighwayBackend
 
     return HighwayBackend(scenario)
+
+
+def warmup_seconds(scenario: Scenario) -> float:
+    """Seconds the backend simulates in `reset` before the first Scene."""
+    if scenario.backend == "sumo":
+        return scenario.traffic.warmup_s
+    from epgsim.sim.highway import MAX_WARMUP_S
+
+    return min(scenario.traffic.warmup_s, MAX_WARMUP_S)

@@ -20,9 +20,12 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry
 
 #: Period of one `Backend.step` [s] (5 Hz, the NGSIM sampling of the paper).
 STEP_S = 0.2
@@ -99,7 +102,7 @@ class EgoCommand:
     """What the ego does during the next `STEP_S`.
 
     Longitudinal: ``acceleration`` [m/s^2] if given, else track ``target_speed`` [m/s] (with
-    the comfort limits), else hold the current speed. ``follow_leader`` additionally caps the
+    the comfort limits), else track the ego's cruise speed (its speed when it was inserted). ``follow_leader`` additionally caps the
     acceleration with IDM towards the leader in the ego's lane, so that a "keep" ego does not
     drive into a slower leader; plans that must be played exactly as given set it False.
 
@@ -136,6 +139,14 @@ class Backend(Protocol):
     """
 
     name: str
+    limits: "EgoLimits"  # the ego's comfort limits
+
+    @property
+    def ego_state(self) -> "EgoState":
+        """The ego's exact kinematic state (plans are realised from it)."""
+
+    @property
+    def road_geometry(self) -> "RoadGeometry": ...
 
     def reset(self, seed: int) -> Scene: ...
 

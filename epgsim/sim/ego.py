@@ -73,6 +73,11 @@ class EgoState:
     lc_to_y_m: float = 0.0
     lc_elapsed_s: float = 0.0
     lc_duration_s: float = 0.0  # 0: no lane change in progress
+    cruise_mps: float | None = None  # speed tracked when a command names none (default: the initial speed)
+
+    def __post_init__(self) -> None:
+        if self.cruise_mps is None:
+            object.__setattr__(self, "cruise_mps", self.speed_mps)
 
     @property
     def heading_rad(self) -> float:
@@ -86,17 +91,16 @@ class EgoState:
         """The acceleration [m/s^2] held during the next step."""
         if command.acceleration is not None:
             a = command.acceleration
-        elif command.target_speed is not None:
-            a = (command.target_speed - self.speed_mps) / limits.speed_gain_s
         else:
-            a = 0.0
+            target = command.target_speed if command.target_speed is not None else self.cruise_mps
+            a = (target - self.speed_mps) / limits.speed_gain_s
         a = min(max(a, -limits.decel_max_mps2), limits.accel_max_mps2)
         if command.follow_leader and scene is not None:
             a = min(a, self._idm_cap(command, limits, scene))
         return a
 
     def _idm_cap(self, command: EgoCommand, limits: EgoLimits, scene: Scene) -> float:
-        v0 = command.target_speed if command.target_speed is not None else max(self.speed_mps, 1.0)
+        v0 = command.target_speed if command.target_speed is not None else max(self.cruise_mps, 1.0)
         gap, v_lead = leader_gap(scene, self.x_m, self.y_m, self.length_m, self.width_m, scene.ego_id)
         free = limits.accel_max_mps2 * (1.0 - (self.speed_mps / max(v0, 0.1)) ** 4)
         if gap is None:

@@ -1098,6 +1098,15 @@ class HighwayBackend:
     def ego_vehicle(self) -> EgoVehicle:
         return self._st["ego"]
 
+    @property
+    def ego_state(self) -> EgoState:
+        """The ego's exact kinematic state (what plans are realised from)."""
+        return self._st["ego_state"]
+
+    @property
+    def road_geometry(self) -> RoadGeometry:
+        return self.geometry
+
     def close(self) -> None:
         if self._closed:
             return

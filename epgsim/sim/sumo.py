@@ -264,6 +264,15 @@ class SumoBackend:
         return child
 
     @property
+    def ego_state(self) -> EgoState:
+        """The ego's exact kinematic state (what plans are realised from)."""
+        return self._ego
+
+    @property
+    def road_geometry(self) -> RoadGeometry:
+        return self.road
+
+    @property
     def vehicle_count(self) -> int:
         return len(self._scene) if self._scene is not None else 0
 

@@ -19,7 +19,7 @@ import sumolib
 from epgsim.scenario import Scenario, demand_per_lane_vph
 from epgsim.sim.base import Category
 
-SIM_STEP_S = 0.1  # SUMO step; two per epgsim step
+SIM_STEP_S = 0.2  # SUMO step [s]: one per epgsim step (Krauss and LC2013 at 5 Hz; lane changes still take 3 s)
 
 
 @dataclass(frozen=True)

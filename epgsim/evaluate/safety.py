@@ -1,0 +1,471 @@
+"""Safety and comfort of ONE candidate ego plan against the futures of the other agents.
+
+Pure numpy functions, used alike on PREDICTED futures (a predictor's output) and on TRUE ones
+(what the simulator then did). World frame of `epgsim.sim.base`: x along the road, y to the
+LEFT, metres and seconds, CENTRE positions, heading [rad] counter-clockwise from +x.
+
+Timeline. Every function below except `plan_safety` works on one common timeline of T steps,
+dt apart (dt = 0.2 s):
+
+    ego_xy (T, 2) [m]; ego_size (2,) [m] length, width; ego_heading (T,) [rad] or None
+    others_xy (N, T, 2) [m]; others_size (N, 2) [m]; others_valid (N, T) bool;
+    others_heading (N, T) [rad] or None; ego_vel (T, 2), others_vel (N, T, 2) [m/s] or None
+
+Points where ``others_valid`` is False are ignored (their coordinates may be anything, NaN
+included). A heading left None is derived from the motion (`heading_from_motion`); a velocity
+left None from finite differences of the positions (`velocity`).
+
+`plan_safety` builds that timeline from a plan: the F = 25 future steps (t0 + 0.2 s ... t0 + 5 s)
+with, when the current positions ``ego_xy0`` / ``others_xy0`` are given (recommended), the
+current state PREPENDED, so that T = F + 1 and timeline step s is at t0 + s * dt (step 0 is now);
+without them T = F and step s is at t0 + (s + 1) * dt. Its ``collision_time_s`` removes the
+ambiguity.
+
+Methods (all exact on the hand-built constant-velocity / constant-acceleration scenes of
+``tests/test_safety.py``):
+
+- footprints are oriented rectangles; overlap by the separating axis theorem (4 axes), strict:
+  boxes that only touch do not overlap;
+- TTC at step s: ego and agent are projected forward at their step-s velocities with their
+  step-s headings held (nuPlan's assumption) and the first time their rectangles overlap is
+  found ANALYTICALLY (swept SAT: on each axis the projected centre distance moves linearly in
+  time, so the overlap on that axis is an interval; the boxes overlap on the intersection of
+  the 4 intervals). TTC = 0 for boxes already overlapping, inf when they never meet or meet
+  after ``horizon_s``. As in nuPlan only collisions the ego would be at fault for count: agents
+  whose centre is behind the ego's centre (along the ego's heading) and steps where the ego is
+  stopped (< 0.05 m/s) are skipped; rear approaches show in `min_gap` and `max_follower_decel`.
+  `ttc_violation` is ``min_ttc < 0.95 s`` (nuPlan's bound); any horizon >= 0.95 s gives the
+  same flag (nuPlan projects 1 s), the default 5 s only makes ``min_ttc`` more informative;
+- gaps and followers use the road axes (highway: headings are small): an agent is in the ego's
+  corridor when |dy| < (w_ego + w_other) / 2; the gap is |dx| - (l_ego + l_other) / 2 (negative
+  when the axis-aligned footprints overlap);
+- velocities: central differences (one-sided at the ends of each valid run); accelerations:
+  second differences at interior steps (exact for piecewise-quadratic positions away from the
+  kinks, half the step at a kink); jerk and yaw acceleration: least-squares slope of the
+  acceleration / yaw-rate samples over a ``window`` of 5 samples (0.8 s), exact for a linear
+  profile; a step of da in acceleration reads as 1.5 da m/s^3 instead of a spike of
+  da / (2 dt) (the unfiltered third difference), comparable to the smoothing nuPlan applies.
+
+Comfort bounds (nuPlan, `COMFORT_BOUNDS`), all six are computed and all six enter
+``comfortable``: longitudinal acceleration in [-4.05, 2.40] m/s^2, |longitudinal jerk| <= 4.13
+m/s^3, |jerk| (magnitude of the jerk vector) <= 8.37 m/s^3, |lateral acceleration| <= 4.89
+m/s^2, |yaw rate| <= 0.95 rad/s, |yaw acceleration| <= 1.93 rad/s^2. Jerk and yaw acceleration
+are third derivatives of positions: 1 mm of position noise reads as about 1 m/s^3.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+DT_S = 0.2
+TTC_THRESHOLD_S = 0.95  # nuPlan's time-to-collision bound
+TTC_HORIZON_S = 5.0
+STOPPED_MPS = 0.05  # nuPlan: no TTC while the ego is stopped
+HEADING_MIN_SPEED_MPS = 0.5  # below it a derived heading holds its last value
+SMALL_GAP_M = 2.0
+JERK_WINDOW = 5
+
+#: nuPlan's comfort bounds: name -> (low, high)
+COMFORT_BOUNDS: dict[str, tuple[float, float]] = {
+    "lon_acc": (-4.05, 2.40),  # [m/s^2]
+    "lon_jerk": (-4.13, 4.13),  # [m/s^3]
+    "jerk": (0.0, 8.37),  # magnitude [m/s^3]
+    "lat_acc": (-4.89, 4.89),  # [m/s^2]
+    "yaw_rate": (-0.95, 0.95),  # [rad/s]
+    "yaw_acc": (-1.93, 1.93),  # [rad/s^2]
+}
+_EPS = 1e-9  # slack on the comfort bounds for floating-point noise
+
+
+# ----------------------------------------------------------------------------- kinematics
+
+
+def velocity(xy: np.ndarray, dt: float = DT_S, valid: np.ndarray | None = None) -> np.ndarray:
+    """(..., T, 2) [m/s] from (..., T, 2) positions: central differences, one-sided where only
+    one neighbour is valid, NaN where neither is (or the point itself is invalid)."""
+    xy = np.asarray(xy, float)
+    T = xy.shape[-2]
+    v_ok = np.ones(xy.shape[:-1], bool) if valid is None else np.asarray(valid, bool)
+    out = np.full(xy.shape, np.nan)
+    if T < 2:
+        return out
+    xy = np.where(v_ok[..., None], xy, 0.0)
+    fwd = np.full(xy.shape, np.nan)  # (p[s+1] - p[s]) / dt
+    bwd = np.full(xy.shape, np.nan)  # (p[s] - p[s-1]) / dt
+    step_ok = v_ok[..., 1:] & v_ok[..., :-1]
+    d = (xy[..., 1:, :] - xy[..., :-1, :]) / dt
+    fwd[..., :-1, :] = np.where(step_ok[..., None], d, np.nan)
+    bwd[..., 1:, :] = np.where(step_ok[..., None], d, np.nan)
+    has_f, has_b = np.isfinite(fwd[..., 0]), np.isfinite(bwd[..., 0])
+    out = np.where((has_f & has_b)[..., None], (fwd + bwd) / 2.0, out)
+    out = np.where((has_f & ~has_b)[..., None], fwd, out)
+    out = np.where((~has_f & has_b)[..., None], bwd, out)
+    return np.where(v_ok[..., None], out, np.nan)
+
+
+def heading_from_motion(vel: np.ndarray, min_speed: float = HEADING_MIN_SPEED_MPS) -> np.ndarray:
+    """(..., T) [rad] direction of (..., T, 2) velocities; where the speed is below
+    ``min_speed`` (or NaN) the last good heading is held (the first good one before it; 0 = along
+    the road when there is none)."""
+    vel = np.asarray(vel, float)
+    speed = np.hypot(vel[..., 0], vel[..., 1])
+    good = np.isfinite(speed) & (speed >= min_speed)
+    raw = np.arctan2(np.where(good, vel[..., 1], 0.0), np.where(good, vel[..., 0], 1.0))
+    T = raw.shape[-1]
+    if T == 0:
+        return raw
+    idx = np.where(good, np.arange(T), -1)
+    idx = np.maximum.accumulate(idx, axis=-1)
+    first = np.argmax(good, axis=-1)[..., None]  # 0 when none is good -> raw[0] = 0
+    idx = np.where(idx < 0, first, idx)
+    return np.take_along_axis(raw, idx, axis=-1)
+
+
+def _slope(a: np.ndarray, dt: float, window: int = JERK_WINDOW) -> np.ndarray:
+    """Least-squares slope [unit / s] of samples dt apart over a sliding window (last axis);
+    (..., n - w + 1) with w = min(window, n); empty when n < 2."""
+    a = np.asarray(a, float)
+    n = a.shape[-1]
+    if n < 2:
+        return np.zeros(a.shape[:-1] + (0,))
+    w = max(2, min(int(window), n))
+    i = np.arange(w) - (w - 1) / 2.0
+    win = np.lib.stride_tricks.sliding_window_view(a, w, axis=-1)
+    return (win @ i) / float(i @ i) / dt
+
+
+# ----------------------------------------------------------------------------- geometry
+
+
+def _axes(yaw: np.ndarray) -> np.ndarray:
+    """(..., 2, 2): unit vectors of the length and width directions."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], -2)
+
+
+def _sat(d, yaw_a, size_a, yaw_b, size_b, *vectors):
+    """The 4 SAT axes: (R (..., 4) sum of the two boxes' half-extents, then each vector in
+    ``vectors`` (..., 2) projected on the axes (..., 4))."""
+    yaw_a, yaw_b = np.asarray(yaw_a, float), np.asarray(yaw_b, float)
+    size_a, size_b = np.asarray(size_a, float), np.asarray(size_b, float)
+    lead = np.broadcast_shapes(np.shape(d)[:-1], yaw_a.shape, yaw_b.shape, size_a.shape[:-1],
+                               size_b.shape[:-1], *(np.shape(v)[:-1] for v in vectors))
+    ax_a = _axes(np.broadcast_to(yaw_a, lead))
+    ax_b = _axes(np.broadcast_to(yaw_b, lead))
+    axes = np.concatenate([ax_a, ax_b], -2)  # (..., 4, 2)
+
+    def radius(box_axes, size):  # sum_j half_j * |axis_k . box_axis_j|  -> (..., 4)
+        half = np.broadcast_to(size, lead + (2,)) / 2.0
+        return (np.abs(np.einsum("...kc,...jc->...kj", axes, box_axes)) * half[..., None, :]).sum(-1)
+
+    proj = [np.einsum("...kc,...c->...k", axes, np.broadcast_to(np.asarray(v, float), lead + (2,)))
+            for v in (d,) + vectors]
+    return radius(ax_a, size_a) + radius(ax_b, size_b), proj
+
+
+def oriented_box_overlap(xy_a, yaw_a, size_a, xy_b, yaw_b, size_b) -> np.ndarray:
+    """Whether rectangles A and B overlap (separating axis theorem; touching is not overlap).
+
+    xy (..., 2) centre [m], yaw (...) [rad], size (..., 2) length, width [m]; every argument
+    broadcasts against the others' leading dims. Returns a bool array of the leading shape.
+    """
+    d = np.asarray(xy_b, float) - np.asarray(xy_a, float)
+    R, (p,) = _sat(d, yaw_a, size_a, yaw_b, size_b)
+    return np.all(np.abs(p) < R, axis=-1)
+
+
+def time_to_overlap(xy_a, yaw_a, size_a, vel_a, xy_b, yaw_b, size_b, vel_b) -> np.ndarray:
+    """First time [s] >= 0 at which A and B overlap when both move at constant velocity with
+    their headings held (swept SAT, exact); 0 if they overlap now, inf if never. Shapes as
+    `oriented_box_overlap`, vel (..., 2) [m/s]."""
+    d = np.asarray(xy_b, float) - np.asarray(xy_a, float)
+    vr = np.asarray(vel_b, float) - np.asarray(vel_a, float)
+    R, (p, q) = _sat(d, yaw_a, size_a, yaw_b, size_b, vr)
+    still = np.abs(q) < 1e-12
+    qs = np.where(still, 1.0, q)
+    t1, t2 = (-R - p) / qs, (R - p) / qs
+    inside = np.abs(p) < R
+    lo = np.where(still, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
+    hi = np.where(still, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
+    enter, leave = lo.max(-1), hi.min(-1)
+    hit = (enter < leave) & (leave > 0)
+    return np.where(hit, np.maximum(enter, 0.0), np.inf)
+
+
+# ----------------------------------------------------------------------------- the checks
+
+
+def _prep(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading, others_heading, dt):
+    ego_xy = np.asarray(ego_xy, float)
+    others_xy = np.asarray(others_xy, float)
+    T = ego_xy.shape[0]
+    if ego_xy.shape != (T, 2):
+        raise ValueError(f"ego_xy must be (T, 2), got {ego_xy.shape}")
+    if others_xy.ndim != 3 or others_xy.shape[1:] != (T, 2):
+        raise ValueError(f"others_xy must be (N, {T}, 2), got {others_xy.shape}")
+    N = others_xy.shape[0]
+    valid = np.asarray(others_valid, bool)
+    if valid.shape != (N, T):
+        raise ValueError(f"others_valid must be ({N}, {T}), got {valid.shape}")
+    valid = valid & np.isfinite(others_xy).all(-1)
+    others_xy = np.where(valid[..., None], others_xy, 0.0)
+    others_size = np.asarray(others_size, float).reshape(N, 2)
+    ego_size = np.asarray(ego_size, float).reshape(2)
+    if ego_heading is None:
+        ego_heading = heading_from_motion(velocity(ego_xy, dt))
+    ego_heading = np.asarray(ego_heading, float).reshape(T)
+    if others_heading is None:
+        others_heading = heading_from_motion(velocity(others_xy, dt, valid))
+    others_heading = np.asarray(others_heading, float).reshape(N, T)
+    return ego_xy, ego_size, others_xy, others_size, valid, ego_heading, others_heading
+
+
+def overlap_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading=None,
+                    others_heading=None, dt: float = DT_S) -> np.ndarray:
+    """(N, T) bool: agent i's footprint overlaps the ego's at step s (and i is valid there)."""
+    e, es, o, os_, v, eh, oh = _prep(ego_xy, ego_size, others_xy, others_size, others_valid,
+                                     ego_heading, others_heading, dt)
+    hit = oriented_box_overlap(e[None], eh[None], es, o, oh, os_[:, None, :])
+    return hit & v
+
+
+def collision(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading=None,
+              others_heading=None, dt: float = DT_S) -> tuple[bool, int, int]:
+    """(collided, first timeline step with an overlap or -1, index of the agent then or -1;
+    the lowest index when several overlap at that step)."""
+    hit = overlap_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading,
+                          others_heading, dt)
+    steps = np.flatnonzero(hit.any(axis=0))
+    if steps.size == 0:
+        return False, -1, -1
+    s = int(steps[0])
+    return True, s, int(np.flatnonzero(hit[:, s])[0])
+
+
+def ttc_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading=None,
+                others_heading=None, dt: float = DT_S, ego_vel=None, others_vel=None,
+                horizon_s: float = TTC_HORIZON_S, front_only: bool = True) -> np.ndarray:
+    """(N, T) [s] time to collision with agent i projected from step s (module docstring);
+    inf where none within ``horizon_s``, where i is invalid, or (``front_only``) where i's
+    centre is behind the ego's or the ego is stopped."""
+    e, es, o, os_, v, eh, oh = _prep(ego_xy, ego_size, others_xy, others_size, others_valid,
+                                     ego_heading, others_heading, dt)
+    ev = velocity(e, dt) if ego_vel is None else np.asarray(ego_vel, float).reshape(e.shape)
+    ov = velocity(o, dt, v) if others_vel is None else np.asarray(others_vel, float).reshape(o.shape)
+    ok = v & np.isfinite(ov).all(-1) & np.isfinite(ev).all(-1)[None]
+    ev0 = np.where(np.isfinite(ev), ev, 0.0)
+    ov0 = np.where(ok[..., None], ov, 0.0)
+    ttc = time_to_overlap(e[None], eh[None], es, ev0[None], o, oh, os_[:, None, :], ov0)
+    if front_only:
+        u = np.stack([np.cos(eh), np.sin(eh)], -1)  # (T, 2)
+        ahead = ((o - e[None]) * u[None]).sum(-1) > 0.0
+        moving = np.hypot(ev0[:, 0], ev0[:, 1]) >= STOPPED_MPS
+        ok &= ahead & moving[None]
+    ttc = np.where(ok & (ttc <= horizon_s), ttc, np.inf)
+    return ttc
+
+
+def min_ttc(*args, **kw) -> float:
+    """Smallest entry of `ttc_profile` (same arguments) [s]; inf when none."""
+    t = ttc_profile(*args, **kw)
+    return float(t.min()) if t.size else float("inf")
+
+
+def ttc_violation(min_ttc_s: float, threshold_s: float = TTC_THRESHOLD_S) -> bool:
+    """nuPlan: the plan violates the TTC bound when its minimum TTC is below ``threshold_s``."""
+    return bool(min_ttc_s < threshold_s)
+
+
+def _corridor(e, es, o, os_, v):
+    dx = o[..., 0] - e[None, :, 0]
+    dy = o[..., 1] - e[None, :, 1]
+    inside = v & (np.abs(dy) < (es[1] + os_[:, None, 1]) / 2.0)
+    return dx, inside
+
+
+def gap_profile(ego_xy, ego_size, others_xy, others_size, others_valid, dt: float = DT_S) -> np.ndarray:
+    """(N, T) [m] bumper-to-bumper gap |dx| - (l_ego + l_i) / 2 to agent i in the ego's corridor
+    (|dy| < (w_ego + w_i) / 2), ahead or behind; inf where i is out of the corridor or invalid."""
+    e, es, o, os_, v, _, _ = _prep(ego_xy, ego_size, others_xy, others_size, others_valid,
+                                   np.zeros(len(ego_xy)), np.zeros(np.shape(others_valid)), dt)
+    dx, inside = _corridor(e, es, o, os_, v)
+    return np.where(inside, np.abs(dx) - (es[0] + os_[:, None, 0]) / 2.0, np.inf)
+
+
+def min_gap(ego_xy, ego_size, others_xy, others_size, others_valid, dt: float = DT_S) -> float:
+    """Smallest entry of `gap_profile` [m] (negative: footprints overlap); inf when none."""
+    g = gap_profile(ego_xy, ego_size, others_xy, others_size, others_valid, dt)
+    return float(g.min()) if g.size else float("inf")
+
+
+def max_follower_decel(ego_xy, ego_size, others_xy, others_size, others_valid, dt: float = DT_S) -> float:
+    """Largest deceleration [m/s^2, >= 0] of any agent behind the ego (centre dx < 0) in its
+    corridor: minus the second difference of the agent's x at interior steps where it and both
+    neighbours are valid. 0 when there is no follower or none brakes."""
+    e, es, o, os_, v, _, _ = _prep(ego_xy, ego_size, others_xy, others_size, others_valid,
+                                   np.zeros(len(ego_xy)), np.zeros(np.shape(others_valid)), dt)
+    if e.shape[0] < 3 or o.shape[0] == 0:
+        return 0.0
+    dx, inside = _corridor(e, es, o, os_, v)
+    x = o[..., 0]
+    acc = (x[:, 2:] - 2.0 * x[:, 1:-1] + x[:, :-2]) / (dt * dt)
+    ok = v[:, 2:] & v[:, 1:-1] & v[:, :-2] & inside[:, 1:-1] & (dx[:, 1:-1] < 0.0)
+    if not ok.any():
+        return 0.0
+    return float(max(0.0, (-acc[ok]).max()))
+
+
+def progress(ego_xy, ego_xy0=None) -> float:
+    """Distance [m] along x from the current position ``ego_xy0`` (else the first row) to the
+    last row of ``ego_xy`` (T, 2)."""
+    ego_xy = np.asarray(ego_xy, float)
+    x0 = ego_xy[0, 0] if ego_xy0 is None else float(np.asarray(ego_xy0, float)[0])
+    return float(ego_xy[-1, 0] - x0)
+
+
+def comfort(ego_xy, dt: float = DT_S, ego_heading=None, window: int = JERK_WINDOW) -> dict:
+    """Comfort of the ego path (T, 2) (prepend the current position for the first step).
+
+    Accelerations at the T - 2 interior steps (second differences), split along / across the
+    heading (given (T,), else the direction of the central-difference velocity); jerk and yaw
+    acceleration as windowed slopes (module docstring); yaw rate from heading differences.
+    Returns lon_acc_min, lon_acc_max, lon_jerk_max, jerk_max, lat_acc_max, yaw_rate_max,
+    yaw_acc_max (maxima of absolute values; 0 when too short to compute) and ``comfortable``
+    (every bound of `COMFORT_BOUNDS` met).
+    """
+    p = np.asarray(ego_xy, float)
+    T = p.shape[0]
+    z = np.zeros(0)
+    if T >= 3:
+        acc = (p[2:] - 2.0 * p[1:-1] + p[:-2]) / (dt * dt)  # (T-2, 2) at steps 1..T-2
+        if ego_heading is None:
+            h = heading_from_motion((p[2:] - p[:-2]) / (2.0 * dt))
+            h_all = h
+        else:
+            h_all = np.asarray(ego_heading, float).reshape(T)
+            h = h_all[1:-1]
+        c, s = np.cos(h), np.sin(h)
+        lon = acc[:, 0] * c + acc[:, 1] * s
+        lat = acc[:, 1] * c - acc[:, 0] * s
+        lon_jerk = _slope(lon, dt, window)
+        jerk = np.hypot(_slope(acc[:, 0], dt, window), _slope(acc[:, 1], dt, window))
+        yaw_rate = np.diff(np.unwrap(h_all)) / dt
+        yaw_acc = _slope(yaw_rate, dt, window)
+    else:
+        lon = lat = lon_jerk = jerk = yaw_rate = yaw_acc = z
+
+    def amax(a):
+        return float(np.abs(a).max()) if a.size else 0.0
+
+    out = {
+        "lon_acc_min": float(lon.min()) if lon.size else 0.0,
+        "lon_acc_max": float(lon.max()) if lon.size else 0.0,
+        "lon_jerk_max": amax(lon_jerk),
+        "jerk_max": amax(jerk),
+        "lat_acc_max": amax(lat),
+        "yaw_rate_max": amax(yaw_rate),
+        "yaw_acc_max": amax(yaw_acc),
+    }
+    b = COMFORT_BOUNDS
+    out["comfortable"] = bool(
+        b["lon_acc"][0] - _EPS <= out["lon_acc_min"]
+        and out["lon_acc_max"] <= b["lon_acc"][1] + _EPS
+        and out["lon_jerk_max"] <= b["lon_jerk"][1] + _EPS
+        and out["jerk_max"] <= b["jerk"][1] + _EPS
+        and out["lat_acc_max"] <= b["lat_acc"][1] + _EPS
+        and out["yaw_rate_max"] <= b["yaw_rate"][1] + _EPS
+        and out["yaw_acc_max"] <= b["yaw_acc"][1] + _EPS
+    )
+    return out
+
+
+# ----------------------------------------------------------------------------- one plan
+
+
+def _with_current(future, current, n_lead: int):
+    """Prepend ``current`` (..., 2) to ``future`` (..., F, 2) when given."""
+    future = np.asarray(future, float)
+    if current is None:
+        return future
+    cur = np.asarray(current, float).reshape(future.shape[:n_lead] + (1, 2))
+    return np.concatenate([cur, future], axis=-2)
+
+
+def _heading_on(heading, F: int, T: int, lead: tuple) -> np.ndarray | None:
+    if heading is None:
+        return None
+    h = np.asarray(heading, float)
+    if h.shape == lead + (T,):
+        return h
+    if h.shape == lead + (F,) and T == F + 1:  # current heading taken as the first future one
+        return np.concatenate([h[..., :1], h], axis=-1)
+    raise ValueError(f"heading must be {lead + (F,)} or {lead + (T,)}, got {h.shape}")
+
+
+def plan_safety(ego_future, ego_size, others_future, others_size, others_valid, *,
+                ego_xy0=None, others_xy0=None, ego_v0=None, others_v0=None,
+                ego_heading=None, others_heading=None, dt: float = DT_S,
+                ttc_threshold_s: float = TTC_THRESHOLD_S, ttc_horizon_s: float = TTC_HORIZON_S) -> dict:
+    """Every check of this module for one plan.
+
+    ego_future (F, 2), others_future (N, F, 2), others_valid (N, F) at t0 + dt ... t0 + F dt;
+    ego_xy0 (2,), others_xy0 (N, 2): current positions, prepended (others NaN = absent now);
+    ego_v0 (2,), others_v0 (N, 2): current velocities, used for the TTC at step 0 instead of the
+    forward difference (NaN rows fall back to it); headings (F,) / (N, F) or on the full
+    timeline, else derived from the motion.
+
+    Returns collided, collision_step (timeline step or -1), collision_time_s (from t0; NaN when
+    none), collision_with (agent index or -1), min_ttc_s, ttc_violation, min_gap_m, small_gap
+    (< 2 m), max_follower_decel_mps2, progress_m, comfortable and comfort (`comfort`'s dict).
+    """
+    ego_future = np.asarray(ego_future, float)
+    others_future = np.asarray(others_future, float)
+    F = ego_future.shape[0]
+    N = others_future.shape[0]
+    if (ego_xy0 is None) != (others_xy0 is None) and N > 0:
+        raise ValueError("give both ego_xy0 and others_xy0, or neither")
+    current = ego_xy0 is not None
+    e = _with_current(ego_future, ego_xy0, 0)
+    o = _with_current(others_future, others_xy0, 1)
+    v = np.asarray(others_valid, bool).reshape(N, F)
+    if current:
+        v0 = np.isfinite(o[:, 0]).all(-1) if N else np.zeros(0, bool)
+        v = np.concatenate([v0[:, None], v], axis=1)
+    T = e.shape[0]
+    eh = _heading_on(ego_heading, F, T, ())
+    oh = _heading_on(others_heading, F, T, (N,))
+    o = np.where(v[..., None], o, 0.0)
+
+    ev = velocity(e, dt)
+    ov = velocity(o, dt, v)
+    if current and ego_v0 is not None:
+        ev[0] = np.asarray(ego_v0, float).reshape(2)
+    if current and others_v0 is not None and N:
+        ov0 = np.asarray(others_v0, float).reshape(N, 2)
+        use = np.isfinite(ov0).all(-1) & v[:, 0]
+        ov[use, 0] = ov0[use]
+    if eh is None:
+        eh = heading_from_motion(ev)
+    if oh is None:
+        oh = heading_from_motion(ov)
+
+    collided, step, with_i = collision(e, ego_size, o, others_size, v, eh, oh, dt)
+    t_ttc = min_ttc(e, ego_size, o, others_size, v, eh, oh, dt, ego_vel=ev, others_vel=ov,
+                    horizon_s=ttc_horizon_s)
+    gap = min_gap(e, ego_size, o, others_size, v, dt)
+    cf = comfort(e, dt, eh if ego_heading is not None else None)
+    offset = 0 if current else 1
+    return {
+        "collided": collided,
+        "collision_step": step,
+        "collision_time_s": float((step + offset) * dt) if collided else float("nan"),
+        "collision_with": with_i,
+        "min_ttc_s": t_ttc,
+        "ttc_violation": ttc_violation(t_ttc, ttc_threshold_s),
+        "min_gap_m": gap,
+        "small_gap": bool(gap < SMALL_GAP_M),
+        "max_follower_decel_mps2": max_follower_decel(e, ego_size, o, others_size, v, dt),
+        "progress_m": progress(ego_future, ego_xy0),
+        "comfortable": cf["comfortable"],
+        "comfort": cf,
+    }

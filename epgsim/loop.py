@@ -1,0 +1,242 @@
+"""The closed loop and the counterfactual step (`epgsim run`, `epgsim compare`).
+
+At each decision (every replanning period once 3 s of history exist):
+
+1. the window of the ego and its neighbours is cut from the recorded scenes;
+2. the planner proposes K candidate plans (world frame, exact commands);
+3. each predictor forecasts the neighbours under all K plans in ONE batched call;
+4. the simulator is branched K times and each plan is played for 5 s: the K true futures;
+5. every plan is scored (`epgsim.evaluate.scoring`) on each predictor's futures and on the
+   true ones; prediction errors and plan-effect errors are recorded.
+
+Selectors (`epg_mgcn`, `cv`, `keep`, `oracle`) each drive their own closed loop: pick the
+best-scoring plan by their futures (`keep` always keeps, `oracle` scores the true branches),
+play it for one period, repeat. They run in lockstep on one tree of exact branches: selectors
+whose choices so far are identical are in the same state (branching is exact), so they share
+the state and its counterfactual step; a group splits when its selectors choose differently.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from epgsim.data.tracks import Tracks
+from epgsim.data.windows import N_FUTURE, N_HISTORY, Window, neighbours, to_local
+from epgsim.evaluate import safety as S
+from epgsim.evaluate.scoring import best_plan, plan_score
+from epgsim.scenario import Scenario
+from epgsim.sim import KEEP, STEP_S, Scene, make_backend
+from planners.base import Planner, check_plans
+from planners.library import EgoPlan
+
+SELECTORS = ("epg_mgcn", "cv", "keep", "oracle")
+SAFETY_RADIUS_M = 60.0  # true safety is judged against every vehicle this close to the ego at t0
+
+#: (window, plans (K, 25, 2) local) -> predicted futures (K, N, 25, 2) local, agent 0 = the plan
+PlanPredictor = Callable[[Window, np.ndarray], np.ndarray]
+
+
+def current_window(scenes: list[Scene], scenario: Scenario, scene_id: str = "") -> Window:
+    """The ego's window at the last scene: 16 frames of history, no future (zeros, invalid)."""
+    tracks = Tracks.from_scenes(scenes[-N_HISTORY:], STEP_S)
+    t = tracks.n_frames - 1
+    ego = int(np.flatnonzero(tracks.ids == tracks.ego_id)[0])
+    nb = scenario.neighbourhood
+    cols = np.concatenate([[ego], neighbours(tracks, t, ego, nb.longitudinal_m, nb.adjacent_lanes)]).astype(np.int64)
+    origin = tracks.xy[t, ego].copy()
+    mask = tracks.valid[:, cols].T
+    hist = to_local(np.swapaxes(tracks.xy[:, cols], 0, 1), origin, 0.0)
+    hist[~mask] = 0.0
+    n = cols.size
+    return Window(
+        history=hist, history_valid=mask.copy(), future=np.zeros((n, N_FUTURE, 2)),
+        future_valid=np.zeros((n, N_FUTURE), bool), category=tracks.category[cols].astype(np.int8),
+        ids=tracks.ids[cols].astype(np.int64), size=tracks.size[cols].astype(float),
+        lane=tracks.lane[t, cols].astype(np.int16), ego_plan=np.zeros((N_FUTURE, 2)), origin=origin,
+        heading_rad=0.0, t_s=float(tracks.t[t]), kind="planned", frame=t, scene_id=scene_id, source="loop",
+    )
+
+
+def cv_plan_predictor() -> PlanPredictor:
+    from epgsim.predict.baselines import constant_velocity_kalman
+
+    def run(w: Window, plans: np.ndarray) -> np.ndarray:
+        p = constant_velocity_kalman(w.history, w.history_valid)
+        out = np.repeat(p[None], plans.shape[0], axis=0)
+        out[:, 0] = plans
+        return out
+
+    return run
+
+
+def model_plan_predictor(model) -> PlanPredictor:
+    """All K plans in one forward pass (the plan-independent parts computed once)."""
+    import torch
+
+    model.eval()
+
+    def run(w: Window, plans: np.ndarray) -> np.ndarray:
+        f = lambda a: torch.from_numpy(np.ascontiguousarray(a, dtype=np.float32))[None]  # noqa: E731
+        with torch.no_grad():
+            out = model(f(w.history), torch.from_numpy(w.history_valid)[None], torch.from_numpy(w.category.astype(np.int64))[None],
+                        torch.ones(1, w.n_agents, dtype=torch.bool), f(plans))
+        return out[0].numpy().astype(np.float64)
+
+    return run
+
+
+@dataclass
+class Decision:
+    """One counterfactual step. Shapes: K plans, N window agents (agent 0 = ego), F = 25.
+
+    plans_local (K, F, 2); true (K, N, F, 2) and true_valid (K, N, F); predicted[name]
+    (K, N, F, 2); safety[source][k] a dict (`epgsim.evaluate.safety.plan_safety`);
+    scores[source] (K,), source in predictors + "true"; chosen[selector] = plan name.
+    """
+
+    t_s: float
+    selectors: tuple[str, ...]
+    window: Window
+    plan_names: tuple[str, ...]
+    plans_local: np.ndarray
+    plan_flags: list[dict]
+    true: np.ndarray
+    true_valid: np.ndarray
+    predicted: dict[str, np.ndarray]
+    safety: dict[str, list[dict]]
+    scores: dict[str, np.ndarray]
+    true_collision_event: np.ndarray  # (K,) the simulator reported an ego collision in the branch
+    ego_path_deviation_m: float  # largest distance between a plan's path and the ego's driven path
+    commands: dict[str, tuple]  # plan name -> its EgoCommands
+    chosen: dict[str, str] = field(default_factory=dict)
+
+
+def counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, planner: Planner, planner_name: str,
+                        predictors: dict[str, PlanPredictor], selectors: tuple[str, ...] = ()) -> Decision:
+    """Plans, one batched prediction per predictor, K exact branches played for 5 s, scores."""
+    window = current_window(scenes, scenario)
+    ego = backend.ego_state
+    plans: list[EgoPlan] = check_plans(planner.propose(window, ego, backend.road_geometry, backend.limits), planner_name)
+    names = tuple(p.name for p in plans)
+    plans_local = np.stack([to_local(p.future, window.origin, window.heading_rad) for p in plans])
+    predicted = {name: pred(window, plans_local) for name, pred in predictors.items()}
+    K, N = len(plans), window.n_agents
+    true = np.zeros((K, N, N_FUTURE, 2))
+    true_valid = np.zeros((K, N, N_FUTURE), bool)
+    scene0 = scenes[-1]
+    e0 = scene0.ego_index
+    near_ids = scene0.ids[(np.abs(scene0.xy[:, 0] - scene0.xy[e0, 0]) <= SAFETY_RADIUS_M) & (scene0.ids != scene0.ego_id)]
+    safety: dict[str, list[dict]] = {s: [] for s in [*predictors, "true"]}
+    events = np.zeros(K, bool)
+    deviation = 0.0
+    sizes = window.size
+    for k, plan in enumerate(plans):
+        b = backend.branch()
+        try:
+            future = [b.step(c) for c in plan.commands]
+        finally:
+            b.close()
+        events[k] = any((s.collisions == scene0.ego_id).any() for s in future)
+        driven = np.array([s.xy[s.ego_index] for s in future])
+        deviation = max(deviation, float(np.linalg.norm(driven - plan.future, axis=1).max()))
+        tk = Tracks.from_scenes(future, STEP_S)
+        col = {int(v): i for i, v in enumerate(tk.ids)}
+        for j, vid in enumerate(window.ids):
+            c = col.get(int(vid))
+            if c is not None:
+                true_valid[k, j] = tk.valid[:, c]
+                true[k, j] = np.where(tk.valid[:, c, None], to_local(tk.xy[:, c], window.origin, window.heading_rad), 0.0)
+        # true safety: every vehicle near the ego at t0, not only the window's agents
+        cols = [col[int(v)] for v in near_ids if int(v) in col]
+        o_xy = to_local(np.swapaxes(tk.xy[:, cols], 0, 1), window.origin, window.heading_rad)
+        o_xy0 = to_local(np.array([scene0.xy[scene0.index_of(int(tk.ids[c]))] for c in cols]).reshape(-1, 2),
+                         window.origin, window.heading_rad)
+        safety["true"].append(S.plan_safety(plans_local[k], sizes[0], o_xy, tk.size[cols], tk.valid[:, cols].T,
+                                            ego_xy0=np.zeros(2), others_xy0=o_xy0, dt=STEP_S))
+        now = window.history_valid[1:, -1]
+        xy0 = np.where(now[:, None], window.history[1:, -1], np.nan)
+        for name, pred in predicted.items():
+            safety[name].append(S.plan_safety(plans_local[k], sizes[0], pred[k, 1:], sizes[1:],
+                                              np.repeat(now[:, None], N_FUTURE, axis=1),
+                                              ego_xy0=np.zeros(2), others_xy0=xy0, dt=STEP_S))
+    scores = {}
+    for src, rows in safety.items():
+        ref = max(r["progress_m"] for r in rows)
+        scores[src] = np.array([plan_score(r, ref) for r in rows])
+    flags = [{"leaves_road": p.leaves_road, "breaks_comfort": p.breaks_comfort} for p in plans]
+    return Decision(window.t_s, selectors, window, names, plans_local, flags, true, true_valid, predicted, safety,
+                    scores, events, deviation, {p.name: p.commands for p in plans})
+
+
+def choose(decision: Decision, selector: str) -> str:
+    names = list(decision.plan_names)
+    if selector == "keep":
+        return "keep"
+    source = "true" if selector == "oracle" else selector
+    return best_plan(dict(zip(names, decision.scores[source].tolist())))
+
+
+@dataclass
+class _Group:
+    backend: object
+    scenes: list[Scene]
+    selectors: tuple[str, ...]
+    queue: list = field(default_factory=list)
+
+
+@dataclass
+class RunResult:
+    decisions: list[Decision]
+    trajectories: dict[str, list[Scene]]  # per selector: the main-line scenes it drove through
+    chosen: dict[str, list[tuple[float, str]]]
+
+
+def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: str,
+                predictors: dict[str, PlanPredictor], selectors: tuple[str, ...] = SELECTORS,
+                period_s: float = 1.0, progress: Callable[[float], None] | None = None) -> RunResult:
+    """Every selector's closed loop over the scenario's duration, on one tree of exact branches."""
+    root = make_backend(scenario)
+    scene = root.reset(seed)
+    groups = [_Group(root, [scene], tuple(selectors))]
+    decisions: list[Decision] = []
+    chosen: dict[str, list[tuple[float, str]]] = {s: [] for s in selectors}
+    period = round(period_s / STEP_S)
+    n_steps = round(scenario.duration_s / STEP_S)
+    finished: dict[str, list[Scene]] = {}
+    try:
+        for k in range(n_steps):
+            if k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps:
+                new_groups = []
+                for g in groups:
+                    d = counterfactual_step(g.backend, g.scenes, scenario, planner, planner_name,
+                                            {n: p for n, p in predictors.items()}, g.selectors)
+                    by_plan: dict[str, list[str]] = {}
+                    for sel in g.selectors:
+                        name = choose(d, sel)
+                        d.chosen[sel] = name
+                        chosen[sel].append((d.t_s, name))
+                        by_plan.setdefault(name, []).append(sel)
+                    decisions.append(d)
+                    items = list(by_plan.items())
+                    for i, (name, sels) in enumerate(items):
+                        plan_cmds = list(d.commands[name])
+                        b = g.backend if i == len(items) - 1 else g.backend.branch()
+                        new_groups.append(_Group(b, list(g.scenes), tuple(sels), plan_cmds[:period]))
+                groups = new_groups
+            for g in groups:
+                cmd = g.queue.pop(0) if g.queue else KEEP
+                g.scenes.append(g.backend.step(cmd))
+            if progress:
+                progress(STEP_S)
+        for g in groups:
+            for sel in g.selectors:
+                finished[sel] = g.scenes
+    finally:
+        for g in groups:
+            g.backend.close()
+    return RunResult(decisions, finished, chosen)
+
+

@@ -1,0 +1,255 @@
+"""Reports of a closed-loop run, from recorded decisions and trajectories only.
+
+summary.json keys: ``selectors.<name>.{collisions, ttc_violations, min_gap_m, progress_m,
+comfort, regret, regret_score, decisions}``; ``counterfactual.<predictor>.{ade, fde,
+ade_by_category, plan_effect_error, plan_effect_error_behind, true_plan_effect,
+true_plan_effect_behind}``; ``ego_path_max_deviation_m``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from epgsim.data.tracks import Tracks
+from epgsim.evaluate import safety as S
+from epgsim.loop import Decision, RunResult, choose
+from epgsim.sim.base import CATEGORY_NAMES, STEP_S
+
+
+def selector_outcomes(result: RunResult) -> dict:
+    out = {}
+    for sel, scenes in result.trajectories.items():
+        tk = Tracks.from_scenes(scenes, STEP_S)
+        e = int(np.flatnonzero(tk.ids == tk.ego_id)[0])
+        ego_xy = tk.xy[:, e]
+        others = [c for c in range(tk.n_vehicles) if c != e]
+        pairs = {tuple(p) for s in scenes for p in s.collisions.tolist() if s.ego_id in p}
+        mine = [d for d in result.decisions if sel in d.selectors]
+        ttc_v, lost, differs = 0, [], 0
+        for d in mine:
+            k = d.plan_names.index(d.chosen[sel])
+            ttc_v += int(S.ttc_violation(d.safety["true"][k]["min_ttc_s"]))
+            best = choose(d, "oracle")
+            differs += int(best != d.chosen[sel])
+            lost.append(float(d.scores["true"][d.plan_names.index(best)] - d.scores["true"][k]))
+        gap = S.min_gap(ego_xy, tk.size[e], np.swapaxes(tk.xy[:, others], 0, 1), tk.size[others], tk.valid[:, others].T)
+        out[sel] = {
+            "collisions": len(pairs),
+            "ttc_violations": ttc_v,
+            "min_gap_m": float(gap),
+            "progress_m": float(ego_xy[-1, 0] - ego_xy[0, 0]),
+            "comfort": S.comfort(ego_xy, STEP_S),
+            "regret": differs / max(len(mine), 1),
+            "regret_score": float(np.mean(lost)) if lost else 0.0,
+            "decisions": len(mine),
+        }
+    return out
+
+
+def counterfactual_errors(decisions: list[Decision]) -> dict:
+    """Per predictor: ADE/FDE of predicted against true futures over every plan of every
+    decision, and the plan-effect error (predicted minus true difference to `keep`)."""
+    names = list(decisions[0].predicted) if decisions else []
+    out = {}
+    for name in names:
+        errs, fde, cats, eff_err, eff_true, behind_err, behind_true = [], [], [], [], [], [], []
+        for d in decisions:
+            v = d.true_valid.copy()
+            v[:, 0] = False
+            err = np.linalg.norm(d.predicted[name] - d.true, axis=-1)
+            errs.append(err[v])
+            last = v[..., -1]
+            fde.append(err[..., -1][last])
+            cats.append(np.broadcast_to(d.window.category[None, :, None], v.shape)[v])
+            kk = d.plan_names.index("keep")
+            behind = d.window.history[:, -1, 0] < 0
+            for k in range(len(d.plan_names)):
+                if k == kk:
+                    continue
+                both = v[k] & v[kk]
+                dp = d.predicted[name][k] - d.predicted[name][kk]
+                dt = d.true[k] - d.true[kk]
+                e = np.linalg.norm(dp - dt, axis=-1)
+                m = np.linalg.norm(dt, axis=-1)
+                eff_err.append(e[both])
+                eff_true.append(m[both])
+                bb = both & behind[:, None]
+                behind_err.append(e[bb])
+                behind_true.append(m[bb])
+        cat_all, err_all = np.concatenate(cats), np.concatenate(errs)
+        mean = lambda parts: float(np.concatenate(parts).mean()) if parts and np.concatenate(parts).size else float("nan")  # noqa: E731
+        out[name] = {
+            "ade": float(err_all.mean()) if err_all.size else float("nan"),
+            "fde": mean(fde),
+            "ade_by_category": {CATEGORY_NAMES[c]: float(err_all[cat_all == c].mean()) for c in range(3) if (cat_all == c).any()},
+            "plan_effect_error": mean(eff_err),
+            "true_plan_effect": mean(eff_true),
+            "plan_effect_error_behind": mean(behind_err),
+            "true_plan_effect_behind": mean(behind_true),
+        }
+    return out
+
+
+def typical_decision(decisions: list[Decision]) -> Decision:
+    """The decision of the first group nearest the middle of the run with a neighbour behind."""
+    first = [d for d in decisions if "epg_mgcn" in d.selectors or d.selectors == decisions[0].selectors]
+    pool = [d for d in first if (d.window.history[1:, -1, 0] < 0).any()] or first
+    return pool[len(pool) // 2]
+
+
+def summary(result: RunResult, scenario_name: str, seed: int, wall_s: float) -> dict:
+    decisions = result.decisions
+    return {
+        "scenario": scenario_name, "seed": seed, "wall_s": round(wall_s, 2),
+        "decisions": len(decisions),
+        "selectors": selector_outcomes(result),
+        "counterfactual": counterfactual_errors(decisions),
+        "ego_path_max_deviation_m": max((d.ego_path_deviation_m for d in decisions), default=0.0),
+    }
+
+
+def write_decisions_csv(decisions: list[Decision], path: Path) -> None:
+    buf = io.StringIO()
+    preds = list(decisions[0].predicted) if decisions else []
+    w = csv.writer(buf)
+    w.writerow(["t_s", "selectors", "plan", "chosen_by", "leaves_road", "breaks_comfort", "true_score",
+                *[f"{p}_score" for p in preds], "true_collision", "true_min_ttc_s", "true_min_gap_m",
+                "true_max_follower_decel_mps2", "progress_m", *[f"{p}_ade_m" for p in preds]])
+    for d in decisions:
+        v = d.true_valid.copy()
+        v[:, 0] = False
+        for k, name in enumerate(d.plan_names):
+            t = d.safety["true"][k]
+            ades = []
+            for p in preds:
+                e = np.linalg.norm(d.predicted[p][k] - d.true[k], axis=-1)[v[k]]
+                ades.append(f"{e.mean():.3f}" if e.size else "")
+            w.writerow([f"{d.t_s:.1f}", "|".join(d.selectors), name,
+                        "|".join(s for s, c in d.chosen.items() if c == name), int(d.plan_flags[k]["leaves_road"]),
+                        int(d.plan_flags[k]["breaks_comfort"]), f"{d.scores['true'][k]:.4f}",
+                        *[f"{d.scores[p][k]:.4f}" for p in preds], int(t["collided"] or d.true_collision_event[k]),
+                        f"{t['min_ttc_s']:.3f}", f"{t['min_gap_m']:.3f}", f"{t['max_follower_decel_mps2']:.3f}",
+                        f"{t['progress_m']:.2f}", *ades])
+    _atomic_text(path, buf.getvalue())
+
+
+def _atomic_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w", newline="") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def plans_table(d: Decision) -> str:
+    preds = list(d.predicted)
+    head = f"{'plan':<18}" + "".join(f"{p + ' score':>16}" for p in preds) + f"{'true score':>12}{'collision':>10}{'min TTC s':>10}{'min gap m':>10}" \
+        + "".join(f"{p + ' ADE':>13}" for p in preds)
+    lines = [f"what-if at t = {d.t_s:.1f} s ({d.window.n_agents - 1} neighbours)", head]
+    v = d.true_valid.copy()
+    v[:, 0] = False
+    for k, name in enumerate(d.plan_names):
+        t = d.safety["true"][k]
+        ades = []
+        for p in preds:
+            e = np.linalg.norm(d.predicted[p][k] - d.true[k], axis=-1)[v[k]]
+            ades.append(f"{e.mean():>13.2f}" if e.size else f"{'-':>13}")
+        coll = "yes" if (t["collided"] or d.true_collision_event[k]) else "no"
+        ttc = t["min_ttc_s"]
+        lines.append(f"{name:<18}" + "".join(f"{d.scores[p][k]:>16.3f}" for p in preds) + f"{d.scores['true'][k]:>12.3f}"
+                     f"{coll:>10}{ttc if np.isfinite(ttc) else float('inf'):>10.2f}{t['min_gap_m']:>10.2f}" + "".join(ades))
+    return "\n".join(lines)
+
+
+def selectors_table(outcomes: dict) -> str:
+    lines = [f"{'selector':<10}{'collisions':>11}{'TTC viol.':>10}{'min gap m':>10}{'progress m':>11}{'regret':>8}{'score lost':>11}"]
+    for s, o in outcomes.items():
+        lines.append(f"{s:<10}{o['collisions']:>11}{o['ttc_violations']:>10}{o['min_gap_m']:>10.2f}{o['progress_m']:>11.1f}"
+                     f"{o['regret']:>8.2f}{o['regret_score']:>11.3f}")
+    return "\n".join(lines)
+
+
+def what_if_figure(d: Decision, path: Path, predictor: str = "epg_mgcn") -> None:
+    from epgsim.plots import plt, save_figure
+
+    K = len(d.plan_names)
+    cols = min(K, 3)
+    rows = (K + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.2 * rows), squeeze=False)
+    w = d.window
+    pred_name = predictor if predictor in d.predicted else next(iter(d.predicted))
+    for k, ax in enumerate(axes.flat):
+        if k >= K:
+            ax.axis("off")
+            continue
+        for j in range(w.n_agents):
+            hv = w.history_valid[j]
+            ax.plot(w.history[j, hv, 0], w.history[j, hv, 1], color="0.6", lw=1.2)
+            if j == 0:
+                continue
+            tv = d.true_valid[k, j]
+            ax.plot(d.true[k, j, tv, 0], d.true[k, j, tv, 1], color="tab:green", lw=1.5, label="true" if j == 1 else None)
+            ax.plot(d.predicted[pred_name][k, j, :, 0], d.predicted[pred_name][k, j, :, 1], "--", color="tab:orange",
+                    lw=1.5, label=pred_name if j == 1 else None)
+            if "cv" in d.predicted and pred_name != "cv":
+                ax.plot(d.predicted["cv"][k, j, :, 0], d.predicted["cv"][k, j, :, 1], ":", color="tab:purple",
+                        lw=1.0, label="cv" if j == 1 else None)
+        ax.plot(d.plans_local[k, :, 0], d.plans_local[k, :, 1], color="tab:blue", lw=2.2, label="ego plan")
+        ax.plot([0], [0], "s", color="tab:blue")
+        ax.set_title(f"{d.plan_names[k]}  (true score {d.scores['true'][k]:.2f})", fontsize=9)
+        ax.set_xlabel("x along the road [m]")
+        ax.set_ylabel("y [m]")
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=7, loc="upper left")
+    fig.suptitle(f"what-if at t = {d.t_s:.1f} s: history (grey), ego plan, true and predicted neighbours")
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def error_horizon_figure(decisions: list[Decision], path: Path) -> None:
+    from epgsim.plots import plt, save_figure
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    t = np.arange(1, 26) * STEP_S
+    for name in decisions[0].predicted:
+        s, n = np.zeros(25), np.zeros(25)
+        for d in decisions:
+            v = d.true_valid.copy()
+            v[:, 0] = False
+            e = np.linalg.norm(d.predicted[name] - d.true, axis=-1)
+            s += np.where(v, e, 0).sum(axis=(0, 1))
+            n += v.sum(axis=(0, 1))
+        ax.plot(t, s / np.maximum(n, 1), label=name)
+    ax.set_xlabel("horizon [s]")
+    ax.set_ylabel("counterfactual displacement error [m]")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def safety_timeline_figure(result: RunResult, path: Path) -> None:
+    from epgsim.plots import plt, save_figure
+
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    for sel in result.chosen:
+        ts, ttc = [], []
+        for d in result.decisions:
+            if sel in d.selectors:
+                k = d.plan_names.index(d.chosen[sel])
+                ts.append(d.t_s)
+                ttc.append(min(d.safety["true"][k]["min_ttc_s"], 10.0))
+        ax.plot(ts, ttc, ".-", label=sel)
+    ax.axhline(0.95, color="r", lw=1, ls="--", label="TTC bound 0.95 s")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("true min TTC of the chosen plan [s] (capped at 10)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure(fig, path)

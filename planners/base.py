@@ -1,0 +1,86 @@
+"""The Planner seam: what users implement to propose candidate ego plans.
+
+A planner receives the current situation and returns named candidate plans
+(`planners.library.EgoPlan`: the ego's future centre at 5 Hz for 5 s in the world frame and
+the backend commands that drive exactly that path). A user's planner is named in the scenario
+as ``planner: "module:Class"``; the class is constructed with the scenario and checked against
+the protocol by `load_planner`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from typing import Protocol, runtime_checkable
+
+from epgsim.data.windows import Window
+from epgsim.errors import UserError
+from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry
+from planners.library import EgoPlan, Plan, realise
+
+
+@runtime_checkable
+class Planner(Protocol):
+    """``propose(window, ego, road, limits) -> list[EgoPlan]`` with distinct names; ``window``
+    holds the history of the ego (agent 0) and its neighbours in the window's local frame
+    (``window.origin``, ``window.heading_rad``), ``ego`` the ego's exact kinematic state."""
+
+    def propose(self, window: Window, ego: EgoState, road: RoadGeometry, limits: EgoLimits) -> list[EgoPlan]: ...
+
+
+class LibraryPlanner:
+    """The default planner: the scenario's ``plans`` from the plan library, realised as given."""
+
+    def __init__(self, scenario, names: list[str] | None = None):
+        specs = scenario.plans
+        if names:
+            known = {p.name for p in specs}
+            unknown = [n for n in names if n not in known]
+            if unknown:
+                raise UserError(f"--plans: unknown plan(s) {', '.join(unknown)}; the scenario has {', '.join(sorted(known))}")
+            specs = [p for p in specs if p.name in names]
+        self.plans = [Plan.of(p.kind, name=p.name, accel_mps2=p.accel_mps2, lane_change_s=p.lane_change_s) for p in specs]
+
+    def propose(self, window: Window, ego: EgoState, road: RoadGeometry, limits: EgoLimits) -> list[EgoPlan]:
+        return [realise(p, ego, road, limits) for p in self.plans]
+
+
+def load_planner(spec: str | None, scenario, names: list[str] | None = None) -> Planner:
+    """The scenario's planner: ``None`` -> `LibraryPlanner`; ``"module:Class"`` -> that class,
+    constructed with the scenario and checked against `Planner`."""
+    if spec is None:
+        return LibraryPlanner(scenario, names)
+    module_name, _, cls_name = spec.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as e:  # noqa: BLE001 - a user's module may fail in any way
+        raise UserError(f"planner: cannot import module {module_name!r}: {e}") from None
+    cls = getattr(module, cls_name, None)
+    if cls is None or not inspect.isclass(cls):
+        raise UserError(f"planner: {module_name!r} has no class {cls_name!r}")
+    propose = getattr(cls, "propose", None)
+    if propose is None or not callable(propose):
+        raise UserError(f"planner: {spec} has no method propose(window, ego, road, limits)")
+    params = list(inspect.signature(propose).parameters)
+    if len(params) != 5:
+        raise UserError(f"planner: {spec}.propose must take (self, window, ego, road, limits), takes ({', '.join(params)})")
+    try:
+        planner = cls(scenario)
+    except Exception as e:  # noqa: BLE001
+        raise UserError(f"planner: {spec}(scenario) failed: {e}") from None
+    return planner
+
+
+def check_plans(plans: object, spec: str) -> list[EgoPlan]:
+    """What a planner returned, checked: a non-empty list of EgoPlans with distinct names."""
+    if not isinstance(plans, list) or not plans or not all(isinstance(p, EgoPlan) for p in plans):
+        raise UserError(f"planner: {spec}.propose must return a non-empty list of planners.library.EgoPlan")
+    names = [p.name for p in plans]
+    if len(set(names)) != len(names):
+        raise UserError(f"planner: {spec}.propose returned duplicate plan names {names}")
+    if "keep" not in names:
+        raise UserError(f"planner: {spec}.propose must include a plan named 'keep' (the reference for plan effects)")
+    for p in plans:
+        if p.future.shape != (25, 2):
+            raise UserError(f"planner: plan {p.name!r} has a future of shape {p.future.shape}, expected (25, 2)")
+    return plans

@@ -1,0 +1,260 @@
+"""Hand-built scenes with hand-computed values for `epgsim.evaluate.safety` and `.scoring`."""
+
+import math
+
+import numpy as np
+import pytest
+
+from epgsim.evaluate import safety as S
+from epgsim.evaluate.scoring import best_plan, plan_score, sub_scores
+
+DT = 0.2
+F = 25
+T_FUT = DT * np.arange(1, F + 1)  # t0 + 0.2 ... t0 + 5 s
+CAR = np.array([5.0, 2.0])
+
+
+def line(x0, vx, y0=0.0, vy=0.0, t=T_FUT):
+    return np.stack([x0 + vx * t, y0 + vy * t], -1)
+
+
+def scene(ego_x0, ego_vx, other_x0, other_vx, other_y0=0.0):
+    """Timeline with t0 prepended: ego (26, 2), others (1, 26, 2)."""
+    t = DT * np.arange(F + 1)
+    return line(ego_x0, ego_vx, t=t), line(other_x0, other_vx, other_y0, t=t)[None]
+
+
+# ------------------------------------------------------------------ boxes
+
+
+def test_overlap_needs_rotation():
+    a = (np.zeros(2), 0.0, np.array([10.0, 1.0]))
+    # a 10 x 1 box 3 m to the left: apart when parallel, crossing A when turned by 45 deg
+    assert not S.oriented_box_overlap(*a, np.array([0.0, 3.0]), 0.0, np.array([10.0, 1.0]))
+    assert S.oriented_box_overlap(*a, np.array([0.0, 3.0]), math.pi / 4, np.array([10.0, 1.0]))
+
+
+def test_rotated_boxes_apart_though_their_aabbs_overlap():
+    size = np.array([10.0, 1.0])
+    b_xy = np.array([1.5, -1.5])  # 2.12 m across the common 45 deg axis: apart
+    assert not S.oriented_box_overlap(np.zeros(2), math.pi / 4, size, b_xy, math.pi / 4, size)
+    half = 5 * math.cos(math.pi / 4) + 0.5 * math.sin(math.pi / 4)  # AABB half-extent 3.89 m
+    assert 1.5 < 2 * half  # the axis-aligned bounding boxes do overlap
+    assert S.oriented_box_overlap(np.zeros(2), math.pi / 4, size, np.array([0.5, -0.5]), math.pi / 4, size)
+    # only the turned box's own width axis separates these: its centre is 4.60 m across it,
+    # the half-extents there add to 0.5 + 5.5 * sin(45 deg) = 4.39 m
+    c = np.array([-3.0, 3.5])
+    assert not S.oriented_box_overlap(np.zeros(2), 0.0, size, c, math.pi / 4, size)
+    assert not S.oriented_box_overlap(c, math.pi / 4, size, np.zeros(2), 0.0, size)
+    assert S.oriented_box_overlap(np.zeros(2), 0.0, size, c - np.array([0.0, 0.4]), math.pi / 4, size)
+
+
+def test_overlap_vectorised_and_touching_is_apart():
+    xy_b = np.array([[4.9, 0.0], [5.0, 0.0], [5.1, 0.0], [0.0, 1.9]])
+    got = S.oriented_box_overlap(np.zeros(2), 0.0, CAR, xy_b, np.zeros(4), CAR)
+    assert got.tolist() == [True, False, False, True]
+
+
+# ------------------------------------------------------------------ closing on a slower leader
+
+
+def test_closing_gap_ttc_and_collision():
+    e, o = scene(0.0, 20.0, 30.0, 10.0)
+    v = np.ones((1, F + 1), bool)
+    gap = S.gap_profile(e, CAR, o, CAR[None], v)
+    ttc = S.ttc_profile(e, CAR, o, CAR[None], v)
+    assert gap[0, 0] == pytest.approx(25.0, abs=1e-6)  # 30 - 5
+    assert ttc[0, 0] == pytest.approx(2.5, abs=1e-6)  # 25 / (20 - 10)
+    assert ttc[0, 5] == pytest.approx(1.5, abs=1e-6)  # 1 s later
+    # contact at t = 2.5 s; first overlapping step t = 2.6 s, i.e. timeline step 13
+    assert S.collision(e, CAR, o, CAR[None], v) == (True, 13, 0)
+    assert ttc[0, 13] == 0.0
+    assert S.min_gap(e, CAR, o, CAR[None], v) < 0.0
+
+    out = S.plan_safety(e[1:], CAR, o[:, 1:], CAR[None], v[:, 1:], ego_xy0=e[0], others_xy0=o[:, 0])
+    assert out["collided"] and out["collision_step"] == 13 and out["collision_with"] == 0
+    assert out["collision_time_s"] == pytest.approx(2.6)
+    assert out["min_ttc_s"] == 0.0 and out["ttc_violation"]
+    assert out["progress_m"] == pytest.approx(100.0)
+    # without the current state the timeline starts at t0 + 0.2 s: same time, step 12
+    out2 = S.plan_safety(e[1:], CAR, o[:, 1:], CAR[None], v[:, 1:])
+    assert out2["collision_step"] == 12 and out2["collision_time_s"] == pytest.approx(2.6)
+
+
+def test_ttc_ignores_agents_behind_and_parallel_lanes():
+    e, o = scene(30.0, 10.0, 0.0, 20.0)  # a faster car closing from behind
+    v = np.ones((1, F + 1), bool)
+    # gap 25 m closing at 10 m/s: it would hit the ego's rear at 2.5 s, not counted
+    assert np.isinf(S.ttc_profile(e, CAR, o, CAR[None], v)[0, :13]).all()
+    assert S.ttc_profile(e, CAR, o, CAR[None], v, front_only=False)[0, 0] == pytest.approx(2.5, abs=1e-6)
+    e, o = scene(0.0, 20.0, 30.0, 10.0, other_y0=3.5)  # the slower car is in the next lane
+    assert S.min_ttc(e, CAR, o, CAR[None], v) == math.inf
+    assert S.min_gap(e, CAR, o, CAR[None], v) == math.inf
+    assert not S.collision(e, CAR, o, CAR[None], v)[0]
+
+
+def test_stopped_leader_collides_and_scores_zero():
+    ego = line(0.0, 15.0)
+    other = np.tile([40.0, 0.0], (1, F, 1))
+    out = S.plan_safety(ego, CAR, other, CAR[None], np.ones((1, F), bool),
+                        ego_xy0=np.zeros(2), others_xy0=np.array([[40.0, 0.0]]))
+    # gap 35 m closes at 15 m/s: contact at 2.33 s, first overlap at 2.4 s (step 12)
+    assert out["collided"] and out["collision_step"] == 12
+    assert out["collision_time_s"] == pytest.approx(2.4)
+    assert out["min_ttc_s"] == 0.0
+    assert plan_score(out, progress_ref_m=out["progress_m"]) == 0.0
+
+
+def test_invalid_points_are_ignored():
+    ego = line(0.0, 15.0)
+    other = np.tile([40.0, 0.0], (1, F, 1))
+    valid = np.ones((1, F), bool)
+    valid[0, 10:] = False
+    other[0, 10:] = np.nan
+    out = S.plan_safety(ego, CAR, other, CAR[None], valid,
+                        ego_xy0=np.zeros(2), others_xy0=np.array([[40.0, 0.0]]))
+    assert not out["collided"] and out["collision_step"] == -1
+    assert math.isnan(out["collision_time_s"])
+
+
+# ------------------------------------------------------------------ cut-in
+
+
+def test_cut_in_from_the_left():
+    """Ego 20 m/s on y = 0; an agent 10.5 m ahead at 15 m/s, 3.5 m to the left, moving right at
+    2 m/s (heading held at 0). Corridor (|dy| < 2) from t > 0.75 s, contact (dx < 5) from t > 1.1 s."""
+    t = DT * np.arange(F + 1)
+    e = line(0.0, 20.0, t=t)
+    o = np.stack([10.5 + 15.0 * t, np.maximum(3.5 - 2.0 * t, 0.0)], -1)[None]
+    v = np.ones((1, F + 1), bool)
+    oh = np.zeros((1, F + 1))
+    gap = S.gap_profile(e, CAR, o, CAR[None], v)
+    assert np.isinf(gap[0, :4]).all()  # t <= 0.6 s: still in its lane
+    assert gap[0, 4] == pytest.approx(1.5, abs=1e-6)  # t = 0.8: 10.5 - 5 * 0.8 - 5
+    ttc = S.ttc_profile(e, CAR, o, CAR[None], v, others_heading=oh)
+    assert ttc[0, 0] == pytest.approx(1.1, abs=1e-6)  # max(x: 5.5 / 5, y: 1.5 / 2)
+    assert ttc[0, 1] == pytest.approx(0.9, abs=1e-6)  # below 0.95 s from t = 0.2 s
+    hit = S.overlap_profile(e, CAR, o, CAR[None], v, others_heading=oh)
+    assert not hit[0, :6].any() and hit[0, 6]  # first overlap at t = 1.2 s
+    assert S.collision(e, CAR, o, CAR[None], v, others_heading=oh) == (True, 6, 0)
+
+    # the same agent keeping its lane: nothing
+    o_keep = np.stack([10.5 + 15.0 * t, np.full_like(t, 3.5)], -1)[None]
+    assert not S.collision(e, CAR, o_keep, CAR[None], v)[0]
+    assert S.min_ttc(e, CAR, o_keep, CAR[None], v) == math.inf
+    assert S.min_gap(e, CAR, o_keep, CAR[None], v) == math.inf
+
+
+def test_ttc_violation_bound():
+    assert S.ttc_violation(0.9) and not S.ttc_violation(0.95) and not S.ttc_violation(math.inf)
+
+
+# ------------------------------------------------------------------ followers
+
+
+def follower_x(t):
+    """20 m/s until 1 s, -4 m/s^2 until 2 s (16 m/s), then 16 m/s."""
+    t1 = np.clip(t - 1.0, 0.0, 1.0)
+    return 20.0 * np.minimum(t, 1.0) + 20.0 * t1 - 2.0 * t1**2 + 16.0 * np.maximum(t - 2.0, 0.0)
+
+
+def test_follower_deceleration():
+    t = DT * np.arange(F + 1)
+    e = line(30.0, 20.0, t=t)
+    o = np.stack([follower_x(t), np.zeros_like(t)], -1)[None]
+    v = np.ones((1, F + 1), bool)
+    assert S.max_follower_decel(e, CAR, o, CAR[None], v) == pytest.approx(4.0, abs=1e-6)
+    # the same braking by an agent ahead of the ego is not a follower's
+    ahead = o + np.array([60.0, 0.0])
+    assert S.max_follower_decel(e, CAR, ahead, CAR[None], v) == 0.0
+    # nor by one in the next lane
+    side = o + np.array([0.0, 3.5])
+    assert S.max_follower_decel(e, CAR, side, CAR[None], v) == 0.0
+
+
+# ------------------------------------------------------------------ comfort
+
+
+def test_comfort_braking_bounds():
+    t = DT * np.arange(F + 1)
+    hard = S.comfort(np.stack([30.0 * t - 2.5 * t * t, 0 * t], -1))
+    assert hard["lon_acc_min"] == pytest.approx(-5.0, abs=1e-6) and not hard["comfortable"]
+    soft = S.comfort(np.stack([20.0 * t - 1.0 * t * t, 0 * t], -1))
+    assert soft["lon_acc_min"] == pytest.approx(-2.0, abs=1e-6)
+    assert soft["jerk_max"] == pytest.approx(0.0, abs=1e-6) and soft["comfortable"]
+
+
+def test_comfort_jerk_exact():
+    t = DT * np.arange(F + 1)
+    c = S.comfort(np.stack([20.0 * t + 0.3 * t**3 / 6.0, 0 * t], -1))  # constant jerk 0.3
+    assert c["lon_jerk_max"] == pytest.approx(0.3, abs=1e-6)
+    assert c["jerk_max"] == pytest.approx(0.3, abs=1e-6)
+    assert c["lon_acc_max"] == pytest.approx(0.3 * 4.8, abs=1e-6)  # last interior step
+    # -2 m/s^2 for 2 s, then hold: accelerations ..., -2, -2, -1, 0, 0, ... -> windowed slope
+    # at the kink (i = -2..2): (4 + 2) / 10 / 0.2 = 3 m/s^3 (unfiltered it would be 5)
+    x = 20.0 * t - np.minimum(t, 2.0) ** 2 - 4.0 * np.maximum(t - 2.0, 0.0)
+    c = S.comfort(np.stack([x, 0 * t], -1))
+    assert c["lon_jerk_max"] == pytest.approx(3.0, abs=1e-6) and c["comfortable"]
+
+
+def test_comfort_yaw_rate_on_a_circle():
+    t = DT * np.arange(F + 1)
+    w = 20.0 / 100.0  # 20 m/s on a 100 m radius
+    xy = 100.0 * np.stack([np.sin(w * t), 1.0 - np.cos(w * t)], -1)
+    c = S.comfort(xy)
+    assert c["yaw_rate_max"] == pytest.approx(0.2, abs=1e-9)  # central chords are tangent
+    assert c["lat_acc_max"] == pytest.approx(4.0, rel=1e-2)  # v^2 / r
+    assert c["comfortable"]
+    w = 20.0 / 15.0
+    assert not S.comfort(15.0 * np.stack([np.sin(w * t), 1.0 - np.cos(w * t)], -1))["comfortable"]
+
+
+# ------------------------------------------------------------------ scoring
+
+
+def safe(progress=100.0, **kw):
+    d = {"collided": False, "ttc_violation": False, "min_gap_m": 20.0, "comfortable": True,
+         "max_follower_decel_mps2": 0.0, "progress_m": progress}
+    d.update(kw)
+    return d
+
+
+def test_scoring():
+    assert plan_score(safe(), 100.0) == pytest.approx(1.0)
+    assert plan_score(safe(collided=True), 100.0) == 0.0
+    assert plan_score(safe(), 100.0) == plan_score(safe(), 100.0)
+    assert plan_score(safe(progress=100.0), 100.0) > plan_score(safe(progress=80.0), 100.0)
+    assert plan_score(safe(progress=80.0), 100.0) == pytest.approx((5 * 0.8 + 9) / 14)
+    assert plan_score(safe(ttc_violation=True), 100.0) == pytest.approx(0.5 * 9 / 14)
+    assert plan_score(safe(min_gap_m=1.0), 100.0) == pytest.approx(0.5)
+    assert plan_score(safe(comfortable=False), 100.0) == pytest.approx(12 / 14)
+    assert sub_scores(safe(max_follower_decel_mps2=4.0), 100.0)["follower"] == pytest.approx(0.5)
+    assert sub_scores(safe(max_follower_decel_mps2=2.0), 100.0)["follower"] == 1.0
+    assert sub_scores(safe(max_follower_decel_mps2=7.0), 100.0)["follower"] == 0.0
+    assert sub_scores(safe(progress=0.0), 0.0)["progress"] == 1.0  # nobody moves
+
+
+def test_best_plan_tie_break():
+    assert best_plan({"keep": 0.7, "left": 0.9, "right": 0.9}) == "left"
+    assert best_plan({"right": 0.9, "left": 0.9}) == "right"
+    assert best_plan({"a": float("nan"), "b": 0.1}) == "b"
+    with pytest.raises(ValueError):
+        best_plan({})
+
+
+def test_plan_safety_end_to_end_scores_rank():
+    """Two plans behind a 10 m/s leader 50 m ahead: keeping 20 m/s collides, braking doesn't."""
+    other = line(50.0, 10.0)[None]
+    valid = np.ones((1, F), bool)
+    kw = dict(ego_xy0=np.zeros(2), others_xy0=np.array([[50.0, 0.0]]),
+              ego_v0=np.array([20.0, 0.0]), others_v0=np.array([[10.0, 0.0]]))
+    keep = S.plan_safety(line(0.0, 20.0), CAR, other, CAR[None], valid, **kw)
+    brake_x = 20.0 * T_FUT - 1.0 * T_FUT**2  # -2 m/s^2: 20 -> 10 m/s over 5 s
+    brake = S.plan_safety(np.stack([brake_x, 0 * T_FUT], -1), CAR, other, CAR[None], valid, **kw)
+    assert keep["collided"] and not brake["collided"]
+    assert keep["min_ttc_s"] == 0.0
+    assert brake["min_gap_m"] == pytest.approx(45.0 - 25.0, abs=1e-6)  # gap 45 - (10 t - t^2) at 5 s
+    assert brake["comfortable"] and not brake["ttc_violation"]
+    ref = max(keep["progress_m"], brake["progress_m"])
+    scores = {"keep": plan_score(keep, ref), "brake": plan_score(brake, ref)}
+    assert best_plan(scores) == "brake" and scores["keep"] == 0.0
