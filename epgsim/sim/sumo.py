@@ -252,15 +252,19 @@ class SumoBackend:
 
     # -- branching -----------------------------------------------------------------------
     def branch(self) -> "SumoBackend":
-        self.activate()
-        origin = self._save_state()
+        if self._origin is not None and not self._log:
+            origin = self._origin  # nothing played since the origin: share it, no save or reload
+        else:
+            self.activate()
+            origin = self._save_state()
         child = object.__new__(SumoBackend)
         child.__dict__.update(self.__dict__)
         child._statics = dict(self._statics)
         for h in (self, child):
             h._origin, h._log = origin, []
         self._shared["refs"] += 1
-        _Process.active = None  # both restart from the origin: identical futures
+        if _Process.active is self:
+            _Process.active = None  # both restart from the origin: identical futures
         return child
 
     @property

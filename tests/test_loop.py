@@ -1,0 +1,92 @@
+"""The closed loop: user planners, and `epgsim run` / `epgsim compare` end to end."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from epgsim.errors import UserError
+from epgsim.predict import checkpoint as ck
+from epgsim.predict.model import EPGMGCN, ModelConfig
+from epgsim.scenario import parse_scenario
+from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry
+from planners.base import check_plans, load_planner
+
+TESTS = Path(__file__).resolve().parent
+BASE = {"name": "t", "backend": "sumo"}
+
+
+def test_user_planner_loaded_and_checked():
+    sc = parse_scenario(BASE)
+    sys.path.insert(0, str(TESTS))
+    try:
+        p = load_planner("user_planners:TwoPlans", sc)
+        ego = EgoState(x_m=0.0, y_m=5.55, speed_mps=20.0, lane=2)
+        plans = check_plans(p.propose(None, ego, RoadGeometry(5, 3.7), EgoLimits()), "user_planners:TwoPlans")
+        assert [q.name for q in plans] == ["keep", "decelerate"]
+        for spec, msg in [("user_planners:NoPropose", "has no method propose"),
+                          ("user_planners:WrongSignature", "must take (self, window, ego, road, limits)"),
+                          ("user_planners:Missing", "has no class 'Missing'"),
+                          ("no_such_module_xyz:P", "cannot import module")]:
+            with pytest.raises(UserError, match=msg.replace("(", r"\(").replace(")", r"\)")):
+                load_planner(spec, sc)
+        junk = load_planner("user_planners:ReturnsJunk", sc)
+        with pytest.raises(UserError, match="non-empty list"):
+            check_plans(junk.propose(None, ego, RoadGeometry(5, 3.7), EgoLimits()), "user_planners:ReturnsJunk")
+    finally:
+        sys.path.remove(str(TESTS))
+
+
+def test_library_planner_unknown_plan_name():
+    with pytest.raises(UserError, match="unknown plan"):
+        load_planner(None, parse_scenario(BASE), ["keep", "fly"])
+
+
+def test_run_and_compare_smoke(tmp_path):
+    torch.manual_seed(0)
+    cfg = ModelConfig(hidden=8)
+    ck.save(tmp_path / "m.pt", EPGMGCN(cfg), cfg, {"model_name": "epg_mgcn"})
+    scenario = {
+        "name": "tiny_run", "backend": "sumo", "seed": 2, "duration_s": 9,
+        "road": {"type": "straight", "lanes": 3, "length_m": 800,
+                 "bottleneck": {"start_x_m": 650, "length_m": 100, "speed_limit_mps": 9.0}},
+        "traffic": {"demand_vph_per_lane": [1800, 1900, 2000], "warmup_s": 40,
+                    "mix": {"car": 0.8, "truck": 0.15, "motorcycle": 0.05}},
+        "ego": {"lane": 1, "start_x_m": 350},
+        "plans": [{"name": "keep", "kind": "keep"}, {"name": "decelerate", "kind": "decelerate"},
+                  {"name": "change_left", "kind": "change_left"}],
+        "predictor": {"checkpoint": str(tmp_path / "m.pt")},
+    }
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(scenario))
+    out = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-m", "epgsim.cli", "run", str(f), "--out", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert set(s["selectors"]) == {"epg_mgcn", "cv", "keep", "oracle"}
+    for sel in s["selectors"].values():
+        assert {"collisions", "ttc_violations", "progress_m", "regret"} <= set(sel)
+        assert sel["progress_m"] > 0
+    assert s["selectors"]["oracle"]["regret"] == 0.0
+    assert set(s["counterfactual"]) == {"epg_mgcn", "cv"} and s["counterfactual"]["cv"]["ade"] > 0
+    assert s["ego_path_max_deviation_m"] < 0.3
+    rows = list(csv.DictReader((out / "decisions.csv").open()))
+    assert len(rows) == 3 * s["decisions"] and {r["plan"] for r in rows} == {"keep", "decelerate", "change_left"}
+    for fig in ("what_if.png", "error_vs_horizon.png", "safety_timeline.png"):
+        assert (out / fig).stat().st_size > 1000
+    assert "selector" in p.stdout and "what-if" in p.stdout
+
+    c = subprocess.run([sys.executable, "-m", "epgsim.cli", "compare", str(f), "--at", "4", "--plans", "keep,decelerate",
+                        "--out", str(tmp_path / "cmp")], capture_output=True, text=True, timeout=300)
+    assert c.returncode == 0, c.stderr
+    assert (tmp_path / "cmp" / "what_if.png").is_file()
+    assert "decelerate" in c.stdout and "change_left" not in c.stdout
+    bad = subprocess.run([sys.executable, "-m", "epgsim.cli", "compare", str(f), "--at", "4", "--plans", "keep,fly"],
+                         capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "unknown plan" in bad.stderr and "Traceback" not in bad.stderr
