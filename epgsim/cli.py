@@ -2,34 +2,19 @@
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from pathlib import Path
 
 import click
 
+from epgsim.atomic import write_json
 from epgsim.errors import UserError
 from epgsim.scenario import ScenarioError, load_scenario
 
 
 def _default_out(scenario, what: str) -> Path:
     return Path(scenario.output.dir) / f"{scenario.name}-{what}-{time.strftime('%Y%m%d-%H%M%S')}"
-
-
-def write_json(path: str | Path, payload: dict) -> Path:
-    """Write JSON atomically (temporary file, then rename): an interrupted write loses nothing."""
-    import os
-    import tempfile
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(payload, f, indent=2, sort_keys=True)
-        f.write("\n")
-    os.replace(tmp, path)
-    return path
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -226,12 +211,13 @@ def generate(file, out, episodes, seed, workers, executor, ray_address, duration
 @click.option("--max-windows", type=int, default=None, help="deterministic subsample of the data")
 @click.option("--seed", type=int, default=None)
 @click.option("--resume", is_flag=True, help="continue from OUT and OUT.state")
-def train(data, config_file, out, model, epochs, max_windows, seed, resume) -> int:
+@click.option("--init", "init_ckpt", default=None, help="start from this checkpoint's weights (fine-tuning)")
+def train(data, config_file, out, model, epochs, max_windows, seed, resume, init_ckpt) -> int:
     """Train a predictor (Adam, step decay, validation split by episode, early stopping)."""
     from epgsim.predict.train import load_train_config, train as run
 
     cfg = load_train_config(config_file, model=model, epochs=epochs, max_windows=max_windows, seed=seed)
-    meta = run(cfg, data, out, resume=resume, progress=sys.stderr.isatty(), log=click.echo)
+    meta = run(cfg, data, out, resume=resume, progress=sys.stderr.isatty(), log=click.echo, init=init_ckpt)
     click.echo(f"best validation ADE {meta['val']['ade']:.3f} m on {meta['data']['val_windows']} windows; wrote {out}")
     return 0
 

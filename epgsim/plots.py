@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
+import io
 from pathlib import Path
 
 import matplotlib
@@ -12,23 +11,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from epgsim.atomic import write_bytes  # noqa: E402
 from epgsim.data.tracks import Tracks  # noqa: E402
 
 
 def save_figure(fig, path: str | Path) -> Path:
-    """Write a PNG atomically (temporary file, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".png.tmp")
-    os.close(fd)
+    """Write a PNG atomically and close the figure."""
+    buf = io.BytesIO()
     try:
-        fig.savefig(tmp, dpi=110, format="png")
-        os.replace(tmp, path)
+        fig.savefig(buf, dpi=110, format="png")
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    return write_bytes(path, buf.getvalue())
 
 
 def time_space_diagram(tracks: Tracks, path: str | Path, n_lanes: int, title: str = "") -> Path:

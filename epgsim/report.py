@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import csv
 import io
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from epgsim.atomic import write_text
 from epgsim.data.tracks import Tracks
 from epgsim.evaluate import safety as S
 from epgsim.loop import Decision, RunResult, choose
@@ -136,15 +135,7 @@ def write_decisions_csv(decisions: list[Decision], path: Path) -> None:
                         *[f"{d.scores[p][k]:.4f}" for p in preds], int(t["collided"] or d.true_collision_event[k]),
                         f"{t['min_ttc_s']:.3f}", f"{t['min_gap_m']:.3f}", f"{t['max_follower_decel_mps2']:.3f}",
                         f"{t['progress_m']:.2f}", *ades])
-    _atomic_text(path, buf.getvalue())
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w", newline="") as f:
-        f.write(text)
-    os.replace(tmp, path)
+    write_text(path, buf.getvalue())
 
 
 def plans_table(d: Decision) -> str:

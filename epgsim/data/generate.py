@@ -32,12 +32,12 @@ from typing import Callable, Iterator
 
 import numpy as np
 
+from epgsim.atomic import write_bytes, write_json
 from epgsim.data.shards import (
     SHARD_SUFFIX,
     ShardError,
     encode_shard_counted,
     shard_info,
-    write_bytes_atomic,
 )
 from epgsim.errors import UserError
 from epgsim.scenario import Scenario
@@ -354,7 +354,7 @@ def _generate_locked(scenario, scenario_path, out: Path, episodes: int, seed: in
         for r in results:
             i, s = r["episode"], r["seed"]
             if r["ok"]:
-                write_bytes_atomic(out / SHARDS_DIR / shard_name(i), r["data"])
+                write_bytes(out / SHARDS_DIR / shard_name(i), r["data"])
                 done[i] = _entry(i, s, r["windows"], r["agents"], r["shard_hash"], r["counts"])
                 new_windows += r["windows"]
                 total_windows += r["windows"]
@@ -372,7 +372,7 @@ def _generate_locked(scenario, scenario_path, out: Path, episodes: int, seed: in
     wall = time.perf_counter() - t0
     manifest = _manifest(scenario, scenario_path, sc_hash, seed, seeds, done, failed, fn_name,
                          executor, workers, resumed, new_windows, wall)
-    write_json_atomic(out / MANIFEST_NAME, manifest)
+    write_json(out / MANIFEST_NAME, manifest)
     return manifest
 
 
@@ -444,13 +444,6 @@ def _manifest(scenario, scenario_path, sc_hash, seed, seeds, done, failed, fn_na
         "wall_s": round(wall, 3),
         "windows_per_s": round(new_windows / wall, 3) if wall > 0 else None,
     }
-
-
-def write_json_atomic(path: str | os.PathLike, payload: dict) -> Path:
-    import json
-
-    text = json.dumps(payload, indent=2, sort_keys=True) + "\n"
-    return write_bytes_atomic(path, text.encode())
 
 
 def load_manifest(path: str | os.PathLike) -> dict:

@@ -27,12 +27,12 @@ from __future__ import annotations
 import csv
 import math
 import os
-import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
 
+from epgsim.atomic import write_text
 from epgsim.data.tracks import Tracks
 from epgsim.sim.base import Category
 
@@ -144,7 +144,7 @@ def write_ngsim_csv(tracks: Tracks, path: str | os.PathLike, road_width_m: float
                 f"{preceding[f, v]},{following[f, v]},{cols['Space_Headway'][i]},"
                 f"{cols['Time_Headway'][i]}"
             )
-    _atomic_write_text(path, "\n".join(lines) + "\n")
+    write_text(path, "\n".join(lines) + "\n")
     return path
 
 
@@ -171,23 +171,6 @@ def _headways(front_x: np.ndarray, lane: np.ndarray, valid: np.ndarray, ids: np.
         following[f, ahead] = ids[behind]
         space[f, behind] = front_x[f, ahead] - front_x[f, behind]
     return preceding, following, space
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 # --------------------------------------------------------------------------------------------

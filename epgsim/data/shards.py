@@ -34,7 +34,6 @@ import io
 import json
 import os
 import struct
-import tempfile
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -42,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from epgsim.atomic import write_bytes
 from epgsim.data.windows import N_FUTURE, N_HISTORY, WINDOW_KINDS, Window
 from epgsim.errors import UserError
 
@@ -204,43 +204,11 @@ def encode_shard_counted(windows: list[Window], meta: dict | None = None) -> tup
     return buf.getvalue(), digest, counts_from_arrays(arrays)
 
 
-def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically: a temporary file in the same directory
-    (``.NAME.XXXX.tmp``), fsync, ``os.replace``, then fsync of the directory (best effort).
-    An interrupted write leaves either the old file or none, never a partial one."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    try:
-        dfd = os.open(path.parent, os.O_RDONLY)
-    except OSError:
-        return path
-    try:
-        os.fsync(dfd)
-    except OSError:
-        pass
-    finally:
-        os.close(dfd)
-    return path
-
-
 def write_shard(path: str | os.PathLike, windows: list[Window], meta: dict | None = None) -> str:
     """Write ``windows`` (and ``meta``, plain JSON) to the shard ``path`` atomically and
     byte-reproducibly; returns the shard's content hash (`shard_content_hash`)."""
     data, digest = encode_shard(windows, meta)
-    write_bytes_atomic(path, data)
+    write_bytes(path, data)
     return digest
 
 

@@ -131,9 +131,10 @@ def validation_ade(model, windows: list, batch_size: int) -> float:
 
 
 def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress: bool = True,
-          log: Callable[[str], None] = print) -> dict:
+          log: Callable[[str], None] = print, init: str | None = None) -> dict:
     """Train, write the checkpoint ``out`` (best validation ADE) and ``out.state``; returns the
-    checkpoint's metadata."""
+    checkpoint's metadata. ``init``: start from that checkpoint's weights (fine-tuning; its
+    model must match ``cfg``)."""
     from tqdm import tqdm
 
     from torch.utils.data import DataLoader
@@ -152,6 +153,16 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         val_w = train_w[-max(1, len(train_w) // 10):]
     fingerprint = data_fingerprint(data)
     model, mcfg = build_model(cfg)
+    if init is not None:
+        from epgsim.predict.checkpoint import CheckpointError, load, resolve
+
+        try:
+            base, base_cfg, _ = load(resolve(init))
+        except CheckpointError as e:
+            raise UserError(str(e)) from None
+        if base_cfg != mcfg:
+            raise UserError(f"{init}: its model ({base_cfg}) is not the one configured ({mcfg})")
+        model.load_state_dict(base.state_dict())
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(cfg.lr_milestones), gamma=cfg.lr_gamma)
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -210,19 +221,20 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
         else:
             stale += 1
-        meta = _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad)
+        meta = _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad, init)
         current = {k: v.detach().clone() for k, v in model.state_dict().items()}
         model.load_state_dict(best_state)
         checkpoint.save(out, model, mcfg, meta)
         model.load_state_dict(current)
         _save_state(state_path, model, opt, sched, gen, epoch + 1, best, best_state, stale, history, fingerprint, cfg)
     model.load_state_dict(best_state)
-    return _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad)
+    return _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad, init)
 
 
-def _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad) -> dict:
+def _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad, init=None) -> dict:
     return {
         "model_name": cfg.model,
+        "init": None if init is None else str(init),
         "train_config": cfg.model_dump(mode="json"),
         "data": {"path": str(data), "content_hash": fingerprint, "windows": len(windows),
                  "train_windows": len(train_w), "val_windows": len(val_w)},

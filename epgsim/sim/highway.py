@@ -1100,8 +1100,8 @@ class HighwayBackend:
 
     @property
     def ego_state(self) -> EgoState:
-        """The ego's exact kinematic state (what plans are realised from)."""
-        return self._st["ego_state"]
+        """The ego's exact kinematic state (what plans are realised from); None before reset."""
+        return self._st["ego_state"] if self._st is not None else None
 
     @property
     def road_geometry(self) -> RoadGeometry:

@@ -23,7 +23,6 @@ import itertools
 import math
 import shutil
 import tempfile
-from dataclasses import replace
 from pathlib import Path
 
 import libsumo

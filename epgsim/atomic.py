@@ -1,0 +1,53 @@
+"""Atomic file writes: every file epgsim writes goes through here.
+
+A temporary file in the same directory (``.NAME.XXXX.tmp``), fsync, ``os.replace``, then an
+fsync of the directory: an interrupted write leaves the old file or none, never a partial one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+
+def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically: a temporary file in the same directory
+    (``.NAME.XXXX.tmp``), fsync, ``os.replace``, then fsync of the directory (best effort).
+    An interrupted write leaves either the old file or none, never a partial one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    try:
+        dfd = os.open(path.parent, os.O_RDONLY)
+    except OSError:
+        return path
+    try:
+        os.fsync(dfd)
+    except OSError:
+        pass
+    finally:
+        os.close(dfd)
+    return path
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    return write_bytes(path, text.encode())
+
+
+def write_json(path: str | os.PathLike, payload: dict) -> Path:
+    """Sorted keys, 2-space indent, a final newline: the same payload gives the same bytes."""
+    return write_text(path, json.dumps(payload, indent=2, sort_keys=True) + "\n")

@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Reproduces every row of results/benchmarks/accuracy.md (run from the repository root with the
+# virtual environment of `make install` active). About 1 hour on a 2-core CPU machine.
+set -euo pipefail
+B=results/benchmarks
+M=data/models
+mkdir -p "$M"
+
+# data: the default training set, and a synthetic test set from seeds never used in training
+epgsim generate scenarios/us101_onramp.yaml --out data/train_us101_v2 --episodes 200 --workers 2 --seed 1000
+epgsim generate scenarios/us101_onramp.yaml --out data/test_us101 --episodes 12 --workers 2 --seed 5000
+# real data: the 11 distinct scenes of ../shared/data/ngsim_us101_dev (23 files, 12 are byte copies),
+# alternately into a fine-tuning half (6 files) and a test half (5 files)
+python -m epgsim.evaluate.accuracy split-ngsim ../shared/data/ngsim_us101_dev data/ngsim_dev
+
+# models (two jobs at a time, one thread each)
+for m in epg_mgcn no_plan vlstm; do
+  epgsim train --data data/train_us101_v2 --config $B/train.yaml --model $m --max-windows 40000 --out $M/$m.pt
+done &
+for m in A1 A2 A3 A4 A5 A6; do
+  epgsim train --data data/train_us101_v2 --config $B/train.yaml --model $m --max-windows 15000 --epochs 3 --out $M/$m.pt
+done
+wait
+epgsim train --data data/ngsim_dev/finetune --config $B/train.yaml --model epg_mgcn --init $M/epg_mgcn.pt --epochs 6 --out $M/epg_mgcn_ft.pt
+
+# evaluations (constant velocity is always included)
+epgsim eval --data data/test_us101 --checkpoint vlstm=$M/vlstm.pt --checkpoint no_plan=$M/no_plan.pt \
+  --checkpoint epg_mgcn=$M/epg_mgcn.pt --json $B/eval_synthetic.json --plots $B/synthetic
+epgsim eval --data data/test_us101 $(for a in A1 A2 A3 A4 A5 A6; do echo --checkpoint $a=$M/$a.pt; done) \
+  --json $B/eval_ablation.json
+epgsim eval --data data/ngsim_dev/test --checkpoint vlstm=$M/vlstm.pt --checkpoint no_plan=$M/no_plan.pt \
+  --checkpoint epg_mgcn=$M/epg_mgcn.pt --checkpoint epg_mgcn_finetuned=$M/epg_mgcn_ft.pt \
+  --json $B/eval_ngsim.json --plots $B/ngsim
+python -m epgsim.evaluate.accuracy table $B
