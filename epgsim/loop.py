@@ -135,6 +135,8 @@ def counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, planne
     sizes = window.size
     for k, plan in enumerate(plans):
         b = backend.branch()
+        if hasattr(b, "scene_radius_m"):
+            b.scene_radius_m = SAFETY_RADIUS_M + 40.0
         try:
             future = [b.step(c) for c in plan.commands]
         finally:

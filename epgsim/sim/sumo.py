@@ -20,6 +20,7 @@ are checked here geometrically as well as by SUMO.
 from __future__ import annotations
 
 import itertools
+from itertools import chain
 import math
 import shutil
 import tempfile
@@ -34,6 +35,9 @@ from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry, step_ego
 from epgsim.sim.sumo_net import EGO_TYPE, SIM_STEP_S, TYPE_BY_ID, sumo_args, write_network, write_routes
 
 SUBSTEPS = round(STEP_S / SIM_STEP_S)
+_get_position = libsumo._libsumo.vehicle_getPosition
+_get_angle = libsumo._libsumo.vehicle_getAngle
+_get_speed = libsumo._libsumo.vehicle_getSpeed
 EGO = "ego"
 
 
@@ -76,6 +80,9 @@ class SumoBackend:
         self._scene: Scene | None = None
         self._t = 0.0
         self._closed = False
+        #: None: a Scene holds every vehicle; else only those within this distance [m] of the
+        #: ego along the road (faster: counterfactual branches need only the ego's surroundings)
+        self.scene_radius_m: float | None = None
 
     # -- lifecycle -----------------------------------------------------------------------
     def reset(self, seed: int) -> Scene:
@@ -191,22 +198,23 @@ class SumoBackend:
     def _read_scene(self, collisions: np.ndarray, teleports: np.ndarray) -> Scene:
         V = libsumo.vehicle
         ids = V.getIDList()
-        n = len(ids)
-        out_id = np.empty(n, np.int64)
-        cat = np.empty(n, np.int8)
-        size = np.empty((n, 2))
-        front = np.empty((n, 2))
-        angle = np.empty(n)
-        speed = np.empty(n)
+        if self.scene_radius_m is not None:  # only the vehicles near the ego (front bumpers)
+            lo, hi = self._ego.x_m - self.scene_radius_m, self._ego.x_m + self.scene_radius_m + 20.0
+            ids = [v for v in ids if lo <= V.getPosition(v)[0] <= hi]
         statics = self._statics
-        for k, vid in enumerate(ids):
-            st = statics.get(vid)
-            if st is None:
-                st = statics[vid] = self._static(vid)
-            out_id[k], cat[k], size[k, 0], size[k, 1] = st
-            front[k] = V.getPosition(vid)
-            angle[k] = V.getAngle(vid)
-            speed[k] = V.getSpeed(vid)
+        for vid in ids:
+            if vid not in statics:
+                statics[vid] = self._static(vid)
+        # the raw SWIG getters (libsumo's Python wrappers add ~40%) and flat iterators converted
+        # once: this loop is most of epgsim's cost per step
+        n = len(ids)
+        st = np.fromiter(chain.from_iterable(map(statics.__getitem__, ids)), float, 4 * n).reshape(n, 4)
+        out_id = st[:, 0].astype(np.int64)
+        cat = st[:, 1].astype(np.int8)
+        size = st[:, 2:4]
+        front = np.fromiter(chain.from_iterable(map(_get_position, ids)), float, 2 * n).reshape(n, 2)
+        angle = np.fromiter(map(_get_angle, ids), float, n)
+        speed = np.fromiter(map(_get_speed, ids), float, n)
         heading = np.radians(90.0 - angle)
         c, s = np.cos(heading), np.sin(heading)
         xy = front - 0.5 * size[:, :1] * np.stack([c, s], axis=1)
