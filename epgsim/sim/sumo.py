@@ -72,7 +72,7 @@ class SumoBackend:
         self.net = write_network(scenario, self.workdir)
         self._shared = {"refs": 1}  # workdir lifetime shared by branches
         self._origin: Path | None = None  # state file this handle's simulation restarts from
-        self._log: list[EgoState] = []  # the ego's placements since the origin, one per SUMO step
+        self._log: list[EgoState | None] = []  # the ego's placements since the origin, one per SUMO step
         self._args: list[str] = []
         self._id_of: dict[str, int] = {}
         self._statics: dict[str, tuple[int, int, float, float]] = {}
@@ -83,6 +83,7 @@ class SumoBackend:
         #: None: a Scene holds every vehicle; else only those within this distance [m] of the
         #: ego along the road (faster: counterfactual branches need only the ego's surroundings)
         self.scene_radius_m: float | None = None
+        self._static_cache: tuple | None = None  # (vehicle ids, their static arrays) of the last read
 
     # -- lifecycle -----------------------------------------------------------------------
     def reset(self, seed: int) -> Scene:
@@ -151,7 +152,8 @@ class SumoBackend:
         libsumo.load(self._args[1:] + ["--load-state", str(self._origin)])
         self._apply_ego_settings()
         for e in self._log:
-            self._place_ego(e)
+            if e is not None:  # None: a bare step (benchmarks), the ego not placed
+                self._place_ego(e)
             libsumo.simulationStep()
         _Process.active = self
 
@@ -182,12 +184,12 @@ class SumoBackend:
         return scene
 
     def bare_step(self) -> None:
-        """The bare simulator loop for benchmarks: SUMO steps, nothing of epgsim."""
+        """The bare simulator loop for benchmarks: SUMO steps, nothing of epgsim (the ego is not
+        placed: SUMO drives it at its last speed). Logged as a bare step, so a restore replays it."""
         self.activate()
         for _ in range(SUBSTEPS):
-            self._place_ego(self._ego)
             libsumo.simulationStep()
-            self._log.append(self._ego)
+            self._log.append(None)
 
     def _int_id(self, sumo_id: str) -> int:
         i = self._id_of.get(sumo_id)
@@ -200,18 +202,21 @@ class SumoBackend:
         ids = V.getIDList()
         if self.scene_radius_m is not None:  # only the vehicles near the ego (front bumpers)
             lo, hi = self._ego.x_m - self.scene_radius_m, self._ego.x_m + self.scene_radius_m + 20.0
-            ids = [v for v in ids if lo <= V.getPosition(v)[0] <= hi]
-        statics = self._statics
-        for vid in ids:
-            if vid not in statics:
-                statics[vid] = self._static(vid)
-        # the raw SWIG getters (libsumo's Python wrappers add ~40%) and flat iterators converted
-        # once: this loop is most of epgsim's cost per step
+            ids = tuple(v for v in ids if lo <= _get_position(v)[0] <= hi)
         n = len(ids)
-        st = np.fromiter(chain.from_iterable(map(statics.__getitem__, ids)), float, 4 * n).reshape(n, 4)
-        out_id = st[:, 0].astype(np.int64)
-        cat = st[:, 1].astype(np.int8)
-        size = st[:, 2:4]
+        cached = self._static_cache
+        if cached is not None and cached[0] == ids:
+            _, out_id, cat, size, order, ego_k = cached
+        else:  # the set of vehicles changed: rebuild their static arrays
+            statics = self._statics
+            for vid in ids:
+                if vid not in statics:
+                    statics[vid] = self._static(vid)
+            st = np.fromiter(chain.from_iterable(map(statics.__getitem__, ids)), float, 4 * n).reshape(n, 4)
+            out_id, cat, size = st[:, 0].astype(np.int64), st[:, 1].astype(np.int8), st[:, 2:4].copy()
+            order, ego_k = np.argsort(out_id, kind="stable"), np.flatnonzero(out_id == 0)
+            self._static_cache = (ids, out_id, cat, size, order, ego_k)
+        # the raw SWIG getters (libsumo's Python wrappers add ~40%), flat iterators converted once
         front = np.fromiter(chain.from_iterable(map(_get_position, ids)), float, 2 * n).reshape(n, 2)
         angle = np.fromiter(map(_get_angle, ids), float, n)
         speed = np.fromiter(map(_get_speed, ids), float, n)
@@ -219,14 +224,12 @@ class SumoBackend:
         c, s = np.cos(heading), np.sin(heading)
         xy = front - 0.5 * size[:, :1] * np.stack([c, s], axis=1)
         vel = speed[:, None] * np.stack([c, s], axis=1)
-        ego_k = np.flatnonzero(out_id == 0)
         if ego_k.size:  # the ego's exact state (SUMO rounds the angle of moved vehicles)
             k, e = int(ego_k[0]), self._ego
             xy[k] = (e.x_m, e.y_m)
             vel[k] = (e.speed_mps, e.lateral_speed_mps)
             heading[k] = e.heading_rad
             collisions = self._ego_overlaps(out_id, xy, size, k, collisions)
-        order = np.argsort(out_id, kind="stable")
         return Scene(
             t=round(self._t, 6), ids=out_id[order], category=cat[order], xy=xy[order], velocity=vel[order],
             heading=heading[order], size=size[order], lane=self.road.lane_of_y(xy[order, 1]),
