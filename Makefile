@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/epgsim simulate scenarios/us101_onramp.yaml
+	$(BIN)/epgsim run scenarios/us101_onramp.yaml
 
 test: $(STAMP)
 	$(BIN)/python -m pytest tests

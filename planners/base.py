@@ -13,7 +13,10 @@ import importlib
 import inspect
 from typing import Protocol, runtime_checkable
 
-from epgsim.data.windows import Window
+import numpy as np
+
+from epgsim.data.windows import Window, to_world
+from epgsim.sim.base import STEP_S, Scene
 from epgsim.errors import UserError
 from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry
 from planners.library import EgoPlan, Plan, realise
@@ -42,7 +45,24 @@ class LibraryPlanner:
         self.plans = [Plan.of(p.kind, name=p.name, accel_mps2=p.accel_mps2, lane_change_s=p.lane_change_s) for p in specs]
 
     def propose(self, window: Window, ego: EgoState, road: RoadGeometry, limits: EgoLimits) -> list[EgoPlan]:
-        return [realise(p, ego, road, limits) for p in self.plans]
+        traffic = traffic_now(window, ego) if window is not None else None
+        return [realise(p, ego, road, limits, traffic=traffic) for p in self.plans]
+
+
+def traffic_now(window: Window, ego: EgoState) -> Scene:
+    """The ego's neighbours at the window's current frame as a world-frame Scene (the ego not
+    among them): velocity from the last history step, the ego's speed where unknown."""
+    cur, prev = window.history_valid[1:, -1], window.history_valid[1:, -2]
+    xy = to_world(window.history[1:, -1], window.origin, window.heading_rad)
+    step = to_world(window.history[1:, -1], np.zeros(2), window.heading_rad) - to_world(
+        window.history[1:, -2], np.zeros(2), window.heading_rad)
+    vel = np.where((cur & prev)[:, None], step / STEP_S, np.array([ego.speed_mps, 0.0]))
+    keep = cur
+    n = int(keep.sum())
+    return Scene(t=window.t_s, ids=window.ids[1:][keep], category=window.category[1:][keep], xy=xy[keep],
+                 velocity=vel[keep], heading=np.arctan2(vel[keep, 1], np.maximum(vel[keep, 0], 1e-3)),
+                 size=window.size[1:][keep], lane=window.lane[1:][keep], ego_id=-1,
+                 collisions=np.zeros((0, 2), np.int64), teleports=np.zeros(n * 0, np.int64))
 
 
 def load_planner(spec: str | None, scenario, names: list[str] | None = None) -> Planner:

@@ -12,7 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from epgsim.sim.base import STEP_S, EgoCommand
+from dataclasses import replace
+
+from epgsim.sim.base import STEP_S, EgoCommand, Scene
 from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry, step_ego
 
 HORIZON_STEPS = 25  # 5 s at 5 Hz
@@ -87,13 +89,25 @@ class EgoPlan:
 
 
 def realise(plan: Plan, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
-            n_steps: int = HORIZON_STEPS) -> EgoPlan:
-    """Play ``plan`` on the ego's own kinematics (no leader): the exact path a backend drives."""
-    cmds = plan.commands(n_steps)
+            n_steps: int = HORIZON_STEPS, traffic: Scene | None = None) -> EgoPlan:
+    """Play ``plan`` on the ego's own kinematics: the exact path a backend drives.
+
+    With ``traffic`` (the other vehicles now, world frame, the ego not among them), the plan's acceleration is also
+    capped, step by step, by IDM towards the leader it will have if every other vehicle keeps
+    its current velocity (a plan that follows, rather than drives into, a slower leader). The
+    result is still one fixed path: its commands carry the accelerations actually used, so the
+    backend drives exactly the path the predictor is given."""
+    recipe = plan.commands(n_steps)
+    cmds: list[EgoCommand] = []
     xy = np.empty((n_steps, 2))
     speed = np.empty(n_steps)
     state = ego
-    for k, c in enumerate(cmds):
+    for k, c in enumerate(recipe):
+        if traffic is not None:
+            ahead = replace(traffic, xy=traffic.xy + traffic.velocity * (k * STEP_S), ego_id=-1)
+            a = state.acceleration_for(replace(c, follow_leader=True), limits, ahead)
+            c = replace(c, acceleration=a)
+        cmds.append(c)
         state = step_ego(state, c, limits, road, None, substeps=1)[-1]
         xy[k] = (state.x_m, state.y_m)
         speed[k] = state.speed_mps

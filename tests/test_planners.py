@@ -54,3 +54,25 @@ def test_random_plan_deterministic_and_diverse():
 def test_unknown_kind():
     with pytest.raises(ValueError, match="unknown plan kind"):
         Plan(name="x", kind="fly", accel_mps2=0.0)
+
+
+def test_plan_follows_slow_leader_when_traffic_given():
+    """'keep' at 20 m/s behind a leader at 10 m/s, 20 m ahead: capped by IDM it never reaches
+    the leader's constant-velocity path; without traffic it would drive into it."""
+    from epgsim.sim.base import Scene
+
+    lead = Scene(t=0.0, ids=np.array([7]), category=np.zeros(1, np.int8), xy=np.array([[125.0, EGO.y_m]]),
+                 velocity=np.array([[10.0, 0.0]]), heading=np.zeros(1), size=np.array([[4.8, 1.9]]),
+                 lane=np.array([1], np.int16), ego_id=-1)
+    lead_x = 125.0 + 10.0 * 0.2 * np.arange(1, 26)
+    blind = realise(Plan.of("keep"), EGO, ROAD, LIM)
+    assert (blind.future[:, 0] > lead_x - 4.8).any()
+    p = realise(Plan.of("keep"), EGO, ROAD, LIM, traffic=lead)
+    assert (lead_x - p.future[:, 0] - 4.8 > 1.0).all()
+    assert p.speed[-1] < 12.0
+    # the commands carry the accelerations used: replaying them gives the same path
+    e, xy = EGO, []
+    for c in p.commands:
+        e = step_ego(e, c, LIM, ROAD, None, 2)[-1]
+        xy.append((e.x_m, e.y_m))
+    assert np.abs(np.array(xy) - p.future).max() < 1e-9

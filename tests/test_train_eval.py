@@ -10,7 +10,7 @@ from epgsim.cli import main
 from epgsim.data.shards import write_shard
 from epgsim.data.windows import Window
 from epgsim.evaluate import metrics as M
-from epgsim.evaluate.prediction import cv_predictor, evaluate
+from epgsim.evaluate.prediction import cv_predictor, evaluate, torch_predictor
 from epgsim.predict import checkpoint as ck
 from epgsim.predict.train import TrainConfig, train
 
@@ -126,3 +126,12 @@ def test_cli_bad_config_and_checkpoint(tmp_path, capsys):
         main(["eval", "--checkpoint", str(bad), "--data", str(data)])
     err = capsys.readouterr().err
     assert e.value.code == 2 and str(bad) in err and "Traceback" not in err
+
+
+def test_shipped_default_checkpoint_loads_and_predicts():
+    model, cfg, extra = ck.load(ck.resolve("default"))
+    assert cfg.use_planning and cfg.use_plan_guidance and cfg.use_category_decoders
+    assert len(extra["data"]["content_hash"]) == 64 and extra["val"]["ade"] > 0
+    w = straight_window([20.0, 18.0, 22.0])
+    r = evaluate({"cv": cv_predictor(), "default": torch_predictor(model)}, [w])
+    assert np.isfinite(r["models"]["default"]["ade"])
