@@ -213,8 +213,8 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
             if k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps:
                 new_groups = []
                 for g in groups:
-                    d = counterfactual_step(g.backend, g.scenes, scenario, planner, planner_name,
-                                            {n: p for n, p in predictors.items()}, g.selectors)
+                    d = counterfactual_step(g.backend, g.scenes, scenario, planner, planner_name, predictors,
+                                            g.selectors)
                     by_plan: dict[str, list[str]] = {}
                     for sel in g.selectors:
                         name = choose(d, sel)

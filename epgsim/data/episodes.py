@@ -118,17 +118,13 @@ def run_episode(scenario: Scenario, seed: int) -> list[Window]:
         backend.close()
     tracks = Tracks.from_scenes(scenes, STEP_S)
     windows = []
-    for w in cut_windows(tracks, ego_ids=[scenario_ego(tracks)], stride=1, scene_id=scene_id, source=s.backend,
+    for w in cut_windows(tracks, ego_ids=[int(tracks.ego_id)], stride=1, scene_id=scene_id, source=s.backend,
                          longitudinal_m=s.neighbourhood.longitudinal_m, adjacent_lanes=s.neighbourhood.adjacent_lanes):
         planned = planned_step[w.frame:w.frame + N_FUTURE].any()
         windows.append(replace(w, kind="planned" if planned else "natural"))
     windows += branch_windows
     windows += _other_windows(tracks, s, scene_id)
     return windows
-
-
-def scenario_ego(tracks: Tracks) -> int:
-    return int(tracks.ego_id)
 
 
 def _branch_window(backend, scenes: list[Scene], rng, n_lanes: int, scene_id: str) -> list[Window]:
@@ -141,7 +137,7 @@ def _branch_window(backend, scenes: list[Scene], rng, n_lanes: int, scene_id: st
         b.close()
     tracks = Tracks.from_scenes(scenes[-N_HISTORY:] + future, STEP_S)
     ws = cut_windows(tracks, ego_ids=[int(tracks.ego_id)], stride=1, kind="planned",
-                     scene_id=f"{scene_id}", source="branch")
+                     scene_id=scene_id, source="branch")
     return ws[:1]
 
 
