@@ -121,14 +121,9 @@ def write_decisions_csv(decisions: list[Decision], path: Path) -> None:
                 *[f"{p}_score" for p in preds], "true_collision", "true_min_ttc_s", "true_min_gap_m",
                 "true_max_follower_decel_mps2", "progress_m", *[f"{p}_ade_m" for p in preds]])
     for d in decisions:
-        v = d.true_valid.copy()
-        v[:, 0] = False
         for k, name in enumerate(d.plan_names):
             t = d.safety["true"][k]
-            ades = []
-            for p in preds:
-                e = np.linalg.norm(d.predicted[p][k] - d.true[k], axis=-1)[v[k]]
-                ades.append(f"{e.mean():.3f}" if e.size else "")
+            ades = [f"{a:.3f}" if a == a else "" for a in plan_ades(d, k).values()]
             w.writerow([f"{d.t_s:.1f}", "|".join(d.selectors), name,
                         "|".join(s for s, c in d.chosen.items() if c == name), int(d.plan_flags[k]["leaves_road"]),
                         int(d.plan_flags[k]["breaks_comfort"]), f"{d.scores['true'][k]:.4f}",
@@ -138,19 +133,25 @@ def write_decisions_csv(decisions: list[Decision], path: Path) -> None:
     write_text(path, buf.getvalue())
 
 
+def plan_ades(d: Decision, k: int) -> dict[str, float]:
+    """Per predictor: ADE [m] of the neighbours under plan k (NaN when none has a true future)."""
+    v = d.true_valid[k].copy()
+    v[0] = False
+    out = {}
+    for p, pred in d.predicted.items():
+        e = np.linalg.norm(pred[k] - d.true[k], axis=-1)[v]
+        out[p] = float(e.mean()) if e.size else float("nan")
+    return out
+
+
 def plans_table(d: Decision) -> str:
     preds = list(d.predicted)
     head = f"{'plan':<18}" + "".join(f"{p + ' score':>16}" for p in preds) + f"{'true score':>12}{'collision':>10}{'min TTC s':>10}{'min gap m':>10}" \
         + "".join(f"{p + ' ADE':>13}" for p in preds)
     lines = [f"what-if at t = {d.t_s:.1f} s ({d.window.n_agents - 1} neighbours)", head]
-    v = d.true_valid.copy()
-    v[:, 0] = False
     for k, name in enumerate(d.plan_names):
         t = d.safety["true"][k]
-        ades = []
-        for p in preds:
-            e = np.linalg.norm(d.predicted[p][k] - d.true[k], axis=-1)[v[k]]
-            ades.append(f"{e.mean():>13.2f}" if e.size else f"{'-':>13}")
+        ades = [f"{a:>13.2f}" if a == a else f"{'-':>13}" for a in plan_ades(d, k).values()]
         coll = "yes" if (t["collided"] or d.true_collision_event[k]) else "no"
         ttc = t["min_ttc_s"]
         lines.append(f"{name:<18}" + "".join(f"{d.scores[p][k]:>16.3f}" for p in preds) + f"{d.scores['true'][k]:>12.3f}"
