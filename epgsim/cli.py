@@ -114,7 +114,7 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
     sc = load_scenario(file)
     seed = sc.seed if seed is None else seed
     names = [p.strip() for p in plans.split(",")] if plans else None
-    planner = load_planner(sc.planner, sc, names) if sc.planner is None else load_planner(sc.planner, sc)
+    planner = load_planner(sc.planner, sc, names)
     if names and "keep" not in names:
         raise UserError("--plans: must include 'keep' (the reference for plan effects)")
     predictors = _predictors(sc)
@@ -126,7 +126,7 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
         d = counterfactual_step(backend, scenes, sc, planner, sc.planner or "library", predictors)
     finally:
         backend.close()
-    out_dir = Path(out) if out else Path(sc.output.dir) / f"{sc.name}-compare-{time.strftime('%Y%m%d-%H%M%S')}"
+    out_dir = Path(out) if out else _default_out(sc, "compare")
     R.what_if_figure(d, out_dir / "what_if.png")
     R.write_decisions_csv([d], out_dir / "plans.csv")
     click.echo(R.plans_table(d))

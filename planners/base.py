@@ -66,8 +66,9 @@ def traffic_now(window: Window, ego: EgoState) -> Scene:
 
 
 def load_planner(spec: str | None, scenario, names: list[str] | None = None) -> Planner:
-    """The scenario's planner: ``None`` -> `LibraryPlanner`; ``"module:Class"`` -> that class,
-    constructed with the scenario and checked against `Planner`."""
+    """The scenario's planner: ``None`` -> `LibraryPlanner` (restricted to ``names`` if given);
+    ``"module:Class"`` -> that class, constructed with the scenario and checked against
+    `Planner` (``names`` does not apply: a user planner proposes its own plans)."""
     if spec is None:
         return LibraryPlanner(scenario, names)
     module_name, _, cls_name = spec.partition(":")
