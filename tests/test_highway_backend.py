@@ -11,6 +11,7 @@ from epgsim.scenario import parse_scenario
 from epgsim.sim.base import KEEP, Backend, Category, EgoCommand
 from epgsim.sim.ego import RoadGeometry
 from epgsim.sim.highway import HighwayBackend
+from backend_checks import follower_of_ego, max_diff, play
 
 BASE = {
     "name": "tiny-hw", "backend": "highway_env",
@@ -29,24 +30,10 @@ def scenario(**changes):
     return parse_scenario(data)
 
 
-def play(backend, commands):
-    return [backend.step(c) for c in commands]
 
 
-def max_xy_diff(a, b):
-    assert len(a) == len(b)
-    d = 0.0
-    for sa, sb in zip(a, b):
-        assert np.array_equal(sa.ids, sb.ids)
-        d = max(d, float(np.abs(sa.xy - sb.xy).max()), float(np.abs(sa.velocity - sb.velocity).max()))
-    return d
 
 
-def follower_of_ego(scene):
-    e = scene.ego_index
-    same = (scene.lane == scene.lane[e]) & (scene.xy[:, 0] < scene.xy[e, 0]) & (scene.ids != 0)
-    assert same.any(), "no follower behind the ego"
-    return int(scene.ids[same][np.argmax(scene.xy[same, 0])])
 
 
 @pytest.fixture(scope="module")
@@ -98,9 +85,9 @@ def test_exact_and_independent_branching(env):
     play(base, [KEEP] * 5)  # stepping the original in between changes neither branch
     r1 += play(b1, cmds[12:])
     r2 = play(b2, cmds)
-    assert max_xy_diff(r1, r2) == 0.0
+    assert max_diff(r1, r2) == 0.0
     b3 = b1.branch()  # a branch of a branch is exact too
-    assert max_xy_diff(play(b3, [KEEP] * 5), play(b1, [KEEP] * 5)) == 0.0
+    assert max_diff(play(b3, [KEEP] * 5), play(b1, [KEEP] * 5)) == 0.0
     # different commands, different futures for the follower
     fid = follower_of_ego(env.branch().step(KEEP))
     brake, keep = env.branch(), env.branch()
@@ -214,4 +201,4 @@ def test_fast_road_matches_stock_road():
         b = HighwayBackend(small, fast_road=fast)
         runs.append([b.reset(4)] + play(b, [KEEP] * 6 + [EgoCommand(acceleration=-3.0, lane_change=-1)] * 8))
         b.close()
-    assert max_xy_diff(*runs) == 0.0
+    assert max_diff(*runs) == 0.0

@@ -6,6 +6,7 @@ import pytest
 from epgsim.scenario import parse_scenario
 from epgsim.sim.base import Category, EgoCommand, KEEP
 from epgsim.sim.sumo import SumoBackend
+from backend_checks import follower_of_ego, max_diff, play
 
 SCENARIO = parse_scenario({
     "name": "tiny", "backend": "sumo", "duration_s": 20,
@@ -28,17 +29,8 @@ def env():
     b.close()
 
 
-def play(backend, commands):
-    return [backend.step(c) for c in commands]
 
 
-def max_diff(a, b):
-    assert len(a) == len(b)
-    d = 0.0
-    for sa, sb in zip(a, b):
-        assert np.array_equal(sa.ids, sb.ids)
-        d = max(d, float(np.abs(sa.xy - sb.xy).max()), float(np.abs(sa.velocity - sb.velocity).max()))
-    return d
 
 
 def test_determinism_same_seed_same_tracks():
@@ -65,11 +57,6 @@ def test_exact_and_independent_branching(env):
         b.close()
 
 
-def follower_of_ego(scene):
-    e = scene.ego_index
-    same = (scene.lane == scene.lane[e]) & (scene.xy[:, 0] < scene.xy[e, 0]) & (scene.ids != 0)
-    assert same.any(), "no follower behind the ego"
-    return int(scene.ids[same][np.argmax(scene.xy[same, 0])])
 
 
 def test_follower_reacts_to_braking(env):
