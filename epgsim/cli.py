@@ -40,15 +40,15 @@ def validate(files: tuple[str, ...]) -> int:
 
 
 def _predictors(sc) -> dict:
-    from epgsim.loop import cv_plan_predictor, model_plan_predictor
     from epgsim.predict import checkpoint as ck
+    from epgsim.predict.base import ConstantVelocityPredictor, TorchPredictor
 
     path = ck.resolve(sc.predictor.checkpoint)
     try:
         model, _cfg, _extra = ck.load(path)
     except ck.CheckpointError as e:
         raise UserError(f"predictor.checkpoint: {e}") from None
-    return {"epg_mgcn": model_plan_predictor(model), "cv": cv_plan_predictor()}
+    return {"epg_mgcn": TorchPredictor(model).predict, "cv": ConstantVelocityPredictor().predict}
 
 
 @cli.command()

@@ -60,34 +60,6 @@ def current_window(scenes: list[Scene], scenario: Scenario, scene_id: str = "") 
     )
 
 
-def cv_plan_predictor() -> PlanPredictor:
-    from epgsim.predict.baselines import constant_velocity_kalman
-
-    def run(w: Window, plans: np.ndarray) -> np.ndarray:
-        p = constant_velocity_kalman(w.history, w.history_valid)
-        out = np.repeat(p[None], plans.shape[0], axis=0)
-        out[:, 0] = plans
-        return out
-
-    return run
-
-
-def model_plan_predictor(model) -> PlanPredictor:
-    """All K plans in one forward pass (the plan-independent parts computed once)."""
-    import torch
-
-    model.eval()
-
-    def run(w: Window, plans: np.ndarray) -> np.ndarray:
-        f = lambda a: torch.from_numpy(np.ascontiguousarray(a, dtype=np.float32))[None]  # noqa: E731
-        with torch.no_grad():
-            out = model(f(w.history), torch.from_numpy(w.history_valid)[None], torch.from_numpy(w.category.astype(np.int64))[None],
-                        torch.ones(1, w.n_agents, dtype=torch.bool), f(plans))
-        return out[0].numpy().astype(np.float64)
-
-    return run
-
-
 @dataclass
 class Decision:
     """One counterfactual step. Shapes: K plans, N window agents (agent 0 = ego), F = 25.

@@ -31,18 +31,11 @@ def cv_predictor() -> BatchPredictor:
 
 
 def torch_predictor(model) -> BatchPredictor:
-    import torch
+    """Each window's own ego future as its one plan (`TorchPredictor.predict_batch`)."""
+    from epgsim.predict.base import TorchPredictor
 
-    def run(b: dict) -> np.ndarray:
-        with torch.no_grad():
-            t = {k: torch.from_numpy(np.ascontiguousarray(b[k])) for k in
-                 ("history", "history_valid", "category", "agent_mask", "ego_plan")}
-            out = model(t["history"].float(), t["history_valid"], t["category"].long(), t["agent_mask"],
-                        t["ego_plan"].float())
-        return out.numpy().astype(np.float64)
-
-    model.eval()
-    return run
+    p = TorchPredictor(model)
+    return lambda b: p.predict_batch(b, b["ego_plan"][:, None])[:, 0]
 
 
 def predict_all(predictors: dict[str, BatchPredictor], windows: list[Window], batch_size: int = 512):

@@ -1,11 +1,10 @@
-"""Latency of one EPG-MGCN call on a synthetic highway scene: ``python -m epgsim.predict.bench``.
+"""Latency of one EPG-MGCN call on a synthetic highway scene (`epgsim bench predict`).
 
 K=1 and K=5 calls are interleaved so that a busy machine slows both alike; medians over the
 timed calls after a warm-up."""
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
@@ -74,21 +73,3 @@ def bench_predict(checkpoint: str = "default", threads: int = 2, calls: int = 60
     if r and "5" in r and "1" in r:
         out["k5_over_k1_at_n30"] = round(r["5"] / r["1"], 3)
     return out
-
-
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--agents", type=int, default=30)
-    ap.add_argument("--calls", type=int, default=50)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--hidden", type=int, default=ModelConfig.hidden)
-    args = ap.parse_args()
-    torch.set_num_threads(args.threads)
-    torch.manual_seed(0)
-    ms = measure(EPGMGCN(ModelConfig(hidden=args.hidden)), args.agents, args.calls)
-    print(f"N={args.agents} threads={args.threads} hidden={args.hidden}: "
-          f"K=1 {ms[1]:.2f} ms, K=5 {ms[5]:.2f} ms, ratio {ms[5] / ms[1]:.2f}")
-
-
-if __name__ == "__main__":
-    main()
