@@ -56,7 +56,10 @@ def _predictors(sc) -> dict:
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="default: results/runs/<scenario>-<time>/")
 @click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None)
 @click.option("--seconds", type=click.FloatRange(5, 3600), default=None, help="overrides the scenario's duration")
-def run(file: str, out: str | None, seed: int | None, seconds: float | None) -> int:
+@click.option("--workers", type=click.IntRange(1, 64), default=None,
+              help="processes that play the counterfactual branches (default: one per core, at most 4; "
+                   "the result does not depend on it)")
+def run(file: str, out: str | None, seed: int | None, seconds: float | None, workers: int | None) -> int:
     """The closed loop: at every decision, predict all candidate plans in one batch, branch the
     simulator to play each for real, score them, let each selector pick; compare selectors."""
     from tqdm import tqdm
@@ -70,9 +73,14 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None) -> 
     out_dir = Path(out) if out else Path(sc.output.dir) / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     planner = load_planner(sc.planner, sc)
     predictors = _predictors(sc)
+    if workers is None or workers > 1:
+        import torch
+
+        torch.set_num_threads(1)  # the branch workers take the cores
     t0 = time.perf_counter()
     bar = tqdm(total=sc.duration_s, unit="sim-s", desc="run", disable=not sys.stderr.isatty(), leave=False)
-    result = closed_loop(sc, seed, planner, sc.planner or "library", predictors, SELECTORS, progress=bar.update)
+    result = closed_loop(sc, seed, planner, sc.planner or "library", predictors, SELECTORS, progress=bar.update,
+                         workers=workers)
     bar.close()
     wall = time.perf_counter() - t0
     if not result.decisions:
@@ -107,8 +115,8 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None) -> 
 def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: str | None) -> int:
     """The what-if at one moment: drive with `keep` until --at, then predict and play every plan."""
     from epgsim import report as R
-    from epgsim.loop import counterfactual_step
-    from epgsim.sim import KEEP, STEP_S, make_backend
+    from epgsim.loop import counterfactual_step, run_backend
+    from epgsim.sim import KEEP, STEP_S
     from planners.base import load_planner
 
     sc = load_scenario(file)
@@ -118,7 +126,7 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
     if names and "keep" not in names:
         raise UserError("--plans: must include 'keep' (the reference for plan effects)")
     predictors = _predictors(sc)
-    backend = make_backend(sc)
+    backend = run_backend(sc)
     try:
         scenes = [backend.reset(seed)]
         for _ in range(round(at_s / STEP_S)):

@@ -23,6 +23,7 @@ from typing import Callable
 
 import numpy as np
 
+from epgsim.branches import BranchRunner, _Done, make_runner
 from epgsim.data.tracks import Tracks
 from epgsim.data.windows import N_FUTURE, N_HISTORY, Window, neighbours, to_local
 from epgsim.evaluate import safety as S
@@ -34,6 +35,20 @@ from planners.library import EgoPlan
 
 SELECTORS = ("epg_mgcn", "cv", "keep", "oracle")
 SAFETY_RADIUS_M = 60.0  # true safety is judged against every vehicle this close to the ego at t0
+#: the world of `epgsim run` / `epgsim compare` (SUMO): vehicles this far [m] behind the ego are
+#: taken out (`SumoBackend.prune_behind_m`). A vehicle 200 m behind would need 40 m/s more
+#: than the ego to reach the 27 m neighbourhood within the 5 s horizon; in the default scenario
+#: this removes 80-200 of 450-540 vehicles, and each reload and step costs about as much less.
+PRUNE_BEHIND_M = 300.0
+
+
+def run_backend(scenario: Scenario):
+    """The backend of the closed loop: only the ego's collisions reported (SUMO's own check
+    off: same motion, faster), vehicles far behind the ego taken out (`PRUNE_BEHIND_M`)."""
+    backend = make_backend(scenario, collisions="ego")
+    if hasattr(backend, "prune_behind_m"):
+        backend.prune_behind_m = PRUNE_BEHIND_M
+    return backend
 
 #: (window, plans (K, 25, 2) local) -> predicted futures (K, N, 25, 2) local, agent 0 = the plan
 PlanPredictor = Callable[[Window, np.ndarray], np.ndarray]
@@ -87,32 +102,55 @@ class Decision:
 
 
 def counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, planner: Planner, planner_name: str,
-                        predictors: dict[str, PlanPredictor], selectors: tuple[str, ...] = ()) -> Decision:
+                        predictors: dict[str, PlanPredictor], selectors: tuple[str, ...] = (),
+                        runner: BranchRunner | None = None) -> Decision:
     """Plans, one batched prediction per predictor, K exact branches played for 5 s, scores."""
+    return start_counterfactual_step(backend, scenes, scenario, planner, planner_name, predictors, selectors,
+                                     runner)()
+
+
+def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, planner: Planner,
+                              planner_name: str, predictors: dict[str, PlanPredictor],
+                              selectors: tuple[str, ...] = (), runner: BranchRunner | None = None
+                              ) -> Callable[[], Decision]:
+    """`counterfactual_step` in two halves: this one proposes the plans, hands the K branches to
+    ``runner`` (they may play in other processes meanwhile) and predicts; the function it
+    returns waits for the branches and scores. Several decisions can be started before the
+    first is finished, so that all their branches play at once."""
+    runner = runner or BranchRunner()
     window = current_window(scenes, scenario)
+    scene0 = scenes[-1]
     ego = backend.ego_state
     plans: list[EgoPlan] = check_plans(planner.propose(window, ego, backend.road_geometry, backend.limits), planner_name)
-    names = tuple(p.name for p in plans)
-    plans_local = np.stack([to_local(p.future, window.origin, window.heading_rad) for p in plans])
-    predicted = {name: pred(window, plans_local) for name, pred in predictors.items()}
-    K, N = len(plans), window.n_agents
-    true = np.zeros((K, N, N_FUTURE, 2))
-    true_valid = np.zeros((K, N, N_FUTURE), bool)
-    scene0 = scenes[-1]
-    e0 = scene0.ego_index
-    near_ids = scene0.ids[(np.abs(scene0.xy[:, 0] - scene0.xy[e0, 0]) <= SAFETY_RADIUS_M) & (scene0.ids != scene0.ego_id)]
-    safety: dict[str, list[dict]] = {s: [] for s in [*predictors, "true"]}
-    events = np.zeros(K, bool)
-    deviation = 0.0
-    sizes = window.size
-    for k, plan in enumerate(plans):
+    pending = []
+    for plan in plans:
         b = backend.branch()
         if hasattr(b, "scene_radius_m"):
             b.scene_radius_m = SAFETY_RADIUS_M + 40.0
-        try:
-            future = [b.step(c) for c in plan.commands]
-        finally:
-            b.close()
+        pending.append(runner.submit(b, plan.commands))
+    plans_local = np.stack([to_local(p.future, window.origin, window.heading_rad) for p in plans])
+    predicted = {name: pred(window, plans_local) for name, pred in predictors.items()}
+
+    def finish() -> Decision:
+        return _score_step(window, scene0, plans, plans_local, predicted, [p.result() for p in pending],
+                           selectors)
+
+    return finish
+
+
+def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local: np.ndarray,
+                predicted: dict[str, np.ndarray], futures: list[list[Scene]], selectors: tuple[str, ...]) -> Decision:
+    names = tuple(p.name for p in plans)
+    K, N = len(plans), window.n_agents
+    true = np.zeros((K, N, N_FUTURE, 2))
+    true_valid = np.zeros((K, N, N_FUTURE), bool)
+    e0 = scene0.ego_index
+    near_ids = scene0.ids[(np.abs(scene0.xy[:, 0] - scene0.xy[e0, 0]) <= SAFETY_RADIUS_M) & (scene0.ids != scene0.ego_id)]
+    safety: dict[str, list[dict]] = {s: [] for s in [*predicted, "true"]}
+    events = np.zeros(K, bool)
+    deviation = 0.0
+    sizes = window.size
+    for k, (plan, future) in enumerate(zip(plans, futures)):
         events[k] = any((s.collisions == scene0.ego_id).any() for s in future)
         driven = np.array([s.xy[s.ego_index] for s in future])
         deviation = max(deviation, float(np.linalg.norm(driven - plan.future, axis=1).max()))
@@ -170,23 +208,40 @@ class RunResult:
 
 def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: str,
                 predictors: dict[str, PlanPredictor], selectors: tuple[str, ...] = SELECTORS,
-                period_s: float = 1.0, progress: Callable[[float], None] | None = None) -> RunResult:
-    """Every selector's closed loop over the scenario's duration, on one tree of exact branches."""
-    root = make_backend(scenario)
-    scene = root.reset(seed)
-    groups = [_Group(root, [scene], tuple(selectors))]
+                period_s: float = 1.0, progress: Callable[[float], None] | None = None,
+                workers: int | None = 1) -> RunResult:
+    """Every selector's closed loop over the scenario's duration, on one tree of exact branches.
+
+    workers: processes that play the counterfactual branches (`epgsim.branches.make_runner`;
+    1 = all in this process). The result does not depend on it.
+
+    Cost (SUMO): a handle that is switched in is reloaded from its origin state and replays
+    its moves since (`epgsim.sim.sumo`), so each group plays its whole period at once and is
+    rebased (one reload per group and period, not one per group and step), and with workers
+    every SUMO step after the first decision runs in them (branches and main lines alike).
+    The world is `run_backend`'s.
+    """
     decisions: list[Decision] = []
     chosen: dict[str, list[tuple[float, str]]] = {s: [] for s in selectors}
     period = round(period_s / STEP_S)
     n_steps = round(scenario.duration_s / STEP_S)
     finished: dict[str, list[Scene]] = {}
+    groups: list[_Group] = []
+    runner = make_runner(workers)
+    k = 0
     try:
-        for k in range(n_steps):
+        runner.start()  # workers start while the traffic warms up
+        root = run_backend(scenario)
+        groups = [_Group(root, [], tuple(selectors))]
+        root_scene = root.reset(seed)
+        groups[0].scenes.append(root_scene)
+        while k < n_steps:
             if k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps:
+                starts = [(g, start_counterfactual_step(g.backend, g.scenes, scenario, planner, planner_name,
+                                                        predictors, g.selectors, runner)) for g in groups]
                 new_groups = []
-                for g in groups:
-                    d = counterfactual_step(g.backend, g.scenes, scenario, planner, planner_name, predictors,
-                                            g.selectors)
+                for g, finish in starts:
+                    d = finish()
                     by_plan: dict[str, list[str]] = {}
                     for sel in g.selectors:
                         name = choose(d, sel)
@@ -200,17 +255,23 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
                         b = g.backend if i == len(items) - 1 else g.backend.branch()
                         new_groups.append(_Group(b, list(g.scenes), tuple(sels), plan_cmds[:period]))
                 groups = new_groups
+            # up to the next decision time (or the end), each group at once
+            n = min(period - k % period, n_steps - k)
+            moves = []
             for g in groups:
-                cmd = g.queue.pop(0) if g.queue else KEEP
-                g.scenes.append(g.backend.step(cmd))
+                cmds = [g.queue.pop(0) if g.queue else KEEP for _ in range(n)]
+                moves.append(runner.advance(g.backend, cmds) if decisions else _Done(
+                    [g.backend.step(c) for c in cmds]))  # before the first decision: here
+            for g, m in zip(groups, moves):
+                g.scenes.extend(m.result())
+            k += n
             if progress:
-                progress(STEP_S)
+                progress(n * STEP_S)
         for g in groups:
             for sel in g.selectors:
                 finished[sel] = g.scenes
     finally:
+        runner.close()
         for g in groups:
             g.backend.close()
     return RunResult(decisions, finished, chosen)
-
-

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 import yaml
@@ -90,3 +91,31 @@ def test_run_and_compare_smoke(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "epgsim.cli", "compare", str(f), "--at", "4", "--plans", "keep,fly"],
                          capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "unknown plan" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_closed_loop_same_result_with_worker_processes():
+    from epgsim.loop import SELECTORS, closed_loop
+    from epgsim.predict.base import ConstantVelocityPredictor
+
+    sc = parse_scenario({
+        "name": "tiny_loop", "backend": "sumo", "seed": 4, "duration_s": 10,
+        "road": {"type": "straight", "lanes": 3, "length_m": 900,
+                 "bottleneck": {"start_x_m": 700, "length_m": 100, "speed_limit_mps": 9.0}},
+        "traffic": {"demand_vph_per_lane": [1800, 1900, 2000], "warmup_s": 40,
+                    "mix": {"car": 0.8, "truck": 0.15, "motorcycle": 0.05}},
+        "ego": {"lane": 1, "start_x_m": 450},
+        "plans": [{"name": "keep", "kind": "keep"}, {"name": "decelerate", "kind": "decelerate"},
+                  {"name": "change_left", "kind": "change_left"}],
+    })
+    planner = load_planner(None, sc)
+    runs = [closed_loop(sc, 4, planner, "library", {"cv": ConstantVelocityPredictor().predict},
+                        ("cv", "keep", "oracle"), workers=w) for w in (1, 2)]
+    a, b = runs
+    assert len(a.decisions) == len(b.decisions) >= 3
+    for da, db in zip(a.decisions, b.decisions):
+        assert da.t_s == db.t_s and da.chosen == db.chosen
+        assert np.array_equal(da.true, db.true) and np.array_equal(da.scores["true"], db.scores["true"])
+    for sel in ("cv", "keep", "oracle"):
+        xa = np.array([s.xy[s.ego_index] for s in a.trajectories[sel]])
+        xb = np.array([s.xy[s.ego_index] for s in b.trajectories[sel]])
+        assert np.array_equal(xa, xb) and len(xa) == 51

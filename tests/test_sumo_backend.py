@@ -119,3 +119,78 @@ def test_ego_collision_reported(env):
             break
     assert hits, "ego rammed its leader without a collision being reported"
     b.close()
+
+
+def _pruned(seed: int, prune_m: float | None) -> SumoBackend:
+    b = SumoBackend(SCENARIO, collisions="ego")
+    b.prune_behind_m = prune_m
+    b.reset(seed)
+    return b
+
+
+def test_pruning_takes_out_vehicles_behind_and_branches_stay_exact():
+    b = _pruned(3, 150.0)
+    scenes = [b.step(KEEP) for _ in range(5)]
+    for s in scenes:
+        ego_x = s.xy[s.ego_index, 0]
+        front = s.xy[:, 0] + s.size[:, 0] / 2  # headings are small: front bumper ~ centre + L/2
+        assert (front >= ego_x - 150.0 - 0.5).all()
+    unpruned = SumoBackend(SCENARIO, collisions="ego")
+    assert len(unpruned.reset(3)) > len(scenes[0])  # something was taken out
+    unpruned.close()
+    c1, c2 = b.branch(), b.branch()
+    cmds = [EgoCommand(acceleration=-2.0)] * 8 + [KEEP] * 4
+    r1 = play(c1, cmds)
+    play(b, [KEEP] * 2)  # the parent moves on between the two branches
+    assert max_diff(r1, play(c2, cmds)) == 0.0
+    for h in (b, c1, c2):
+        h.close()
+
+
+def test_sumo_collision_check_off_same_motion():
+    a = SumoBackend(SCENARIO, collisions="all")
+    e = SumoBackend(SCENARIO, collisions="ego")
+    runs = []
+    for h in (a, e):
+        runs.append([h.reset(5)] + play(h, [KEEP] * 10 + [EgoCommand(acceleration=-3.0)] * 10))
+        h.close()
+    assert max_diff(*runs) == 0.0
+    with pytest.raises(ValueError, match="collisions"):
+        SumoBackend(SCENARIO, collisions="some")
+
+
+def test_rebase_then_branch_is_exact(env):
+    h = env.branch()
+    play(h, [EgoCommand(acceleration=0.5)] * 3)
+    h.rebase()
+    assert not h._log  # its present state is its origin now
+    c = h.branch()
+    cmds = [EgoCommand(acceleration=-1.0)] * 6
+    assert max_diff(play(h, cmds), play(c, cmds)) == 0.0
+    for x in (h, c):
+        x.close()
+
+
+def test_worker_processes_play_branches_exactly(env):
+    import pickle
+
+    from epgsim.branches import BranchRunner, ProcessBranchRunner
+
+    with pytest.raises(Exception, match="origin"):
+        moved = env.branch()
+        play(moved, [KEEP])
+        pickle.dumps(moved)  # a handle with moves since its origin cannot be sent
+    moved.close()
+    cmds = [EgoCommand(acceleration=-1.5)] * 5 + [EgoCommand(acceleration=0.0, lane_change=1)] + [KEEP] * 4
+    here = BranchRunner().submit(env.branch(), cmds).result()
+    with ProcessBranchRunner(2) as runner:
+        there = [runner.submit(env.branch(), cmds) for _ in range(3)]
+        main_a, main_b = env.branch(), env.branch()
+        adv = runner.advance(main_a, cmds[:5]).result()  # played and rebased in a worker, adopted here
+        assert max_diff(adv, play(main_b, cmds[:5])) == 0.0
+        main_b.rebase()
+        assert max_diff(play(main_a, [KEEP] * 3), play(main_b, [KEEP] * 3)) == 0.0
+        for p in there:
+            assert max_diff(p.result(), here) == 0.0
+    for x in (main_a, main_b):
+        x.close()

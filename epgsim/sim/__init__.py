@@ -8,12 +8,16 @@ from epgsim.sim.base import KEEP, STEP_S, Backend, Category, EgoCommand, Scene
 __all__ = ["Backend", "Category", "EgoCommand", "KEEP", "STEP_S", "Scene", "make_backend"]
 
 
-def make_backend(scenario: Scenario) -> Backend:
-    """The backend the scenario names (imports the simulator only when needed)."""
+def make_backend(scenario: Scenario, collisions: str = "all") -> Backend:
+    """The backend the scenario names (imports the simulator only when needed).
+
+    collisions: "all" reports every collision in `Scene.collisions`; "ego" only those of the
+    ego (SUMO then skips its own all-vehicle check: faster, same motion). highway-env always
+    reports every collision."""
     if scenario.backend == "sumo":
         from epgsim.sim.sumo import SumoBackend
 
-        return SumoBackend(scenario)
+        return SumoBackend(scenario, collisions=collisions)
     from epgsim.sim.highway import HighwayBackend
 
     return HighwayBackend(scenario)

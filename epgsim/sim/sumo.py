@@ -22,6 +22,7 @@ from __future__ import annotations
 import itertools
 from itertools import chain
 import math
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -63,8 +64,13 @@ class SumoBackend:
     name = "sumo"
     _handles = itertools.count()
 
-    def __init__(self, scenario: Scenario, workdir: str | Path | None = None):
+    def __init__(self, scenario: Scenario, workdir: str | Path | None = None, collisions: str = "all"):
+        """collisions: "all" -- SUMO's collision check reports every collision; "ego" -- only
+        the ego's, by epgsim's own footprint check (SUMO's check off: faster, same motion)."""
+        if collisions not in ("all", "ego"):
+            raise ValueError(f"collisions must be 'all' or 'ego', got {collisions!r}")
         self.scenario = scenario
+        self.collisions = collisions
         self.road = RoadGeometry(scenario.road.lanes, scenario.road.lane_width_m)
         self.limits = ego_limits(scenario)
         self._own_dir = workdir is None
@@ -84,11 +90,17 @@ class SumoBackend:
         #: ego along the road (faster: counterfactual branches need only the ego's surroundings)
         self.scene_radius_m: float | None = None
         self._static_cache: tuple | None = None  # (vehicle ids, their static arrays) of the last read
+        #: None: every vehicle stays until it leaves the road; else a vehicle whose front bumper
+        #: falls this far [m] behind the ego's centre is taken out of the simulation at once
+        #: (`epgsim run`: it can no longer reach the ego's surroundings, and SUMO's cost, reloads
+        #: above all, grows with the vehicle count). Part of the simulated world: the main line
+        #: and every branch apply it, so branching stays exact. Set before `reset`.
+        self.prune_behind_m: float | None = None
 
     # -- lifecycle -----------------------------------------------------------------------
     def reset(self, seed: int) -> Scene:
         routes, ids = write_routes(self.scenario, self.workdir, seed)
-        self._args = sumo_args(self.scenario, self.net, routes, seed)
+        self._args = sumo_args(self.scenario, self.net, routes, seed, collisions=self.collisions == "all")
         if _Process.started:
             libsumo.load(self._args[1:])
         else:
@@ -127,6 +139,7 @@ class SumoBackend:
         self._apply_ego_settings()
         self._place_ego(self._ego)
         libsumo.simulationStep()
+        self._prune(self._ego)
 
     def _apply_ego_settings(self) -> None:
         # TraCI settings are not in SUMO's state files: set again after every (re)load.
@@ -149,16 +162,37 @@ class SumoBackend:
             return
         if self._origin is None:
             raise SumoError("reset() first")
-        libsumo.load(self._args[1:] + ["--load-state", str(self._origin)])
+        if _Process.started:
+            libsumo.load(self._args[1:] + ["--load-state", str(self._origin)])
+        else:  # a fresh process (a branch worker, `epgsim.branches`)
+            libsumo.start(self._args + ["--load-state", str(self._origin)])
+            _Process.started = True
         self._apply_ego_settings()
         for e in self._log:
             if e is not None:  # None: a bare step (benchmarks), the ego not placed
                 self._place_ego(e)
             libsumo.simulationStep()
+            self._prune(e)
         _Process.active = self
 
+    def _prune(self, ego: EgoState | None) -> tuple[tuple[str, ...], np.ndarray] | None:
+        """Take out the vehicles `prune_behind_m` behind the ego (after every SUMO step); the
+        vehicles left and their front-bumper positions (n, 2) [m], or None when not pruning."""
+        if self.prune_behind_m is None or ego is None:
+            return None
+        ids = libsumo.vehicle.getIDList()
+        front = np.fromiter(chain.from_iterable(map(_get_position, ids)), float, 2 * len(ids)).reshape(-1, 2)
+        behind = front[:, 0] < ego.x_m - self.prune_behind_m  # never the ego: its front is ahead
+        if behind.any():
+            for i in np.flatnonzero(behind):
+                libsumo.vehicle.remove(ids[i])
+            ids = tuple(v for v, b in zip(ids, behind) if not b)
+            front = front[~behind]
+        return ids, front
+
     def _save_state(self) -> Path:
-        path = self.workdir / f"state-{next(self._handles)}.xml"
+        # the pid keeps the names of branch worker processes (`epgsim.branches`) apart
+        path = self.workdir / f"state-{os.getpid()}-{next(self._handles)}.xml"
         libsumo.simulation.saveState(str(path))
         return path
 
@@ -171,6 +205,7 @@ class SumoBackend:
         for e in states:
             self._place_ego(e)
             libsumo.simulationStep()
+            present = self._prune(e)
             self._log.append(e)
             for c in libsumo.simulation.getCollisions():
                 a, b = self._int_id(c.collider), self._int_id(c.victim)
@@ -179,7 +214,7 @@ class SumoBackend:
         self._ego = states[-1]
         self._t += STEP_S
         scene = self._read_scene(np.array(sorted(collisions), np.int64).reshape(-1, 2),
-                                 np.array(sorted(set(teleports)), np.int64))
+                                 np.array(sorted(set(teleports)), np.int64), present)
         self._scene = scene
         return scene
 
@@ -197,12 +232,23 @@ class SumoBackend:
             raise SumoError(f"vehicle {sumo_id!r} is not one epgsim inserted")
         return i
 
-    def _read_scene(self, collisions: np.ndarray, teleports: np.ndarray) -> Scene:
+    def _read_scene(self, collisions: np.ndarray, teleports: np.ndarray,
+                    present: tuple[tuple[str, ...], np.ndarray] | None = None) -> Scene:
+        """The Scene of the loaded simulation; ``present``: the vehicle ids and front positions
+        `_prune` has just read (saves reading them twice)."""
         V = libsumo.vehicle
-        ids = V.getIDList()
+        front = None
+        if present is not None:
+            ids, front = present
+        else:
+            ids = V.getIDList()
         if self.scene_radius_m is not None:  # only the vehicles near the ego (front bumpers)
             lo, hi = self._ego.x_m - self.scene_radius_m, self._ego.x_m + self.scene_radius_m + 20.0
-            ids = tuple(v for v in ids if lo <= _get_position(v)[0] <= hi)
+            if front is None:
+                ids = tuple(v for v in ids if lo <= _get_position(v)[0] <= hi)
+            else:
+                near = (front[:, 0] >= lo) & (front[:, 0] <= hi)
+                ids, front = tuple(v for v, k in zip(ids, near) if k), front[near]
         n = len(ids)
         cached = self._static_cache
         if cached is not None and cached[0] == ids:
@@ -217,7 +263,8 @@ class SumoBackend:
             order, ego_k = np.argsort(out_id, kind="stable"), np.flatnonzero(out_id == 0)
             self._static_cache = (ids, out_id, cat, size, order, ego_k)
         # the raw SWIG getters (libsumo's Python wrappers add ~40%), flat iterators converted once
-        front = np.fromiter(chain.from_iterable(map(_get_position, ids)), float, 2 * n).reshape(n, 2)
+        if front is None:
+            front = np.fromiter(chain.from_iterable(map(_get_position, ids)), float, 2 * n).reshape(n, 2)
         angle = np.fromiter(map(_get_angle, ids), float, n)
         speed = np.fromiter(map(_get_speed, ids), float, n)
         heading = np.radians(90.0 - angle)
@@ -276,6 +323,37 @@ class SumoBackend:
         if _Process.active is self:
             _Process.active = None  # both restart from the origin: identical futures
         return child
+
+    def rebase(self) -> None:
+        """Make the present state this handle's origin (saved now), so that switching it in
+        later reloads it without replaying any moves. The simulation it describes is unchanged."""
+        if self._origin is not None and not self._log:
+            return
+        self.activate()
+        self._origin, self._log = self._save_state(), []
+        _Process.active = None  # from now on it is "its origin, reloaded", like every handle
+
+    def adopt(self, other: "SumoBackend") -> None:
+        """Take over the simulation of ``other``, a copy of this handle that a worker process
+        played and rebased (`epgsim.branches`); this handle keeps its own lifetime bookkeeping."""
+        keep = {k: self.__dict__[k] for k in ("_shared", "_own_dir", "_closed")}
+        self.__dict__.update(other.__dict__)
+        self.__dict__.update(keep)
+        if _Process.active is self:
+            _Process.active = None
+
+    # -- pickling (a handle sent to a branch worker process) ---------------------------------
+    def __getstate__(self) -> dict:
+        if self._origin is None or self._log:
+            raise SumoError("only a handle at its origin (a fresh branch) can be sent to another process")
+        state = dict(self.__dict__)
+        state["_shared"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        # the copy in another process never owns the work directory (its parent does)
+        self._shared, self._own_dir = {"refs": 1}, False
 
     @property
     def ego_state(self) -> EgoState:

@@ -181,13 +181,16 @@ def _merge_segment(s: Scenario) -> int:
     return next(i for i, seg in enumerate(_segments(s)) if abs(seg[0] - s.road.ramp.merge_x_m) < 1e-6)
 
 
-def sumo_args(s: Scenario, net: Path, routes: Path, seed: int) -> list[str]:
+def sumo_args(s: Scenario, net: Path, routes: Path, seed: int, collisions: bool = True) -> list[str]:
     """Command line of the simulation. Exact branching relies on ``--save-state.rng`` and a
-    full reload (see BACKEND-FACTS.md); collisions are kept ("warn") so they can be reported."""
+    full reload (see BACKEND-FACTS.md); collisions are kept ("warn") so they can be reported.
+    ``collisions=False`` turns SUMO's own collision check off ("none"): about 35% faster steps
+    at 450 vehicles, and the same dynamics (measured: every position equal, 0.0 m, over 20 s
+    from one state with "warn" and "none"; a "warn" collision changes nothing in the motion)."""
     return [
         "sumo", "-n", str(net), "-r", str(routes), "--step-length", str(SIM_STEP_S), "--seed", str(seed),
         "--lanechange.duration", str(s.traffic.behaviour.lane_change_duration_s),
-        "--collision.action", "warn", "--collision.check-junctions", "true", "--collision.mingap-factor", "0",
+        "--collision.action", "warn" if collisions else "none", "--collision.check-junctions", "true", "--collision.mingap-factor", "0",
         "--save-state.rng", "true", "--save-state.precision", "17",
         "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
         "--default.speeddev", "0", "--time-to-teleport", "300", "--max-depart-delay", "5",

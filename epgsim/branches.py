@@ -1,0 +1,169 @@
+"""Playing counterfactual branches: in this process, or in worker processes.
+
+A branch is a fresh handle from ``backend.branch()`` and the commands of one plan; playing it
+gives its Scenes. `BranchRunner` plays branches where it is (highway-env's deep copies, or
+SUMO with ``workers <= 1``). `ProcessBranchRunner` sends SUMO branches to worker processes:
+libsumo runs one simulation per process, so K branches from one decision point can only run at
+the same time in K processes. A SUMO handle at its origin is a state file plus a few settings
+(`epgsim.sim.sumo.SumoBackend.__getstate__`), and a full reload from a state file is exact in
+any process (BACKEND-FACTS.md), so the worker's futures are the ones this process would have
+computed (tested: identical Scenes with 1 and 2 workers).
+
+Both runners have ``submit(handle, commands) -> Pending`` (``Pending.result()`` gives the list
+of Scenes, one per command; the handle is closed), ``advance(handle, commands) -> Pending``
+(the same, but the handle lives on: it is moved on by the commands and rebased, so that every
+step of SUMO can run in the workers, the closed loop's main lines included) and ``close()``.
+Both return at once, so the caller can predict while the branches play.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import pickle
+from concurrent.futures import Future, ProcessPoolExecutor
+from typing import Protocol, Sequence
+
+from epgsim.sim.base import EgoCommand, Scene
+
+
+class Pending(Protocol):
+    def result(self) -> list[Scene]: ...
+
+
+def play(handle, commands: Sequence[EgoCommand]) -> list[Scene]:
+    """Step ``handle`` through ``commands`` and close it; its Scenes."""
+    try:
+        return [handle.step(c) for c in commands]
+    finally:
+        handle.close()
+
+
+_ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def _warm() -> None:
+    import epgsim.sim.sumo  # noqa: F401  (libsumo's import is the slow part of a worker's start)
+
+
+def _play_pickled(handle_bytes: bytes, commands: Sequence[EgoCommand]) -> list[Scene]:
+    return play(pickle.loads(handle_bytes), commands)
+
+
+def _advance(handle, commands: Sequence[EgoCommand]) -> list[Scene]:
+    scenes = [handle.step(c) for c in commands]
+    if hasattr(handle, "rebase"):
+        handle.rebase()
+    return scenes
+
+
+def _advance_pickled(handle_bytes: bytes, commands: Sequence[EgoCommand]) -> tuple[list[Scene], bytes]:
+    handle = pickle.loads(handle_bytes)
+    scenes = _advance(handle, commands)
+    payload = pickle.dumps(handle)
+    handle.close()
+    return scenes, payload
+
+
+class _Adopt:
+    """The pending result of an `advance` in a worker: adopted into the handle on `result`."""
+
+    def __init__(self, handle, future: Future):
+        self._handle, self._future, self._scenes = handle, future, None
+
+    def result(self) -> list[Scene]:
+        if self._scenes is None:
+            scenes, payload = self._future.result()
+            self._handle.adopt(pickle.loads(payload))
+            self._scenes = scenes
+        return self._scenes
+
+
+class _Done:
+    def __init__(self, scenes: list[Scene]):
+        self._scenes = scenes
+
+    def result(self) -> list[Scene]:
+        return self._scenes
+
+
+class BranchRunner:
+    """Plays each branch when it is submitted, in this process."""
+
+    workers = 1
+
+    def submit(self, handle, commands: Sequence[EgoCommand]) -> Pending:
+        return _Done(play(handle, commands))
+
+    def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:
+        return _Done(_advance(handle, commands))
+
+    def start(self) -> None:
+        """Get ready (worker processes start in the background)."""
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class ProcessBranchRunner(BranchRunner):
+    """Plays SUMO branches in ``workers`` spawned processes (started on the first submit)."""
+
+    def __init__(self, workers: int):
+        if workers < 2:
+            raise ValueError("ProcessBranchRunner needs at least 2 workers; use BranchRunner")
+        self.workers = workers
+        self._pool: ProcessPoolExecutor | None = None
+
+    def submit(self, handle, commands: Sequence[EgoCommand]) -> Pending:
+        if getattr(handle, "name", None) != "sumo":  # deep copies are cheap: play them here
+            return super().submit(handle, commands)
+        payload = pickle.dumps(handle)  # now: the pool pickles its arguments later, in a thread
+        handle.close()  # this process's copy; the worker plays (and closes) its own
+        return self._executor().submit(_play_pickled, payload, list(commands))
+
+    def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:
+        if getattr(handle, "name", None) != "sumo" or getattr(handle, "_log", None):
+            return super().advance(handle, commands)  # not at its origin: cannot be sent
+        return _Adopt(handle, self._executor().submit(_advance_pickled, pickle.dumps(handle), list(commands)))
+
+    def start(self) -> None:
+        """Spawn the workers now (they import libsumo meanwhile), one thread of numpy's BLAS
+        each: the workers fill the cores, and spinning BLAS threads would only steal time."""
+        self._executor()
+
+    def _executor(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            saved = {k: os.environ.get(k) for k in _ONE_THREAD}
+            os.environ.update(_ONE_THREAD)
+            try:
+                self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+                # a spawning pool starts a process per submit while none is idle: all now,
+                # with the environment above
+                for _ in range(self.workers):
+                    self._pool.submit(_warm)
+            finally:
+                for k, v in saved.items():
+                    if v is None:
+                        os.environ.pop(k, None)
+                    else:
+                        os.environ[k] = v
+        return self._pool
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+
+def make_runner(workers: int | None) -> BranchRunner:
+    """``workers``: processes that play branches (None: one per CPU core, at most 4; 1: none,
+    everything in this process)."""
+    if workers is None:
+        workers = min(4, os.cpu_count() or 1)
+    return ProcessBranchRunner(workers) if workers >= 2 else BranchRunner()
