@@ -9,8 +9,10 @@ the same time in K processes. A SUMO handle at its origin is a state file plus a
 any process (BACKEND-FACTS.md), so the worker's futures are the ones this process would have
 computed (tested: identical Scenes with 1 and 2 workers).
 
-Both runners have ``submit(handle, commands) -> Pending`` (``Pending.result()`` gives the list
-of Scenes, one per command; the handle is closed), ``advance(handle, commands) -> Pending``
+Both runners have ``submit(handle, commands, snapshot_at=None) -> Pending``
+(``Pending.result()`` gives the list of Scenes, one per command; the handle is closed;
+``Pending.snapshot()`` a handle of the state after ``snapshot_at`` commands, to be `adopt`ed:
+how the branch of the chosen plan also moves the closed loop's main line on), ``advance(handle, commands) -> Pending``
 (the same, but the handle lives on: it is moved on by the commands and rebased, so that every
 step of SUMO can run in the workers, the closed loop's main lines included) and ``close()``.
 Both return at once, so the caller can predict while the branches play.
@@ -31,12 +33,23 @@ class Pending(Protocol):
     def result(self) -> list[Scene]: ...
 
 
-def play(handle, commands: Sequence[EgoCommand]) -> list[Scene]:
-    """Step ``handle`` through ``commands`` and close it; its Scenes."""
+def play(handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None) -> tuple[list[Scene], object]:
+    """Step ``handle`` through ``commands`` and close it: its Scenes, and (``snapshot_at`` =
+    n) a handle of its state after n commands (`snapshot`), else None."""
+    scenes, snap = [], None
     try:
-        return [handle.step(c) for c in commands]
+        for i, c in enumerate(commands):
+            scenes.append(handle.step(c))
+            if snapshot_at == i + 1:
+                snap = snapshot(handle)
+        return scenes, snap
     finally:
         handle.close()
+
+
+def snapshot(handle):
+    """A new handle at ``handle``'s present state that leaves ``handle`` undisturbed."""
+    return handle.snapshot() if hasattr(handle, "snapshot") else handle.branch()
 
 
 _ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -46,8 +59,14 @@ def _warm() -> None:
     import epgsim.sim.sumo  # noqa: F401  (libsumo's import is the slow part of a worker's start)
 
 
-def _play_pickled(handle_bytes: bytes, commands: Sequence[EgoCommand]) -> list[Scene]:
-    return play(pickle.loads(handle_bytes), commands)
+def _play_pickled(handle_bytes: bytes, commands: Sequence[EgoCommand], snapshot_at: int | None
+                  ) -> tuple[list[Scene], bytes | None]:
+    scenes, snap = play(pickle.loads(handle_bytes), commands, snapshot_at)
+    if snap is None:
+        return scenes, None
+    payload = pickle.dumps(snap)
+    snap.close()
+    return scenes, payload
 
 
 def _advance(handle, commands: Sequence[EgoCommand]) -> list[Scene]:
@@ -80,11 +99,35 @@ class _Adopt:
 
 
 class _Done:
-    def __init__(self, scenes: list[Scene]):
-        self._scenes = scenes
+    def __init__(self, scenes: list[Scene], snap=None):
+        self._scenes, self._snap = scenes, snap
 
     def result(self) -> list[Scene]:
         return self._scenes
+
+    def snapshot(self):
+        """The handle of the state after ``snapshot_at`` commands (None if not asked for)."""
+        return self._snap
+
+
+class _Remote:
+    """A branch playing in a worker; its snapshot comes back as a handle of this process."""
+
+    def __init__(self, future: Future):
+        self._future, self._out = future, None
+
+    def _get(self):
+        if self._out is None:
+            scenes, payload = self._future.result()
+            # an unpickled handle never owns the work directory: meant to be `adopt`ed
+            self._out = (scenes, None if payload is None else pickle.loads(payload))
+        return self._out
+
+    def result(self) -> list[Scene]:
+        return self._get()[0]
+
+    def snapshot(self):
+        return self._get()[1]
 
 
 class BranchRunner:
@@ -92,8 +135,8 @@ class BranchRunner:
 
     workers = 1
 
-    def submit(self, handle, commands: Sequence[EgoCommand]) -> Pending:
-        return _Done(play(handle, commands))
+    def submit(self, handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None) -> Pending:
+        return _Done(*play(handle, commands, snapshot_at))
 
     def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:
         return _Done(_advance(handle, commands))
@@ -120,12 +163,12 @@ class ProcessBranchRunner(BranchRunner):
         self.workers = workers
         self._pool: ProcessPoolExecutor | None = None
 
-    def submit(self, handle, commands: Sequence[EgoCommand]) -> Pending:
+    def submit(self, handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None) -> Pending:
         if getattr(handle, "name", None) != "sumo":  # deep copies are cheap: play them here
-            return super().submit(handle, commands)
+            return super().submit(handle, commands, snapshot_at)
         payload = pickle.dumps(handle)  # now: the pool pickles its arguments later, in a thread
         handle.close()  # this process's copy; the worker plays (and closes) its own
-        return self._executor().submit(_play_pickled, payload, list(commands))
+        return _Remote(self._executor().submit(_play_pickled, payload, list(commands), snapshot_at))
 
     def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:
         if getattr(handle, "name", None) != "sumo" or getattr(handle, "_log", None):

@@ -44,10 +44,12 @@ PRUNE_BEHIND_M = 300.0
 
 def run_backend(scenario: Scenario):
     """The backend of the closed loop: only the ego's collisions reported (SUMO's own check
-    off: same motion, faster), vehicles far behind the ego taken out (`PRUNE_BEHIND_M`)."""
+    off: same motion, faster), vehicles far behind the ego taken out (`PRUNE_BEHIND_M`), Scenes
+    of the vehicles within 100 m of the ego."""
     backend = make_backend(scenario, collisions="ego")
     if hasattr(backend, "prune_behind_m"):
         backend.prune_behind_m = PRUNE_BEHIND_M
+        backend.scene_radius_m = SAFETY_RADIUS_M + 40.0  # as the branches: the same Scenes anywhere
     return backend
 
 #: (window, plans (K, 25, 2) local) -> predicted futures (K, N, 25, 2) local, agent 0 = the plan
@@ -106,47 +108,101 @@ def counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, planne
                         runner: BranchRunner | None = None) -> Decision:
     """Plans, one batched prediction per predictor, K exact branches played for 5 s, scores."""
     return start_counterfactual_step(backend, scenes, scenario, planner, planner_name, predictors, selectors,
-                                     runner)()
+                                     runner).finish()
+
+
+class PendingStep:
+    """A started counterfactual step (`start_counterfactual_step`): `finish` waits for the
+    branches and scores; `snapshot` gives the state after ``snapshot_at`` steps of a plan
+    that a selector of the step chose (so the main line need not play those steps again)."""
+
+    def __init__(self, finish: Callable[[], Decision], pending: dict[str, object]):
+        self._finish, self._pending, self._decision = finish, pending, None
+
+    def finish(self) -> Decision:
+        if self._decision is None:
+            self._decision = self._finish()
+        return self._decision
+
+    def snapshot(self, plan: str):
+        """(handle at the snapshot step, that branch's Scenes up to it) or None."""
+        p = self._pending[plan]
+        snap = p.snapshot()
+        return None if snap is None else (snap, p.result())
 
 
 def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, planner: Planner,
                               planner_name: str, predictors: dict[str, PlanPredictor],
-                              selectors: tuple[str, ...] = (), runner: BranchRunner | None = None
-                              ) -> Callable[[], Decision]:
-    """`counterfactual_step` in two halves: this one proposes the plans, hands the K branches to
-    ``runner`` (they may play in other processes meanwhile) and predicts; the function it
-    returns waits for the branches and scores. Several decisions can be started before the
-    first is finished, so that all their branches play at once."""
+                              selectors: tuple[str, ...] = (), runner: BranchRunner | None = None,
+                              snapshot_at: int | None = None) -> PendingStep:
+    """`counterfactual_step` in two halves: this one proposes the plans, predicts, and hands the
+    K branches to ``runner`` (they may play in other processes meanwhile); the returned step
+    waits for them and scores. Several steps can be started before the first is finished, so
+    that all their branches play at once. With ``snapshot_at``, the branches of the plans that
+    ``selectors`` may choose (known from the predictions; all of them for the oracle) keep a
+    snapshot of their state after that many steps."""
     runner = runner or BranchRunner()
     window = current_window(scenes, scenario)
     scene0 = scenes[-1]
     ego = backend.ego_state
     plans: list[EgoPlan] = check_plans(planner.propose(window, ego, backend.road_geometry, backend.limits), planner_name)
-    pending = []
+    names = [p.name for p in plans]
+    plans_local = np.stack([to_local(p.future, window.origin, window.heading_rad) for p in plans])
+    predicted = {name: pred(window, plans_local) for name, pred in predictors.items()}
+    predicted_safety = _predicted_safety(window, plans_local, predicted)
+    if snapshot_at is None:
+        keep_state: set[str] = set()
+    elif "oracle" in selectors:
+        keep_state = set(names)
+    else:
+        scores = _scores(predicted_safety)
+        keep_state = {"keep" if sel == "keep" else best_plan(dict(zip(names, scores[sel].tolist())))
+                      for sel in selectors}
+    pending = {}
     for plan in plans:
         b = backend.branch()
         if hasattr(b, "scene_radius_m"):
             b.scene_radius_m = SAFETY_RADIUS_M + 40.0
-        pending.append(runner.submit(b, plan.commands))
-    plans_local = np.stack([to_local(p.future, window.origin, window.heading_rad) for p in plans])
-    predicted = {name: pred(window, plans_local) for name, pred in predictors.items()}
+        pending[plan.name] = runner.submit(b, plan.commands, snapshot_at if plan.name in keep_state else None)
 
     def finish() -> Decision:
-        return _score_step(window, scene0, plans, plans_local, predicted, [p.result() for p in pending],
-                           selectors)
+        return _score_step(window, scene0, plans, plans_local, predicted, predicted_safety,
+                           [pending[n].result() for n in names], selectors)
 
-    return finish
+    return PendingStep(finish, pending)
+
+
+def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[str, np.ndarray]
+                      ) -> dict[str, list[dict]]:
+    """Per predictor, the safety of every plan on its predicted futures (the window's agents)."""
+    sizes = window.size
+    now = window.history_valid[1:, -1]
+    xy0 = np.where(now[:, None], window.history[1:, -1], np.nan)
+    return {name: [S.plan_safety(plans_local[k], sizes[0], pred[k, 1:], sizes[1:],
+                                 np.repeat(now[:, None], N_FUTURE, axis=1),
+                                 ego_xy0=np.zeros(2), others_xy0=xy0, dt=STEP_S)
+                   for k in range(len(plans_local))]
+            for name, pred in predicted.items()}
+
+
+def _scores(safety: dict[str, list[dict]]) -> dict[str, np.ndarray]:
+    out = {}
+    for src, rows in safety.items():
+        ref = max(r["progress_m"] for r in rows)
+        out[src] = np.array([plan_score(r, ref) for r in rows])
+    return out
 
 
 def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local: np.ndarray,
-                predicted: dict[str, np.ndarray], futures: list[list[Scene]], selectors: tuple[str, ...]) -> Decision:
+                predicted: dict[str, np.ndarray], predicted_safety: dict[str, list[dict]],
+                futures: list[list[Scene]], selectors: tuple[str, ...]) -> Decision:
     names = tuple(p.name for p in plans)
     K, N = len(plans), window.n_agents
     true = np.zeros((K, N, N_FUTURE, 2))
     true_valid = np.zeros((K, N, N_FUTURE), bool)
     e0 = scene0.ego_index
     near_ids = scene0.ids[(np.abs(scene0.xy[:, 0] - scene0.xy[e0, 0]) <= SAFETY_RADIUS_M) & (scene0.ids != scene0.ego_id)]
-    safety: dict[str, list[dict]] = {s: [] for s in [*predicted, "true"]}
+    true_safety: list[dict] = []
     events = np.zeros(K, bool)
     deviation = 0.0
     sizes = window.size
@@ -166,18 +222,10 @@ def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local
         o_xy = to_local(np.swapaxes(tk.xy[:, cols], 0, 1), window.origin, window.heading_rad)
         o_xy0 = to_local(np.array([scene0.xy[scene0.index_of(int(tk.ids[c]))] for c in cols]).reshape(-1, 2),
                          window.origin, window.heading_rad)
-        safety["true"].append(S.plan_safety(plans_local[k], sizes[0], o_xy, tk.size[cols], tk.valid[:, cols].T,
-                                            ego_xy0=np.zeros(2), others_xy0=o_xy0, dt=STEP_S))
-        now = window.history_valid[1:, -1]
-        xy0 = np.where(now[:, None], window.history[1:, -1], np.nan)
-        for name, pred in predicted.items():
-            safety[name].append(S.plan_safety(plans_local[k], sizes[0], pred[k, 1:], sizes[1:],
-                                              np.repeat(now[:, None], N_FUTURE, axis=1),
-                                              ego_xy0=np.zeros(2), others_xy0=xy0, dt=STEP_S))
-    scores = {}
-    for src, rows in safety.items():
-        ref = max(r["progress_m"] for r in rows)
-        scores[src] = np.array([plan_score(r, ref) for r in rows])
+        true_safety.append(S.plan_safety(plans_local[k], sizes[0], o_xy, tk.size[cols], tk.valid[:, cols].T,
+                                         ego_xy0=np.zeros(2), others_xy0=o_xy0, dt=STEP_S))
+    safety = {**predicted_safety, "true": true_safety}
+    scores = _scores(safety)
     flags = [{"leaves_road": p.leaves_road, "breaks_comfort": p.breaks_comfort} for p in plans]
     return Decision(window.t_s, selectors, window, names, plans_local, flags, true, true_valid, predicted, safety,
                     scores, events, deviation, {p.name: p.commands for p in plans})
@@ -196,7 +244,20 @@ class _Group:
     backend: object
     scenes: list[Scene]
     selectors: tuple[str, ...]
-    queue: list = field(default_factory=list)
+
+
+def _continue_from(backend, snap, last: bool):
+    """The handle of a group that goes on from ``snap`` (a snapshot of one of ``backend``'s
+    branches). SUMO: ``backend`` (or, while other groups still need it, a sibling) adopts the
+    snapshot, so the work directory's lifetime stays with the handles that own it."""
+    if hasattr(backend, "adopt"):
+        h = backend if last else backend.branch()
+        h.adopt(snap)
+        snap.close()
+        return h
+    if last:
+        backend.close()
+    return snap
 
 
 @dataclass
@@ -216,9 +277,10 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
     1 = all in this process). The result does not depend on it.
 
     Cost (SUMO): a handle that is switched in is reloaded from its origin state and replays
-    its moves since (`epgsim.sim.sumo`), so each group plays its whole period at once and is
-    rebased (one reload per group and period, not one per group and step), and with workers
-    every SUMO step after the first decision runs in them (branches and main lines alike).
+    its moves since (`epgsim.sim.sumo`). So the main line is never played separately: the
+    branch of the chosen plan keeps a snapshot of its state after one period (`PendingStep`)
+    and the group goes on from it; the groups play the steps after the last decision at once,
+    rebased. With workers, every SUMO step after the first decision runs in them.
     The world is `run_backend`'s.
     """
     decisions: list[Decision] = []
@@ -238,10 +300,11 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
         while k < n_steps:
             if k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps:
                 starts = [(g, start_counterfactual_step(g.backend, g.scenes, scenario, planner, planner_name,
-                                                        predictors, g.selectors, runner)) for g in groups]
+                                                        predictors, g.selectors, runner, snapshot_at=period))
+                          for g in groups]
                 new_groups = []
-                for g, finish in starts:
-                    d = finish()
+                for g, step in starts:
+                    d = step.finish()
                     by_plan: dict[str, list[str]] = {}
                     for sel in g.selectors:
                         name = choose(d, sel)
@@ -251,15 +314,20 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
                     decisions.append(d)
                     items = list(by_plan.items())
                     for i, (name, sels) in enumerate(items):
-                        plan_cmds = list(d.commands[name])
-                        b = g.backend if i == len(items) - 1 else g.backend.branch()
-                        new_groups.append(_Group(b, list(g.scenes), tuple(sels), plan_cmds[:period]))
+                        # the chosen plan's branch kept its state after one period: go on from it
+                        snap, branch_scenes = step.snapshot(name)
+                        new_groups.append(_Group(_continue_from(g.backend, snap, last=i == len(items) - 1),
+                                                 g.scenes + branch_scenes[:period], tuple(sels)))
                 groups = new_groups
+                k += period
+                if progress:
+                    progress(period * STEP_S)
+                continue
             # up to the next decision time (or the end), each group at once
             n = min(period - k % period, n_steps - k)
             moves = []
             for g in groups:
-                cmds = [g.queue.pop(0) if g.queue else KEEP for _ in range(n)]
+                cmds = [KEEP] * n
                 moves.append(runner.advance(g.backend, cmds) if decisions else _Done(
                     [g.backend.step(c) for c in cmds]))  # before the first decision: here
             for g, m in zip(groups, moves):

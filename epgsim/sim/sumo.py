@@ -333,6 +333,20 @@ class SumoBackend:
         self._origin, self._log = self._save_state(), []
         _Process.active = None  # from now on it is "its origin, reloaded", like every handle
 
+    def snapshot(self) -> "SumoBackend":
+        """A new handle whose origin is the present state, saved now; unlike `branch`, this
+        handle goes on undisturbed (a saveState changes nothing in the running simulation:
+        measured, and the file equals the one a separate replay to the same step would save,
+        timestamp aside). How a branch that plays the chosen plan also gives the next state of
+        the closed loop's main line."""
+        self.activate()
+        snap = object.__new__(SumoBackend)
+        snap.__dict__.update(self.__dict__)
+        snap._statics = dict(self._statics)
+        snap._origin, snap._log = self._save_state(), []
+        self._shared["refs"] += 1
+        return snap
+
     def adopt(self, other: "SumoBackend") -> None:
         """Take over the simulation of ``other``, a copy of this handle that a worker process
         played and rebased (`epgsim.branches`); this handle keeps its own lifetime bookkeeping."""
