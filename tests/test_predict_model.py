@@ -177,6 +177,10 @@ def test_ego_plan_changes_predictions_only_when_the_plan_is_used():
     assert _plan_effect(ModelConfig(hidden=16, use_planning=False)) > 1e-3  # PGP alone
     assert _plan_effect(ModelConfig.no_plan(hidden=16)) == 0.0
     assert _plan_effect(ModelConfig.ablation("A2", hidden=16)) == 0.0
+    # epgsim's plan-reading decoders alone (no G^P, no PGP) make the plan matter too
+    only_decoder = ModelConfig(hidden=16, use_planning=False, use_plan_guidance=False, use_plan_decoder=True)
+    assert only_decoder.plan_dependent and _plan_effect(only_decoder) > 1e-3
+    assert not ModelConfig.no_plan(hidden=16, use_plan_decoder=True).use_plan_decoder
 
 
 def test_planning_graph_branch_sees_only_the_final_point_direction():
@@ -216,13 +220,23 @@ def test_each_category_has_its_own_decoder():
             np.testing.assert_allclose(out[idx].numpy(), m.decoders[g](rows[idx], p0[idx], v0[idx]).numpy(),
                                        atol=1e-4, rtol=1e-5)
         assert torch.all(out[group == -1] == 0)
+    # the same with plan-reading decoders (each row gets its own plan)
+    mg = model_for(ModelConfig(hidden=16, use_plan_decoder=True))
+    guide = torch.randn(9, 25, 2) * 20
+    with torch.no_grad():
+        out = mg.decoders(rows, p0, v0, group, guide)
+        for g in range(3):
+            idx = (group == g).nonzero()[:, 0]
+            np.testing.assert_allclose(out[idx].numpy(),
+                                       mg.decoders[g](rows[idx], p0[idx], v0[idx], guide[idx]).numpy(),
+                                       atol=1e-4, rtol=1e-5)
 
 
 def test_k_plans_in_one_batch_equal_k_single_forwards():
     batch = collate([scene(6, 8), scene(4, 9)])
     plans = np.stack([PLANS, PLANS[[2, 0, 4, 3, 1]]])
     for config in (ModelConfig(hidden=16), ModelConfig.no_plan(hidden=16),
-                   ModelConfig.ablation("A3", hidden=16)):
+                   ModelConfig.ablation("A3", hidden=16), ModelConfig(hidden=16, use_plan_decoder=True)):
         m = model_for(config)
         out = run(m, batch, plans)
         for k in range(plans.shape[1]):

@@ -86,26 +86,37 @@ class TrajectoryDecoder(nn.Module):
     long-horizon errors from starting at random speeds. The decoder input carries the
     absolute local position (so that lane / ego-relative position can shape the rollout).
 
-    Shapes: feats (R, T, C), pos0 (R, 2) [m], vel0 (R, 2) [m/s] -> (R, F, 2) [m].
+    Guided (``guided=True``, `ModelConfig.use_plan_decoder`; an epgsim extension, not in the
+    paper): each decoder step also reads where the ego's plan puts the ego at that step,
+    relative to the agent's present predicted position, ``(plan_k - p_{k-1}) / 20 m``, so that
+    a follower's rollout can react to the time course of the plan (the gap it will have) rather
+    than only to one code of the whole plan.
+
+    Shapes: feats (R, T, C), pos0 (R, 2) [m], vel0 (R, 2) [m/s], guide (R, F, 2) [m] (guided
+    only) -> (R, F, 2) [m].
     """
 
-    def __init__(self, c_in: int, hidden: int, future_steps: int, dt_s: float):
+    def __init__(self, c_in: int, hidden: int, future_steps: int, dt_s: float, guided: bool = False):
         super().__init__()
-        self.future_steps, self.dt_s = future_steps, dt_s
+        self.future_steps, self.dt_s, self.guided = future_steps, dt_s, guided
         self.encoder = nn.GRU(c_in, hidden, batch_first=True)
-        self.cell = nn.GRUCell(4, hidden)
+        self.cell = nn.GRUCell(6 if guided else 4, hidden)
         self.head = nn.Linear(hidden, 2)
         with torch.no_grad():
             self.head.weight.mul_(0.1)
             self.head.bias.zero_()
 
-    def forward(self, feats: torch.Tensor, pos0: torch.Tensor, vel0: torch.Tensor) -> torch.Tensor:
+    def forward(self, feats: torch.Tensor, pos0: torch.Tensor, vel0: torch.Tensor,
+                guide: torch.Tensor | None = None) -> torch.Tensor:
         _, h = self.encoder(feats)
         h = h[0]
         p, v = pos0, vel0
         out = []
-        for _ in range(self.future_steps):
-            h = self.cell(torch.cat([p / POS_SCALE_M, v / VEL_SCALE_MPS], dim=-1), h)
+        for k in range(self.future_steps):
+            x = [p / POS_SCALE_M, v / VEL_SCALE_MPS]
+            if self.guided:
+                x.append((guide[:, k] - p) / POS_SCALE_M)
+            h = self.cell(torch.cat(x, dim=-1), h)
             v = vel0 + VEL_SCALE_MPS * self.head(h)
             p = p + v * self.dt_s
             out.append(p)
@@ -165,7 +176,7 @@ class GroupedDecoders(nn.Module):
         )
 
     def forward(self, rows: torch.Tensor, pos0: torch.Tensor, vel0: torch.Tensor,
-                group: torch.Tensor) -> torch.Tensor:
+                group: torch.Tensor, guide: torch.Tensor | None = None) -> torch.Tensor:
         first = self.members[0]
         n_steps, dt = first.future_steps, first.dt_s
         out = rows.new_zeros(rows.shape[0], n_steps, 2)
@@ -180,6 +191,9 @@ class GroupedDecoders(nn.Module):
             keep[g, :idx.numel()] = True
         w = self._stacked()
         x, p0, v0 = rows[gather], pos0[gather], vel0[gather]  # (G, M, T, C), (G, M, 2)
+        guided = first.guided
+        if guided:
+            gd = guide[gather]  # (G, M, F, 2)
 
         gi = x @ w["e_wih"] + w["e_bih"]  # (G, M, T, 3H): input gates of every step at once
         h = x.new_zeros(x.shape[0], m, w["e_whh"].shape[1])
@@ -189,23 +203,24 @@ class GroupedDecoders(nn.Module):
         # hidden part of n), with the input scaling and the head's 10 m/s folded into the
         # stacked weights (the same maths as `TrajectoryDecoder.forward`, fewer ops).
         hid = h.shape[-1]
-        scale = torch.tensor([1 / POS_SCALE_M] * 2 + [1 / VEL_SCALE_MPS] * 2, dtype=x.dtype,
-                             device=x.device)[:, None]
+        scale = torch.tensor([1 / POS_SCALE_M] * 2 + [1 / VEL_SCALE_MPS] * 2 + [1 / POS_SCALE_M] * 2 * guided,
+                             dtype=x.dtype, device=x.device)[:, None]
         w_x, w_h = w["c_wih"] * scale, w["c_whh"]  # (G, 4, 3H), (G, H, 3H)
         zeros_x = w_x.new_zeros(w_x.shape[0], w_x.shape[1], hid)
         zeros_h = w_h.new_zeros(w_h.shape[0], hid, hid)
         w_step = torch.cat([
             torch.cat([w_x[..., :2 * hid], w_x[..., 2 * hid:], zeros_x], -1),
             torch.cat([w_h[..., :2 * hid], zeros_h, w_h[..., 2 * hid:]], -1),
-        ], 1)  # (G, 4 + H, 4H)
+        ], 1)  # (G, 4 + H, 4H); (G, 6 + H, 4H) guided
         b_i, b_h = w["c_bih"], w["c_bhh"]
         b_step = torch.cat([b_i[..., :2 * hid] + b_h[..., :2 * hid], b_i[..., 2 * hid:],
                             b_h[..., 2 * hid:]], -1)
         h_w, v_b = w["h_w"] * VEL_SCALE_MPS, v0 + VEL_SCALE_MPS * w["h_b"]
         p, v = p0, v0
         traj = []
-        for _ in range(n_steps):
-            g = torch.baddbmm(b_step, torch.cat([p, v, h], dim=-1), w_step)
+        for k in range(n_steps):
+            inp = [p, v, gd[:, :, k] - p, h] if guided else [p, v, h]
+            g = torch.baddbmm(b_step, torch.cat(inp, dim=-1), w_step)
             rz = torch.sigmoid(g[..., :2 * hid])
             n = torch.tanh(torch.addcmul(g[..., 2 * hid:3 * hid], rz[..., :hid], g[..., 3 * hid:]))
             h = torch.lerp(n, h, rz[..., hid:])

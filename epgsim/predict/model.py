@@ -89,6 +89,9 @@ class ModelConfig:
     use_category: bool = True
     use_plan_guidance: bool = True
     use_category_decoders: bool = True
+    #: epgsim extension (not in the paper; off in every paper row): the decoders read the ego's
+    #: planned position at each future step (`epgsim.predict.layers.TrajectoryDecoder`)
+    use_plan_decoder: bool = False
 
     def __post_init__(self) -> None:
         for name in ("hidden", "n_blocks", "n_hops", "history_steps", "future_steps", "n_categories"):
@@ -115,7 +118,7 @@ class ModelConfig:
     @property
     def plan_dependent(self) -> bool:
         """Whether the ego plan can change the predictions of the other agents."""
-        return self.use_planning or self.use_plan_guidance
+        return self.use_planning or self.use_plan_guidance or self.use_plan_decoder
 
     @classmethod
     def ablation(cls, row: str, **overrides) -> "ModelConfig":
@@ -131,7 +134,7 @@ class ModelConfig:
     @classmethod
     def no_plan(cls, **overrides) -> "ModelConfig":
         """The full model without any use of the ego plan (no G^P, no planning guidance)."""
-        return cls(**{**overrides, "use_planning": False, "use_plan_guidance": False})
+        return cls(**{**overrides, "use_planning": False, "use_plan_guidance": False, "use_plan_decoder": False})
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -212,7 +215,8 @@ class EPGMGCN(nn.Module):
         self.plan_fusion = nn.Linear(2 * c, c) if config.use_plan_guidance else None
         n_dec = config.n_categories if config.use_category_decoders else 1
         self.decoders = GroupedDecoders(
-            [TrajectoryDecoder(c, c, config.future_steps, config.dt_s) for _ in range(n_dec)])
+            [TrajectoryDecoder(c, c, config.future_steps, config.dt_s, guided=config.use_plan_decoder)
+             for _ in range(n_dec)])
 
     # -- helpers -------------------------------------------------------------------------------
 
@@ -304,7 +308,7 @@ class EPGMGCN(nn.Module):
             w = self.plan_fusion.weight
             c = cfg.hidden
             fused = torch.relu(fused @ w[:, :c].T + code @ w[:, c:].T + self.plan_fusion.bias)
-        ke = fused.shape[1]  # K, or 1 when the plan is used nowhere
+        ke = k if cfg.use_plan_decoder else fused.shape[1]  # K, or 1 when the plan is used nowhere
         fused = fused.expand(b, ke, -1, -1, -1)
 
         rows = fused.permute(0, 1, 3, 2, 4).reshape(b * ke * n, cfg.history_steps, cfg.hidden)
@@ -322,7 +326,10 @@ class EPGMGCN(nn.Module):
                 raise ValueError(f"category outside 0..{len(self.decoders) - 1}: "
                                  f"{sorted(set(cat[bad].tolist()))}")
             group = torch.where(decode, cat, -1)
-        out = self.decoders(rows, pos0, vel0, group)
+        guide = None
+        if cfg.use_plan_decoder:  # ke == K here: the plan is used
+            guide = plans[:, :, None].expand(b, k, n, cfg.future_steps, 2).reshape(-1, cfg.future_steps, 2)
+        out = self.decoders(rows, pos0, vel0, group, guide)
         pred = out.view(b, ke, n, cfg.future_steps, 2).expand(b, k, n, cfg.future_steps, 2)
         return torch.cat([plans[:, :, None].to(pred.dtype), pred[:, :, 1:]], dim=2)
 

@@ -22,7 +22,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from epgsim.errors import UserError
 
-MODEL_NAMES = ("epg_mgcn", "no_plan", "vlstm", "A1", "A2", "A3", "A4", "A5", "A6")
+#: epg_mgcn_plan_decoder: EPG-MGCN plus epgsim's plan-reading decoders (`ModelConfig.use_plan_decoder`)
+MODEL_NAMES = ("epg_mgcn", "epg_mgcn_plan_decoder", "no_plan", "vlstm", "A1", "A2", "A3", "A4", "A5", "A6")
 
 
 class TrainConfig(BaseModel):
@@ -74,6 +75,8 @@ def build_model(cfg: TrainConfig):
         return VLSTM(mc), mc
     if cfg.model == "epg_mgcn":
         mc = ModelConfig(hidden=cfg.hidden)
+    elif cfg.model == "epg_mgcn_plan_decoder":
+        mc = ModelConfig(hidden=cfg.hidden, use_plan_decoder=True)
     elif cfg.model == "no_plan":
         mc = ModelConfig.no_plan(hidden=cfg.hidden)
     else:
