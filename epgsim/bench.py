@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import platform
 import statistics
 import time
@@ -126,3 +127,42 @@ def bench_generate(quick: bool = False, log: Callable[[str], None] = print, work
         if workdir is None:
             shutil.rmtree(root, ignore_errors=True)
     return out
+
+
+def bench_run(scenario: str | Path, repeats: int = 3, workers: int | None = None,
+              log: Callable[[str], None] = print) -> dict:
+    """Wall time of the whole ``epgsim run FILE`` command (a fresh process each time: start-up,
+    checkpoint, warm-up, closed loop, figures), ``repeats`` times; medians, and whether every
+    repeat wrote the same summary (wall times aside)."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+
+    totals, loops, summaries = [], [], []
+    with tempfile.TemporaryDirectory(prefix="epgsim-bench-run-") as tmp:
+        for i in range(repeats):
+            out = Path(tmp) / f"run{i}"
+            cmd = [sys.executable, "-m", "epgsim.cli", "run", str(scenario), "--out", str(out)]
+            if workers is not None:
+                cmd += ["--workers", str(workers)]
+            t0 = time.perf_counter()
+            p = subprocess.run(cmd, capture_output=True, text=True)
+            total = time.perf_counter() - t0
+            if p.returncode != 0:
+                raise RuntimeError(f"epgsim run failed ({p.returncode}):\n{p.stderr[-2000:]}")
+            s = json.loads((out / "summary.json").read_text())
+            totals.append(total)
+            loops.append(s.pop("wall_s"))
+            summaries.append(s)
+            log(f"run {i + 1}/{repeats}: {total:.1f} s wall ({loops[-1]:.1f} s in the closed loop), "
+                f"{s['decisions']} decisions")
+    return {
+        "scenario": str(scenario), "repeats": repeats, "workers": workers,
+        "wall_s": [round(t, 2) for t in totals], "median_wall_s": round(statistics.median(totals), 2),
+        "closed_loop_s": loops, "median_closed_loop_s": round(statistics.median(loops), 2),
+        "decisions": summaries[0]["decisions"], "duration_s": load_scenario(scenario).duration_s,
+        "identical_summaries": all(s == summaries[0] for s in summaries),
+        "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+    }

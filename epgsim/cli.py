@@ -350,6 +350,24 @@ def bench_generate(quick: bool, json_out: str) -> int:
     return 0
 
 
+@bench.command("run")
+@click.argument("file", type=click.Path(dir_okay=False), default="scenarios/us101_onramp.yaml")
+@click.option("--repeats", type=click.IntRange(1, 20), default=3, show_default=True)
+@click.option("--workers", type=click.IntRange(1, 64), default=None, help="passed to epgsim run")
+@click.option("--json", "json_out", type=click.Path(dir_okay=False), default="results/bench/run.json", show_default=True)
+def bench_run(file: str, repeats: int, workers: int | None, json_out: str) -> int:
+    """Wall time of the whole `epgsim run FILE` command, median of several fresh runs."""
+    from epgsim.bench import bench_run as run
+
+    load_scenario(file)  # a bad file: one clear error before anything runs
+    result = run(file, repeats=repeats, workers=workers, log=click.echo)
+    click.echo(f"median {result['median_wall_s']:.1f} s wall for {result['duration_s']:.0f} s of scenario; "
+               f"identical summaries: {result['identical_summaries']}")
+    write_json(json_out, result)
+    click.echo(f"wrote {json_out}")
+    return 0
+
+
 @bench.command("predict")
 @click.option("--checkpoint", default="default", show_default=True)
 @click.option("--calls", type=click.IntRange(5, 10000), default=60, show_default=True)
