@@ -135,3 +135,28 @@ def test_shipped_default_checkpoint_loads_and_predicts():
     w = straight_window([20.0, 18.0, 22.0])
     r = evaluate({"cv": cv_predictor(), "default": torch_predictor(model)}, [w])
     assert np.isfinite(r["models"]["default"]["ade"])
+
+
+def test_plan_signal_pairs_natural_and_planned_windows():
+    import numpy as np
+
+    from epgsim.data.windows import Window
+    from epgsim.evaluate.accuracy import plan_signal
+
+    def win(kind, shift_m, t_s=5.0):
+        n = 3  # ego, a follower in its lane (x = -10), a leader in the left lane (x = +12)
+        hist = np.zeros((n, 16, 2))
+        hist[1, :, 0], hist[2, :, 0], hist[2, :, 1] = -10.0, 12.0, 3.7
+        fut = np.zeros((n, 25, 2))
+        fut[1, :, 0] = -10.0 + shift_m  # only the follower moves differently under the plan
+        fut[2, :, 0] = 12.0
+        return Window(history=hist, history_valid=np.ones((n, 16), bool), future=fut,
+                      future_valid=np.ones((n, 25), bool), category=np.zeros(n, np.int8),
+                      ids=np.array([0, 7, 9]), size=np.ones((n, 2)), lane=np.zeros(n, np.int16),
+                      ego_plan=np.zeros((25, 2)), origin=np.zeros(2), heading_rad=0.0, t_s=t_s, kind=kind,
+                      frame=0, scene_id="s", source="test")
+
+    r = plan_signal([win("natural", 0.0), win("planned", -3.0), win("natural", 0.0, t_s=9.0)])
+    assert r["pairs"] == 1  # the window at 9 s has no planned twin
+    assert r["all_m"] == 1.5 and r["all_n"] == 2  # (3 + 0) / 2
+    assert r["behind_m"] == 3.0 and r["behind_same_lane_m"] == 3.0 and r["behind_n"] == 1

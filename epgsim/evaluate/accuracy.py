@@ -3,13 +3,16 @@
 ``split-ngsim SRC DST``: the distinct NGSIM files of SRC (byte-identical copies dropped),
 sorted by name, alternately into DST/finetune and DST/test (and all of them into DST/all).
 ``table DIR``: reads DIR/eval_synthetic.json, eval_ablation.json and eval_ngsim.json (written
-by `epgsim eval`) and writes DIR/accuracy.md and DIR/accuracy.json.
+by `epgsim eval`) and DIR/plan_signal.json, and writes DIR/accuracy.md and DIR/accuracy.json.
+``plan-signal DATA OUT``: how much the ego's plan moves its neighbours in a generated dataset
+(`plan_signal`), written to OUT (JSON).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+from collections import defaultdict
 import shutil
 import sys
 from pathlib import Path
@@ -27,6 +30,44 @@ def split_ngsim(src: Path, dst: Path) -> None:
         for sub in ("all", "finetune" if i % 2 == 0 else "test"):
             (dst / sub).mkdir(parents=True, exist_ok=True)
             shutil.copy(f, dst / sub / f.name)
+
+
+def plan_signal(windows) -> dict:
+    """The plan effect in the data itself: at a decision of generation, a natural window and a
+    planned branch start from the same history (same scene, time and ego); for the neighbours in
+    both, the mean distance [m] between their two futures over the common valid steps (an
+    ADE between the natural and the planned future), over all neighbours, those behind the ego
+    (local x < 0) and those behind in the ego's lane (|y| < 1.85 m). A model that knew the plan
+    perfectly could lower the no-plan model's error on planned windows by at most about this."""
+    import numpy as np
+
+    by_moment = defaultdict(dict)
+    for w in windows:
+        by_moment[(w.scene_id, round(float(w.t_s), 3), int(w.ids[0]))].setdefault(w.kind, w)
+    groups = {"all": [], "behind": [], "behind_same_lane": []}
+    pairs = 0
+    for kinds in by_moment.values():
+        if "natural" not in kinds or "planned" not in kinds:
+            continue
+        a, b = kinds["natural"], kinds["planned"]
+        pairs += 1
+        col = {int(v): j for j, v in enumerate(a.ids)}
+        for k in range(1, b.n_agents):
+            j = col.get(int(b.ids[k]))
+            if j is None or j == 0:
+                continue
+            m = a.future_valid[j] & b.future_valid[k]
+            if not m.any():
+                continue
+            d = float(np.linalg.norm(a.future[j][m] - b.future[k][m], axis=-1).mean())
+            x, y = b.history[k, -1]
+            groups["all"].append(d)
+            if x < 0:
+                groups["behind"].append(d)
+                if abs(y) < 1.85:
+                    groups["behind_same_lane"].append(d)
+    return {"pairs": pairs, **{f"{g}_m": float(np.mean(v)) if v else float("nan") for g, v in groups.items()},
+            **{f"{g}_n": len(v) for g, v in groups.items()}}
 
 
 def _row(r: dict) -> dict:
@@ -60,6 +101,15 @@ def table(d: Path) -> None:
             md += [f"Planned windows: EPG-MGCN ADE {100 * (1 - e['planned_ade'] / n_['planned_ade']):.1f}% lower than no-plan; "
                    f"neighbours behind the ego {100 * (1 - e['planned_behind_ade'] / n_['planned_behind_ade']):.1f}% lower."]
         md.append("")
+    f = d / "plan_signal.json"
+    if f.is_file():
+        ps = json.loads(f.read_text())
+        out["plan_signal"] = ps
+        md += ["## The plan signal in the synthetic test set", "",
+               f"{ps['pairs']} decisions where a natural window and a planned branch share their history: the "
+               f"neighbours' two futures differ by {ps['all_m']:.3f} m on average (ADE between them; "
+               f"{ps['all_n']} neighbours), {ps['behind_m']:.3f} m behind the ego ({ps['behind_n']}), "
+               f"{ps['behind_same_lane_m']:.3f} m behind it in its lane ({ps['behind_same_lane_n']}).", ""]
     f = d / "eval_ablation.json"
     if f.is_file():
         rep = json.loads(f.read_text())
@@ -84,5 +134,9 @@ if __name__ == "__main__":
         split_ngsim(Path(args[0]), Path(args[1]))
     elif cmd == "table":
         table(Path(args[0]))
+    elif cmd == "plan-signal":
+        from epgsim.data.dataset import open_windows
+
+        Path(args[1]).write_text(json.dumps(plan_signal(open_windows(args[0])), indent=2, sort_keys=True) + "\n")
     else:
         raise SystemExit(f"unknown command {cmd!r}")

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Reproduces every row of results/benchmarks/accuracy.md (run from the repository root with the
-# virtual environment of `make install` active). About 1 hour on a 2-core CPU machine.
+# virtual environment of `make install` active). About 2.5 hours on a 2-core CPU machine.
 set -euo pipefail
 B=results/benchmarks
 M=data/models
@@ -13,10 +13,12 @@ epgsim generate scenarios/us101_onramp.yaml --out data/test_us101 --episodes 12 
 # alternately into a fine-tuning half (6 files) and a test half (5 files)
 python -m epgsim.evaluate.accuracy split-ngsim ../shared/data/ngsim_us101_dev data/ngsim_dev
 
-# models (two jobs at a time, one thread each)
-for m in epg_mgcn no_plan vlstm; do
-  epgsim train --data data/train_us101_v2 --config $B/train.yaml --model $m --max-windows 40000 --out $M/$m.pt
-done &
+# models (two jobs at a time, one thread each): the main rows on every window for 3 epochs
+epgsim train --data data/train_us101_v2 --config $B/train_full.yaml --model epg_mgcn --out $M/epg_mgcn.pt &
+epgsim train --data data/train_us101_v2 --config $B/train_full.yaml --model no_plan --out $M/no_plan.pt
+wait
+epgsim train --data data/train_us101_v2 --config $B/train_full.yaml --model vlstm --out $M/vlstm.pt &
+# the ablation rows on a 15,000-window subsample for 3 epochs (train.yaml: the budget of session 1)
 for m in A1 A2 A3 A4 A5 A6; do
   epgsim train --data data/train_us101_v2 --config $B/train.yaml --model $m --max-windows 15000 --epochs 3 --out $M/$m.pt
 done
@@ -32,3 +34,11 @@ epgsim eval --data data/ngsim_dev/test --checkpoint vlstm=$M/vlstm.pt --checkpoi
   --checkpoint epg_mgcn=$M/epg_mgcn.pt --checkpoint epg_mgcn_finetuned=$M/epg_mgcn_ft.pt \
   --json $B/eval_ngsim.json --plots $B/ngsim
 python -m epgsim.evaluate.accuracy table $B
+
+# the plan-reading decoders (an epgsim extension) against EPG-MGCN at one small budget
+# (40,000 windows, 2 epochs; 6,000 test windows): results/benchmarks/exp_plan_decoder.json
+for m in epg_mgcn epg_mgcn_plan_decoder; do
+  epgsim train --data data/train_us101_v2 --config $B/train.yaml --model $m --max-windows 40000 --epochs 2 --out $M/exp_$m.pt
+done
+epgsim eval --data data/test_us101 --checkpoint base=$M/exp_epg_mgcn.pt --checkpoint pd=$M/exp_epg_mgcn_plan_decoder.pt \
+  --max-windows 6000 --json $B/exp_plan_decoder.json
