@@ -115,6 +115,7 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
 def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: str | None) -> int:
     """The what-if at one moment: drive with `keep` until --at, then predict and play every plan."""
     from epgsim import report as R
+    from epgsim.branches import make_runner
     from epgsim.loop import counterfactual_step, run_backend
     from epgsim.sim import KEEP, STEP_S
     from planners.base import load_planner
@@ -127,12 +128,14 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
         raise UserError("--plans: must include 'keep' (the reference for plan effects)")
     predictors = _predictors(sc)
     backend = run_backend(sc)
+    runner = make_runner(None if sc.backend == "sumo" else 1)
     try:
         scenes = [backend.reset(seed)]
         for _ in range(round(at_s / STEP_S)):
             scenes.append(backend.step(KEEP))
-        d = counterfactual_step(backend, scenes, sc, planner, sc.planner or "library", predictors)
+        d = counterfactual_step(backend, scenes, sc, planner, sc.planner or "library", predictors, runner=runner)
     finally:
+        runner.close()
         backend.close()
     out_dir = Path(out) if out else _default_out(sc, "compare")
     R.what_if_figure(d, out_dir / "what_if.png")

@@ -289,7 +289,7 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
     n_steps = round(scenario.duration_s / STEP_S)
     finished: dict[str, list[Scene]] = {}
     groups: list[_Group] = []
-    runner = make_runner(workers)
+    runner = make_runner(workers if scenario.backend == "sumo" else 1)  # highway-env: deep copies here
     k = 0
     try:
         runner.start()  # workers start while the traffic warms up

@@ -33,6 +33,7 @@ epgsim eval --data data/test_us101 $(for a in A1 A2 A3 A4 A5 A6; do echo --check
 epgsim eval --data data/ngsim_dev/test --checkpoint vlstm=$M/vlstm.pt --checkpoint no_plan=$M/no_plan.pt \
   --checkpoint epg_mgcn=$M/epg_mgcn.pt --checkpoint epg_mgcn_finetuned=$M/epg_mgcn_ft.pt \
   --json $B/eval_ngsim.json --plots $B/ngsim
+python -m epgsim.evaluate.accuracy plan-signal data/test_us101 $B/plan_signal.json
 python -m epgsim.evaluate.accuracy table $B
 
 # the plan-reading decoders (an epgsim extension) against EPG-MGCN at one small budget
