@@ -73,10 +73,9 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
     out_dir = Path(out) if out else Path(sc.output.dir) / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     planner = load_planner(sc.planner, sc)
     predictors = _predictors(sc)
-    if workers is None or workers > 1:
-        import torch
+    import torch
 
-        torch.set_num_threads(1)  # the branch workers take the cores
+    torch.set_num_threads(1)  # the branch workers take the cores; and the same result for any --workers
     t0 = time.perf_counter()
     bar = tqdm(total=sc.duration_s, unit="sim-s", desc="run", disable=not sys.stderr.isatty(), leave=False)
     result = closed_loop(sc, seed, planner, sc.planner or "library", predictors, SELECTORS, progress=bar.update,
@@ -112,7 +111,10 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
 @click.option("--plans", default=None, help="comma-separated plan names (default: all of the scenario's)")
 @click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None)
 @click.option("--out", type=click.Path(file_okay=False), default=None)
-def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: str | None) -> int:
+@click.option("--workers", type=click.IntRange(1, 64), default=None,
+              help="processes that play the branches (default: one per core, at most 4)")
+def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: str | None,
+            workers: int | None) -> int:
     """The what-if at one moment: drive with `keep` until --at, then predict and play every plan."""
     from epgsim import report as R
     from epgsim.branches import make_runner
@@ -127,8 +129,11 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
     if names and "keep" not in names:
         raise UserError("--plans: must include 'keep' (the reference for plan effects)")
     predictors = _predictors(sc)
+    import torch
+
+    torch.set_num_threads(1)  # as in `epgsim run`: the same predictions
     backend = run_backend(sc)
-    runner = make_runner(None if sc.backend == "sumo" else 1)
+    runner = make_runner(workers if sc.backend == "sumo" else 1)
     try:
         scenes = [backend.reset(seed)]
         for _ in range(round(at_s / STEP_S)):

@@ -125,10 +125,24 @@ class PendingStep:
         return self._decision
 
     def snapshot(self, plan: str):
-        """(handle at the snapshot step, that branch's Scenes up to it) or None."""
-        p = self._pending[plan]
+        """(handle at the snapshot step, that branch's Scenes up to it); the caller owns the
+        handle. Raises if that branch kept no snapshot."""
+        p = self._pending.pop(plan)
         snap = p.snapshot()
-        return None if snap is None else (snap, p.result())
+        if snap is None:
+            raise RuntimeError(f"the branch of plan {plan!r} kept no snapshot")
+        return snap, p.result()
+
+    def close(self) -> None:
+        """Discard the snapshots nobody took (their state files too). Idempotent."""
+        for p in self._pending.values():
+            try:
+                snap = p.snapshot()
+            except Exception:  # the branch itself failed: nothing to discard
+                continue
+            if snap is not None:
+                (snap.discard if hasattr(snap, "discard") else snap.close)()
+        self._pending.clear()
 
 
 def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, planner: Planner,
@@ -163,7 +177,11 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
         b = backend.branch()
         if hasattr(b, "scene_radius_m"):
             b.scene_radius_m = SAFETY_RADIUS_M + 40.0
-        pending[plan.name] = runner.submit(b, plan.commands, snapshot_at if plan.name in keep_state else None)
+        try:
+            pending[plan.name] = runner.submit(b, plan.commands, snapshot_at if plan.name in keep_state else None)
+        except BaseException:
+            b.close()
+            raise
 
     def finish() -> Decision:
         return _score_step(window, scene0, plans, plans_local, predicted, predicted_safety,
@@ -289,8 +307,12 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
     n_steps = round(scenario.duration_s / STEP_S)
     finished: dict[str, list[Scene]] = {}
     groups: list[_Group] = []
+    if not 1 <= period <= N_FUTURE:
+        raise ValueError(f"period_s must be between {STEP_S} and {N_FUTURE * STEP_S} s, got {period_s}")
     runner = make_runner(workers if scenario.backend == "sumo" else 1)  # highway-env: deep copies here
     k = 0
+    starts: list = []
+    new_groups: list[_Group] = []
     try:
         runner.start()  # workers start while the traffic warms up
         root = run_backend(scenario)
@@ -318,7 +340,8 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
                         snap, branch_scenes = step.snapshot(name)
                         new_groups.append(_Group(_continue_from(g.backend, snap, last=i == len(items) - 1),
                                                  g.scenes + branch_scenes[:period], tuple(sels)))
-                groups = new_groups
+                    step.close()
+                groups, new_groups, starts = new_groups, [], []
                 k += period
                 if progress:
                     progress(period * STEP_S)
@@ -338,8 +361,12 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
         for g in groups:
             for sel in g.selectors:
                 finished[sel] = g.scenes
-    finally:
-        runner.close()
-        for g in groups:
-            g.backend.close()
+    finally:  # normally only `groups`; after an error also whatever the decision had made
+        try:
+            runner.close()
+        finally:
+            for _, step in starts:
+                step.close()
+            for g in [*groups, *new_groups]:
+                g.backend.close()
     return RunResult(decisions, finished, chosen)

@@ -108,6 +108,10 @@ def test_closed_loop_same_result_with_worker_processes():
                   {"name": "change_left", "kind": "change_left"}],
     })
     planner = load_planner(None, sc)
+    import tempfile
+
+    workdirs = lambda: set(Path(tempfile.gettempdir()).glob("epgsim-sumo-*"))  # noqa: E731
+    before = workdirs()
     runs = [closed_loop(sc, 4, planner, "library", {"cv": ConstantVelocityPredictor().predict},
                         ("cv", "keep", "oracle"), workers=w) for w in (1, 2)]
     a, b = runs
@@ -119,3 +123,4 @@ def test_closed_loop_same_result_with_worker_processes():
         xa = np.array([s.xy[s.ego_index] for s in a.trajectories[sel]])
         xb = np.array([s.xy[s.ego_index] for s in b.trajectories[sel]])
         assert np.array_equal(xa, xb) and len(xa) == 51
+    assert workdirs() == before  # every handle closed: the work directories are gone

@@ -183,8 +183,29 @@ def test_worker_processes_play_branches_exactly(env):
     moved.close()
     cmds = [EgoCommand(acceleration=-1.5)] * 5 + [EgoCommand(acceleration=0.0, lane_change=1)] + [KEEP] * 4
     here = BranchRunner().submit(env.branch(), cmds).result()
+    # a snapshot taken on the way changes nothing in the branch, and continues like a rebase
+    kept = BranchRunner().submit(env.branch(), cmds, snapshot_at=4)
+    assert max_diff(kept.result(), here) == 0.0
+    snap, ref = kept.snapshot(), env.branch()
+    play(ref, cmds[:4])
+    ref.rebase()
+    assert max_diff(play(snap, [KEEP] * 3), play(ref, [KEEP] * 3)) == 0.0
+    origin = snap._origin
+    snap.discard()
+    assert not origin.exists()
+    ref.close()
     with ProcessBranchRunner(2) as runner:
         there = [runner.submit(env.branch(), cmds) for _ in range(3)]
+        remote = runner.submit(env.branch(), cmds, snapshot_at=4)
+        adopter = env.branch()
+        adopter.adopt(remote.snapshot())  # the worker's snapshot, taken over by a handle here
+        ref = env.branch()
+        play(ref, cmds[:4])
+        ref.rebase()
+        assert max_diff(play(adopter, [KEEP] * 3), play(ref, [KEEP] * 3)) == 0.0
+        assert max_diff(remote.result(), here) == 0.0
+        for x in (adopter, ref):
+            x.close()
         main_a, main_b = env.branch(), env.branch()
         adv = runner.advance(main_a, cmds[:5]).result()  # played and rebased in a worker, adopted here
         assert max_diff(adv, play(main_b, cmds[:5])) == 0.0

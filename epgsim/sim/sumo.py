@@ -19,11 +19,10 @@ are checked here geometrically as well as by SUMO.
 
 from __future__ import annotations
 
-import itertools
 from itertools import chain
 import math
-import os
 import shutil
+import uuid
 import tempfile
 from pathlib import Path
 
@@ -62,7 +61,6 @@ class SumoBackend:
     """`Backend` on SUMO. Construct with a validated `Scenario`."""
 
     name = "sumo"
-    _handles = itertools.count()
 
     def __init__(self, scenario: Scenario, workdir: str | Path | None = None, collisions: str = "all"):
         """collisions: "all" -- SUMO's collision check reports every collision; "ego" -- only
@@ -191,8 +189,8 @@ class SumoBackend:
         return ids, front
 
     def _save_state(self) -> Path:
-        # the pid keeps the names of branch worker processes (`epgsim.branches`) apart
-        path = self.workdir / f"state-{os.getpid()}-{next(self._handles)}.xml"
+        # unique across the branch worker processes (`epgsim.branches`), whose pids may repeat
+        path = self.workdir / f"state-{uuid.uuid4().hex}.xml"
         libsumo.simulation.saveState(str(path))
         return path
 
@@ -349,15 +347,29 @@ class SumoBackend:
 
     def adopt(self, other: "SumoBackend") -> None:
         """Take over the simulation of ``other``, a copy of this handle that a worker process
-        played and rebased (`epgsim.branches`); this handle keeps its own lifetime bookkeeping."""
-        keep = {k: self.__dict__[k] for k in ("_shared", "_own_dir", "_closed")}
+        played and rebased, or a snapshot of one of its branches (`epgsim.branches`); this
+        handle keeps its own lifetime bookkeeping and what it reads (``scene_radius_m``)."""
+        if self._closed:
+            raise SumoError("this SUMO backend was closed")
+        if other.prune_behind_m != self.prune_behind_m or other.workdir != self.workdir:
+            raise SumoError("adopt: not a simulation of this handle's world")
+        keep = {k: self.__dict__[k] for k in ("_shared", "_own_dir", "_closed", "scene_radius_m")}
         self.__dict__.update(other.__dict__)
         self.__dict__.update(keep)
         if _Process.active is self:
             _Process.active = None
 
     # -- pickling (a handle sent to a branch worker process) ---------------------------------
+    def discard(self) -> None:
+        """Close a snapshot nobody adopted, and delete its state file (it is its own)."""
+        origin = self._origin
+        self.close()
+        if origin is not None:
+            origin.unlink(missing_ok=True)
+
     def __getstate__(self) -> dict:
+        if self._closed:
+            raise SumoError("a closed handle cannot be sent to another process")
         if self._origin is None or self._log:
             raise SumoError("only a handle at its origin (a fresh branch) can be sent to another process")
         state = dict(self.__dict__)
