@@ -162,26 +162,30 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
     plans: list[EgoPlan] = check_plans(planner.propose(window, ego, backend.road_geometry, backend.limits), planner_name)
     names = [p.name for p in plans]
     plans_local = np.stack([to_local(p.future, window.origin, window.heading_rad) for p in plans])
+    pending: dict[str, object] = {}
+
+    def submit(keep_state: set[str]) -> None:
+        for plan in plans:
+            b = backend.branch()
+            if hasattr(b, "scene_radius_m"):
+                b.scene_radius_m = SAFETY_RADIUS_M + 40.0
+            try:
+                pending[plan.name] = runner.submit(b, plan.commands, snapshot_at if plan.name in keep_state else None)
+            except BaseException:
+                b.close()
+                raise
+
+    # the branches start as early as possible: before the predictions when the snapshots to
+    # keep do not depend on them (none asked for, or the oracle's: every plan)
+    early = snapshot_at is None or "oracle" in selectors
+    if early:
+        submit(set(names) if snapshot_at is not None else set())
     predicted = {name: pred(window, plans_local) for name, pred in predictors.items()}
     predicted_safety = _predicted_safety(window, plans_local, predicted)
-    if snapshot_at is None:
-        keep_state: set[str] = set()
-    elif "oracle" in selectors:
-        keep_state = set(names)
-    else:
+    if not early:
         scores = _scores(predicted_safety)
-        keep_state = {"keep" if sel == "keep" else best_plan(dict(zip(names, scores[sel].tolist())))
-                      for sel in selectors}
-    pending = {}
-    for plan in plans:
-        b = backend.branch()
-        if hasattr(b, "scene_radius_m"):
-            b.scene_radius_m = SAFETY_RADIUS_M + 40.0
-        try:
-            pending[plan.name] = runner.submit(b, plan.commands, snapshot_at if plan.name in keep_state else None)
-        except BaseException:
-            b.close()
-            raise
+        submit({"keep" if sel == "keep" else best_plan(dict(zip(names, scores[sel].tolist())))
+                for sel in selectors})
 
     def finish() -> Decision:
         return _score_step(window, scene0, plans, plans_local, predicted, predicted_safety,
@@ -321,6 +325,8 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
         groups[0].scenes.append(root_scene)
         while k < n_steps:
             if k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps:
+                # the oracle's group first: its branches can start before any prediction
+                groups.sort(key=lambda g: "oracle" not in g.selectors)
                 starts = [(g, start_counterfactual_step(g.backend, g.scenes, scenario, planner, planner_name,
                                                         predictors, g.selectors, runner, snapshot_at=period))
                           for g in groups]

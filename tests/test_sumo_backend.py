@@ -215,3 +215,23 @@ def test_worker_processes_play_branches_exactly(env):
             assert max_diff(p.result(), here) == 0.0
     for x in (main_a, main_b):
         x.close()
+
+
+def test_route_steps_change_nothing_in_the_motion(monkeypatch):
+    import epgsim.sim.sumo as sumo_mod
+
+    def with_route_steps(value):
+        def args(*a, **k):
+            out = sumo_mod_args(*a, **k)
+            out[out.index("--route-steps") + 1] = value
+            return out
+        return args
+
+    sumo_mod_args = sumo_mod.sumo_args
+    runs = []
+    for value in ("1", "200"):  # epgsim's setting, SUMO's default
+        monkeypatch.setattr(sumo_mod, "sumo_args", with_route_steps(value))
+        b = SumoBackend(SCENARIO)
+        runs.append([b.reset(6)] + play(b, [KEEP] * 40))
+        b.close()
+    assert max_diff(*runs) == 0.0

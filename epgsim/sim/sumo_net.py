@@ -194,4 +194,8 @@ def sumo_args(s: Scenario, net: Path, routes: Path, seed: int, collisions: bool 
         "--save-state.rng", "true", "--save-state.precision", "17",
         "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
         "--default.speeddev", "0", "--time-to-teleport", "300", "--max-depart-delay", "5",
+        # read the departures 1 s ahead, not SUMO's 200 s: a saved state then holds only the
+        # vehicles about to depart instead of ~250 pending ones, and a reload costs ~40% less
+        # (measured 100 -> 60 ms at 380 vehicles); the motion is the same (tested)
+        "--route-steps", "1",
     ]
