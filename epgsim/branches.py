@@ -13,8 +13,8 @@ Both runners have ``submit(handle, commands, snapshot_at=None) -> Pending``
 (``Pending.result()`` gives the list of Scenes, one per command; the handle is closed;
 ``Pending.snapshot()`` a handle of the state after ``snapshot_at`` commands, to be `adopt`ed:
 how the branch of the chosen plan also moves the closed loop's main line on), ``advance(handle, commands) -> Pending``
-(the same, but the handle lives on: it is moved on by the commands and rebased, so that every
-step of SUMO can run in the workers, the closed loop's main lines included) and ``close()``.
+(the same, but the handle lives on: it is moved on by the commands and rebased; the closed loop's
+steps after its last decision) and ``close()``.
 Both return at once, so the caller can predict while the branches play.
 """
 
@@ -31,6 +31,8 @@ from epgsim.sim.base import EgoCommand, Scene
 
 class Pending(Protocol):
     def result(self) -> list[Scene]: ...
+
+    def snapshot(self): ...  # `submit` only: the handle after ``snapshot_at`` commands, or None
 
 
 def play(handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None) -> tuple[list[Scene], object]:
@@ -155,7 +157,7 @@ class BranchRunner:
 
 
 class ProcessBranchRunner(BranchRunner):
-    """Plays SUMO branches in ``workers`` spawned processes (started on the first submit)."""
+    """Plays SUMO branches in ``workers`` spawned processes (started by `start` or the first submit)."""
 
     def __init__(self, workers: int):
         if workers < 2:
@@ -204,9 +206,12 @@ class ProcessBranchRunner(BranchRunner):
             self._pool = None
 
 
-def make_runner(workers: int | None) -> BranchRunner:
+def make_runner(workers: int | None, backend: str = "sumo") -> BranchRunner:
     """``workers``: processes that play branches (None: one per CPU core, at most 4; 1: none,
-    everything in this process)."""
+    everything in this process). Only SUMO needs them: other backends (highway-env's deep
+    copies) always play here."""
+    if backend != "sumo":
+        return BranchRunner()
     if workers is None:
         workers = min(4, os.cpu_count() or 1)
     return ProcessBranchRunner(workers) if workers >= 2 else BranchRunner()

@@ -40,8 +40,14 @@ def validate(files: tuple[str, ...]) -> int:
 
 
 def _predictors(sc) -> dict:
+    """The closed loop's predictors. One torch thread: the branch workers take the cores, and
+    the predictions are the same whatever ``--workers`` is."""
+    import torch
+
     from epgsim.predict import checkpoint as ck
     from epgsim.predict.base import ConstantVelocityPredictor, TorchPredictor
+
+    torch.set_num_threads(1)
 
     path = ck.resolve(sc.predictor.checkpoint)
     try:
@@ -73,9 +79,6 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
     out_dir = Path(out) if out else Path(sc.output.dir) / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     planner = load_planner(sc.planner, sc)
     predictors = _predictors(sc)
-    import torch
-
-    torch.set_num_threads(1)  # the branch workers take the cores; and the same result for any --workers
     t0 = time.perf_counter()
     bar = tqdm(total=sc.duration_s, unit="sim-s", desc="run", disable=not sys.stderr.isatty(), leave=False)
     result = closed_loop(sc, seed, planner, sc.planner or "library", predictors, SELECTORS, progress=bar.update,
@@ -129,11 +132,8 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
     if names and "keep" not in names:
         raise UserError("--plans: must include 'keep' (the reference for plan effects)")
     predictors = _predictors(sc)
-    import torch
-
-    torch.set_num_threads(1)  # as in `epgsim run`: the same predictions
     backend = run_backend(sc)
-    runner = make_runner(workers if sc.backend == "sumo" else 1)
+    runner = make_runner(workers, sc.backend)
     try:
         scenes = [backend.reset(seed)]
         for _ in range(round(at_s / STEP_S)):

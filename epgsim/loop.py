@@ -23,7 +23,7 @@ from typing import Callable
 
 import numpy as np
 
-from epgsim.branches import BranchRunner, _Done, make_runner
+from epgsim.branches import BranchRunner, make_runner
 from epgsim.data.tracks import Tracks
 from epgsim.data.windows import N_FUTURE, N_HISTORY, Window, neighbours, to_local
 from epgsim.evaluate import safety as S
@@ -36,10 +36,12 @@ from planners.library import EgoPlan
 SELECTORS = ("epg_mgcn", "cv", "keep", "oracle")
 SAFETY_RADIUS_M = 60.0  # true safety is judged against every vehicle this close to the ego at t0
 #: the world of `epgsim run` / `epgsim compare` (SUMO): vehicles this far [m] behind the ego are
-#: taken out (`SumoBackend.prune_behind_m`). A vehicle 200 m behind would need 40 m/s more
+#: taken out (`SumoBackend.prune_behind_m`). A vehicle 300 m behind would need 55 m/s more
 #: than the ego to reach the 27 m neighbourhood within the 5 s horizon; in the default scenario
-#: this removes 80-200 of 450-540 vehicles, and each reload and step costs about as much less.
+#: this removes about 70-200 of 450-540 vehicles, and reloads and steps cost about as much less.
 PRUNE_BEHIND_M = 300.0
+#: Scenes of the run world (main line and branches alike) hold the vehicles this close [m]
+SCENE_RADIUS_M = SAFETY_RADIUS_M + 40.0
 
 
 def run_backend(scenario: Scenario):
@@ -49,7 +51,7 @@ def run_backend(scenario: Scenario):
     backend = make_backend(scenario, collisions="ego")
     if hasattr(backend, "prune_behind_m"):
         backend.prune_behind_m = PRUNE_BEHIND_M
-        backend.scene_radius_m = SAFETY_RADIUS_M + 40.0  # as the branches: the same Scenes anywhere
+        backend.scene_radius_m = SCENE_RADIUS_M
     return backend
 
 #: (window, plans (K, 25, 2) local) -> predicted futures (K, N, 25, 2) local, agent 0 = the plan
@@ -168,7 +170,7 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
         for plan in plans:
             b = backend.branch()
             if hasattr(b, "scene_radius_m"):
-                b.scene_radius_m = SAFETY_RADIUS_M + 40.0
+                b.scene_radius_m = SCENE_RADIUS_M
             try:
                 pending[plan.name] = runner.submit(b, plan.commands, snapshot_at if plan.name in keep_state else None)
             except BaseException:
@@ -313,7 +315,7 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
     groups: list[_Group] = []
     if not 1 <= period <= N_FUTURE:
         raise ValueError(f"period_s must be between {STEP_S} and {N_FUTURE * STEP_S} s, got {period_s}")
-    runner = make_runner(workers if scenario.backend == "sumo" else 1)  # highway-env: deep copies here
+    runner = make_runner(workers, scenario.backend)
     k = 0
     starts: list = []
     new_groups: list[_Group] = []
@@ -354,13 +356,12 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
                 continue
             # up to the next decision time (or the end), each group at once
             n = min(period - k % period, n_steps - k)
-            moves = []
-            for g in groups:
-                cmds = [KEEP] * n
-                moves.append(runner.advance(g.backend, cmds) if decisions else _Done(
-                    [g.backend.step(c) for c in cmds]))  # before the first decision: here
-            for g, m in zip(groups, moves):
-                g.scenes.extend(m.result())
+            if not decisions:  # the first 3 s, one group: here
+                groups[0].scenes.extend(groups[0].backend.step(KEEP) for _ in range(n))
+            else:  # after the last decision: in the workers
+                moves = [runner.advance(g.backend, [KEEP] * n) for g in groups]
+                for g, m in zip(groups, moves):
+                    g.scenes.extend(m.result())
             k += n
             if progress:
                 progress(n * STEP_S)

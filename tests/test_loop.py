@@ -20,6 +20,17 @@ from planners.base import check_plans, load_planner
 
 TESTS = Path(__file__).resolve().parent
 BASE = {"name": "t", "backend": "sumo"}
+#: a short closed loop on a small SUMO road with a bottleneck, 3 plans
+TINY_RUN = {
+    "name": "tiny_run", "backend": "sumo", "seed": 2, "duration_s": 9,
+    "road": {"type": "straight", "lanes": 3, "length_m": 800,
+             "bottleneck": {"start_x_m": 650, "length_m": 100, "speed_limit_mps": 9.0}},
+    "traffic": {"demand_vph_per_lane": [1800, 1900, 2000], "warmup_s": 40,
+                "mix": {"car": 0.8, "truck": 0.15, "motorcycle": 0.05}},
+    "ego": {"lane": 1, "start_x_m": 350},
+    "plans": [{"name": "keep", "kind": "keep"}, {"name": "decelerate", "kind": "decelerate"},
+              {"name": "change_left", "kind": "change_left"}],
+}
 
 
 def test_user_planner_loaded_and_checked():
@@ -52,17 +63,7 @@ def test_run_and_compare_smoke(tmp_path):
     torch.manual_seed(0)
     cfg = ModelConfig(hidden=8)
     ck.save(tmp_path / "m.pt", EPGMGCN(cfg), cfg, {"model_name": "epg_mgcn"})
-    scenario = {
-        "name": "tiny_run", "backend": "sumo", "seed": 2, "duration_s": 9,
-        "road": {"type": "straight", "lanes": 3, "length_m": 800,
-                 "bottleneck": {"start_x_m": 650, "length_m": 100, "speed_limit_mps": 9.0}},
-        "traffic": {"demand_vph_per_lane": [1800, 1900, 2000], "warmup_s": 40,
-                    "mix": {"car": 0.8, "truck": 0.15, "motorcycle": 0.05}},
-        "ego": {"lane": 1, "start_x_m": 350},
-        "plans": [{"name": "keep", "kind": "keep"}, {"name": "decelerate", "kind": "decelerate"},
-                  {"name": "change_left", "kind": "change_left"}],
-        "predictor": {"checkpoint": str(tmp_path / "m.pt")},
-    }
+    scenario = {**TINY_RUN, "predictor": {"checkpoint": str(tmp_path / "m.pt")}}
     f = tmp_path / "s.yaml"
     f.write_text(yaml.safe_dump(scenario))
     out = tmp_path / "run"
@@ -97,16 +98,7 @@ def test_closed_loop_same_result_with_worker_processes():
     from epgsim.loop import SELECTORS, closed_loop
     from epgsim.predict.base import ConstantVelocityPredictor
 
-    sc = parse_scenario({
-        "name": "tiny_loop", "backend": "sumo", "seed": 4, "duration_s": 10,
-        "road": {"type": "straight", "lanes": 3, "length_m": 900,
-                 "bottleneck": {"start_x_m": 700, "length_m": 100, "speed_limit_mps": 9.0}},
-        "traffic": {"demand_vph_per_lane": [1800, 1900, 2000], "warmup_s": 40,
-                    "mix": {"car": 0.8, "truck": 0.15, "motorcycle": 0.05}},
-        "ego": {"lane": 1, "start_x_m": 450},
-        "plans": [{"name": "keep", "kind": "keep"}, {"name": "decelerate", "kind": "decelerate"},
-                  {"name": "change_left", "kind": "change_left"}],
-    })
+    sc = parse_scenario({**TINY_RUN, "seed": 4, "duration_s": 10})  # 3 decision times
     planner = load_planner(None, sc)
     import tempfile
 

@@ -17,6 +17,8 @@ import shutil
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROWS = ("cv", "vlstm", "no_plan", "epg_mgcn", "epg_mgcn_finetuned")
 ABLATIONS = {"A1": "G^D", "A2": "+G^V", "A3": "+G^P", "A4": "+G^C", "A5": "+planning-guided prediction",
              "A6": "+category-specific GRU (full)"}
@@ -39,8 +41,6 @@ def plan_signal(windows) -> dict:
     ADE between the natural and the planned future), over all neighbours, those behind the ego
     (local x < 0) and those behind in the ego's lane (|y| < 1.85 m). A model that knew the plan
     perfectly could lower the no-plan model's error on planned windows by at most about this."""
-    import numpy as np
-
     by_moment = defaultdict(dict)
     for w in windows:
         by_moment[(w.scene_id, round(float(w.t_s), 3), int(w.ids[0]))].setdefault(w.kind, w)

@@ -312,12 +312,8 @@ class SumoBackend:
         else:
             self.activate()
             origin = self._save_state()
-        child = object.__new__(SumoBackend)
-        child.__dict__.update(self.__dict__)
-        child._statics = dict(self._statics)
-        for h in (self, child):
-            h._origin, h._log = origin, []
-        self._shared["refs"] += 1
+        child = self._sibling(origin)
+        self._origin, self._log = origin, []
         if _Process.active is self:
             _Process.active = None  # both restart from the origin: identical futures
         return child
@@ -338,12 +334,16 @@ class SumoBackend:
         timestamp aside). How a branch that plays the chosen plan also gives the next state of
         the closed loop's main line."""
         self.activate()
-        snap = object.__new__(SumoBackend)
-        snap.__dict__.update(self.__dict__)
-        snap._statics = dict(self._statics)
-        snap._origin, snap._log = self._save_state(), []
+        return self._sibling(self._save_state())
+
+    def _sibling(self, origin: Path) -> "SumoBackend":
+        """A new handle of this world and work directory whose simulation is ``origin``."""
+        h = object.__new__(SumoBackend)
+        h.__dict__.update(self.__dict__)
+        h._statics = dict(self._statics)
+        h._origin, h._log = origin, []
         self._shared["refs"] += 1
-        return snap
+        return h
 
     def adopt(self, other: "SumoBackend") -> None:
         """Take over the simulation of ``other``, a copy of this handle that a worker process
@@ -359,7 +359,6 @@ class SumoBackend:
         if _Process.active is self:
             _Process.active = None
 
-    # -- pickling (a handle sent to a branch worker process) ---------------------------------
     def discard(self) -> None:
         """Close a snapshot nobody adopted, and delete its state file (it is its own)."""
         origin = self._origin
@@ -367,6 +366,7 @@ class SumoBackend:
         if origin is not None:
             origin.unlink(missing_ok=True)
 
+    # -- pickling (a handle sent to a branch worker process) ---------------------------------
     def __getstate__(self) -> dict:
         if self._closed:
             raise SumoError("a closed handle cannot be sent to another process")
