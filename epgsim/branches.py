@@ -14,8 +14,16 @@ Both runners have ``submit(handle, commands, snapshot_at=None) -> Pending``
 ``Pending.snapshot()`` a handle of the state after ``snapshot_at`` commands, to be `adopt`ed:
 how the branch of the chosen plan also moves the closed loop's main line on), ``advance(handle, commands) -> Pending``
 (the same, but the handle lives on: it is moved on by the commands and rebased; the closed loop's
-steps after its last decision) and ``close()``.
-Both return at once, so the caller can predict while the branches play.
+steps after its last decision), ``submit_group(handles, commands, snapshot_at) -> [Pending]`` (the
+branches of one decision point together, see below) and ``close()``.
+All return at once, so the caller can predict while the branches play.
+
+A group of SUMO branches that start from one state is split among the workers; each reloads that
+state once and plays its branches in forked children (`_play_forked`). A fork copies the loaded
+simulation bit for bit, so a child plays exactly what a reload would have given (tested against
+the in-process runner), for about 10 ms (fork, pickling, exit) instead of a full reload (about
+50-65 ms at the default scenario's ~400 vehicles). Without ``os.fork``, the branches are
+submitted one by one.
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import pickle
+import traceback
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Protocol, Sequence
 
@@ -69,6 +78,54 @@ def _play_pickled(handle_bytes: bytes, commands: Sequence[EgoCommand], snapshot_
     payload = pickle.dumps(snap)
     snap.close()
     return scenes, payload
+
+
+def _fork_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None) -> tuple[int, int]:
+    """Play a branch of ``handle``'s loaded simulation in a forked child: (its pid, the pipe
+    its result comes through)."""
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: play, send the result, leave without any cleanup
+        os.close(r)
+        code = 0
+        try:
+            scenes, snap = play(handle, commands, snapshot_at)
+            out = ("ok", (scenes, None if snap is None else pickle.dumps(snap)))
+        except BaseException:  # noqa: BLE001 - reported to the parent
+            out, code = ("error", traceback.format_exc()), 1
+        try:
+            with os.fdopen(w, "wb") as f:
+                pickle.dump(out, f, protocol=pickle.HIGHEST_PROTOCOL)
+        finally:
+            os._exit(code)
+    os.close(w)
+    return pid, r
+
+
+def _collect(pid: int, r: int) -> tuple[list[Scene], bytes | None]:
+    try:
+        with os.fdopen(r, "rb") as f:
+            data = f.read()
+    finally:
+        os.waitpid(pid, 0)
+    if not data:
+        raise RuntimeError("a forked branch process died without a result")
+    status, value = pickle.loads(data)
+    if status != "ok":
+        raise RuntimeError(f"a forked branch process failed:\n{value}")
+    return value
+
+
+def _play_forked(handle_bytes: bytes, commands: Sequence[Sequence[EgoCommand]],
+                 snapshot_at: Sequence[int | None]) -> list[tuple[list[Scene], bytes | None]]:
+    """A worker's job: load the branches' common origin once, then play each branch in a forked
+    child, one after the other; `_play_pickled`'s result per branch."""
+    handle = pickle.loads(handle_bytes)
+    try:
+        handle.activate()
+        return [_collect(*_fork_branch(handle, c, at)) for c, at in zip(commands, snapshot_at)]
+    finally:
+        handle.close()
 
 
 def _advance(handle, commands: Sequence[EgoCommand]) -> list[Scene]:
@@ -132,6 +189,20 @@ class _Remote:
         return self._get()[1]
 
 
+class _InGroup(_Remote):
+    """Branch ``i`` of a group playing in a worker (`_play_forked`)."""
+
+    def __init__(self, future: Future, i: int):
+        super().__init__(future)
+        self._i = i
+
+    def _get(self):
+        if self._out is None:
+            scenes, payload = self._future.result()[self._i]
+            self._out = (scenes, None if payload is None else pickle.loads(payload))
+        return self._out
+
+
 class BranchRunner:
     """Plays each branch when it is submitted, in this process."""
 
@@ -139,6 +210,14 @@ class BranchRunner:
 
     def submit(self, handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None) -> Pending:
         return _Done(*play(handle, commands, snapshot_at))
+
+    def submit_group(self, handles: Sequence, commands: Sequence[Sequence[EgoCommand]],
+                     snapshot_at: Sequence[int | None]) -> list[Pending]:
+        """`submit` for each (handle, commands, snapshot_at); the handles are fresh branches of
+        one handle (one state), which lets a runner play them together."""
+        if not len(handles) == len(commands) == len(snapshot_at):
+            raise ValueError("submit_group: one commands list and one snapshot_at per handle")
+        return [self.submit(h, c, s) for h, c, s in zip(handles, commands, snapshot_at)]
 
     def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:
         return _Done(_advance(handle, commands))
@@ -171,6 +250,27 @@ class ProcessBranchRunner(BranchRunner):
         payload = pickle.dumps(handle)  # now: the pool pickles its arguments later, in a thread
         handle.close()  # this process's copy; the worker plays (and closes) its own
         return _Remote(self._executor().submit(_play_pickled, payload, list(commands), snapshot_at))
+
+    def submit_group(self, handles: Sequence, commands: Sequence[Sequence[EgoCommand]],
+                     snapshot_at: Sequence[int | None]) -> list[Pending]:
+        origins = {getattr(h, "origin_file", None) for h in handles}
+        if (not hasattr(os, "fork") or len(handles) < 2 or len(origins) != 1 or None in origins
+                or not len(handles) == len(commands) == len(snapshot_at)):
+            return super().submit_group(handles, commands, snapshot_at)
+        payload = pickle.dumps(handles[0])
+        for h in handles:  # this process's copies; the worker's children play their own
+            h.close()
+        n = len(handles)
+        out: list = [None] * n
+        # one job per worker: each reloads the state once and plays its share, one child at a
+        # time (as many simulations at once as workers; measured: slightly less CPU than all
+        # of a job's children at once)
+        for part in (list(range(i, n, self.workers)) for i in range(min(self.workers, n))):
+            future = self._executor().submit(_play_forked, payload, [list(commands[i]) for i in part],
+                                             [snapshot_at[i] for i in part])
+            for j, i in enumerate(part):
+                out[i] = _InGroup(future, j)
+        return out
 
     def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:
         if getattr(handle, "name", None) != "sumo" or getattr(handle, "_log", None):

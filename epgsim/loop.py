@@ -167,15 +167,19 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
     pending: dict[str, object] = {}
 
     def submit(keep_state: set[str]) -> None:
-        for plan in plans:
-            b = backend.branch()
-            if hasattr(b, "scene_radius_m"):
-                b.scene_radius_m = SCENE_RADIUS_M
-            try:
-                pending[plan.name] = runner.submit(b, plan.commands, snapshot_at if plan.name in keep_state else None)
-            except BaseException:
+        handles = []
+        try:
+            for _ in plans:
+                handles.append(backend.branch())
+                if hasattr(handles[-1], "scene_radius_m"):
+                    handles[-1].scene_radius_m = SCENE_RADIUS_M
+            played = runner.submit_group(handles, [p.commands for p in plans],
+                                         [snapshot_at if n in keep_state else None for n in names])
+        except BaseException:
+            for b in handles:
                 b.close()
-                raise
+            raise
+        pending.update(zip(names, played))
 
     # the branches start as early as possible: before the predictions when the snapshots to
     # keep do not depend on them (none asked for, or the oracle's: every plan)

@@ -217,6 +217,31 @@ def test_worker_processes_play_branches_exactly(env):
         x.close()
 
 
+def test_group_of_branches_forked_in_a_worker_is_exact(env):
+    from epgsim.branches import BranchRunner, ProcessBranchRunner
+
+    plans = [[EgoCommand(acceleration=-2.0)] * 6, [KEEP] * 6,
+             [EgoCommand(acceleration=0.5, lane_change=1)] + [EgoCommand(acceleration=0.5)] * 5]
+    snaps = [None, 3, 3]
+    ref = BranchRunner().submit_group([env.branch() for _ in plans], plans, snaps)
+    with ProcessBranchRunner(2) as runner:
+        forked = runner.submit_group([env.branch() for _ in plans], plans, snaps)
+        for a, b in zip(ref, forked):
+            assert max_diff(a.result(), b.result()) == 0.0
+        assert forked[0].snapshot() is None
+        for a, b in zip(ref[1:], forked[1:]):  # the children's snapshots go on like the ones here
+            sa, sb = a.snapshot(), b.snapshot()
+            adopter = env.branch()
+            adopter.adopt(sb)
+            sb.close()
+            assert max_diff(play(sa, [KEEP] * 3), play(adopter, [KEEP] * 3)) == 0.0
+            assert len(a.result()) == 6
+        lone = env.branch()
+        with pytest.raises(ValueError):
+            runner.submit_group([lone], plans, snaps)
+        lone.close()
+
+
 def test_route_steps_change_nothing_in_the_motion(monkeypatch):
     import epgsim.sim.sumo as sumo_mod
 

@@ -382,6 +382,12 @@ class SumoBackend:
         self._shared, self._own_dir = {"refs": 1}, False
 
     @property
+    def origin_file(self) -> Path | None:
+        """The state file this handle's simulation is, when nothing was played since (a fresh
+        branch); None otherwise. Handles with the same one are the same simulation."""
+        return self._origin if not self._log and not self._closed else None
+
+    @property
     def ego_state(self) -> EgoState:
         """The ego's exact kinematic state (what plans are realised from)."""
         return self._ego
