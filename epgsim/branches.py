@@ -18,8 +18,8 @@ steps after its last decision), ``submit_group(handles, commands, snapshot_at) -
 branches of one decision point together, see below) and ``close()``.
 All return at once, so the caller can predict while the branches play.
 
-A group of SUMO branches that start from one state is split among the workers; each reloads that
-state once and plays its branches in forked children (`_play_forked`). A fork copies the loaded
+A group of SUMO branches that start from one state plays in one worker, which reloads that state
+once and plays the branches in forked children, one after the other (`_play_forked`). A fork copies the loaded
 simulation bit for bit, so a child plays exactly what a reload would have given (tested against
 the in-process runner), for about 10 ms (fork, pickling, exit) instead of a full reload (about
 50-65 ms at the default scenario's ~400 vehicles). Without ``os.fork``, the branches are
@@ -260,17 +260,12 @@ class ProcessBranchRunner(BranchRunner):
         payload = pickle.dumps(handles[0])
         for h in handles:  # this process's copies; the worker's children play their own
             h.close()
-        n = len(handles)
-        out: list = [None] * n
-        # one job per worker: each reloads the state once and plays its share, one child at a
-        # time (as many simulations at once as workers; measured: slightly less CPU than all
-        # of a job's children at once)
-        for part in (list(range(i, n, self.workers)) for i in range(min(self.workers, n))):
-            future = self._executor().submit(_play_forked, payload, [list(commands[i]) for i in part],
-                                             [snapshot_at[i] for i in part])
-            for j, i in enumerate(part):
-                out[i] = _InGroup(future, j)
-        return out
+        # one job: the worker reloads the state once and plays the branches one after the
+        # other, each in a forked child (measured: ~8% less CPU per run than splitting a group
+        # among the workers, which costs one reload each; the closed loop keeps every worker
+        # busy with several groups at once)
+        future = self._executor().submit(_play_forked, payload, [list(c) for c in commands], list(snapshot_at))
+        return [_InGroup(future, i) for i in range(len(handles))]
 
     def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:
         if getattr(handle, "name", None) != "sumo" or getattr(handle, "_log", None):

@@ -18,6 +18,7 @@ the state and its counterfactual step; a group splits when its selectors choose 
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -269,9 +270,11 @@ def choose(decision: Decision, selector: str) -> str:
 
 @dataclass
 class _Group:
+    """Selectors that have chosen alike so far, so they share one simulation."""
     backend: object
     scenes: list[Scene]
     selectors: tuple[str, ...]
+    k: int  # steps played
 
 
 def _continue_from(backend, snap, last: bool):
@@ -301,83 +304,99 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
                 workers: int | None = 1) -> RunResult:
     """Every selector's closed loop over the scenario's duration, on one tree of exact branches.
 
+    Selectors that have chosen alike so far share a simulation (a group). At each decision a
+    group splits by the plans its selectors choose, and each part goes on from the state the
+    chosen plan's branch reached after one period (`PendingStep.snapshot`), so the main line is
+    never played separately. Groups are independent of each other: each starts its next
+    decision as soon as its own is scored, while the others' branches still play, which keeps
+    the workers busy. Decisions come out in time order, the oracle's group first at each time.
+
     workers: processes that play the counterfactual branches (`epgsim.branches.make_runner`;
     1 = all in this process). The result does not depend on it.
-
-    Cost (SUMO): a handle that is switched in is reloaded from its origin state and replays
-    its moves since (`epgsim.sim.sumo`). So the main line is never played separately: the
-    branch of the chosen plan keeps a snapshot of its state after one period (`PendingStep`)
-    and the group goes on from it; the groups play the steps after the last decision at once,
-    rebased. With workers, every SUMO step after the first decision runs in them.
     The world is `run_backend`'s.
     """
     decisions: list[Decision] = []
     chosen: dict[str, list[tuple[float, str]]] = {s: [] for s in selectors}
     period = round(period_s / STEP_S)
     n_steps = round(scenario.duration_s / STEP_S)
-    finished: dict[str, list[Scene]] = {}
-    groups: list[_Group] = []
     if not 1 <= period <= N_FUTURE:
         raise ValueError(f"period_s must be between {STEP_S} and {N_FUTURE * STEP_S} s, got {period_s}")
+
+    def is_decision(k: int) -> bool:
+        return k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps
+
     runner = make_runner(workers, scenario.backend)
-    k = 0
-    starts: list = []
-    new_groups: list[_Group] = []
+    in_flight: deque[tuple[_Group, PendingStep]] = deque()
+    tails: list[_Group] = []  # groups past their last decision
+    alive: list[_Group] = []  # every group whose handle is still to be closed here
+    reported = 0
+
+    def report(k: int) -> None:
+        nonlocal reported
+        if progress and k > reported:
+            progress((k - reported) * STEP_S)
+        reported = max(reported, k)
+
+    def go_on(g: _Group) -> None:
+        if is_decision(g.k):
+            in_flight.append((g, start_counterfactual_step(g.backend, g.scenes, scenario, planner, planner_name,
+                                                           predictors, g.selectors, runner, snapshot_at=period)))
+        else:
+            tails.append(g)
+
     try:
         runner.start()  # workers start while the traffic warms up
         root = run_backend(scenario)
-        groups = [_Group(root, [], tuple(selectors))]
-        root_scene = root.reset(seed)
-        groups[0].scenes.append(root_scene)
-        while k < n_steps:
-            if k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps:
-                # the oracle's group first: its branches can start before any prediction
-                groups.sort(key=lambda g: "oracle" not in g.selectors)
-                starts = [(g, start_counterfactual_step(g.backend, g.scenes, scenario, planner, planner_name,
-                                                        predictors, g.selectors, runner, snapshot_at=period))
-                          for g in groups]
-                new_groups = []
-                for g, step in starts:
-                    d = step.finish()
-                    by_plan: dict[str, list[str]] = {}
-                    for sel in g.selectors:
-                        name = choose(d, sel)
-                        d.chosen[sel] = name
-                        chosen[sel].append((d.t_s, name))
-                        by_plan.setdefault(name, []).append(sel)
-                    decisions.append(d)
-                    items = list(by_plan.items())
-                    for i, (name, sels) in enumerate(items):
-                        # the chosen plan's branch kept its state after one period: go on from it
-                        snap, branch_scenes = step.snapshot(name)
-                        new_groups.append(_Group(_continue_from(g.backend, snap, last=i == len(items) - 1),
-                                                 g.scenes + branch_scenes[:period], tuple(sels)))
-                    step.close()
-                groups, new_groups, starts = new_groups, [], []
-                k += period
-                if progress:
-                    progress(period * STEP_S)
-                continue
-            # up to the next decision time (or the end), each group at once
-            n = min(period - k % period, n_steps - k)
-            if not decisions:  # the first 3 s, one group: here
-                groups[0].scenes.extend(groups[0].backend.step(KEEP) for _ in range(n))
-            else:  # after the last decision: in the workers
-                moves = [runner.advance(g.backend, [KEEP] * n) for g in groups]
-                for g, m in zip(groups, moves):
-                    g.scenes.extend(m.result())
-            k += n
-            if progress:
-                progress(n * STEP_S)
-        for g in groups:
-            for sel in g.selectors:
-                finished[sel] = g.scenes
-    finally:  # normally only `groups`; after an error also whatever the decision had made
+        alive.append(_Group(root, [root.reset(seed)], tuple(selectors), 0))
+        g0 = alive[0]
+        while g0.k < n_steps and not is_decision(g0.k):  # up to the first decision: here
+            g0.scenes.append(root.step(KEEP))
+            g0.k += 1
+        report(g0.k)
+        go_on(g0)
+        while in_flight:
+            g, step = in_flight.popleft()
+            try:
+                d = step.finish()
+                by_plan: dict[str, list[str]] = {}
+                for sel in g.selectors:
+                    name = choose(d, sel)
+                    d.chosen[sel] = name
+                    chosen[sel].append((d.t_s, name))
+                    by_plan.setdefault(name, []).append(sel)
+                decisions.append(d)
+                # the oracle's part first: its next branches can start before any prediction
+                items = sorted(by_plan.items(), key=lambda item: "oracle" not in item[1])
+                parts = []
+                for i, (name, sels) in enumerate(items):
+                    snap, branch_scenes = step.snapshot(name)
+                    parts.append(_Group(_continue_from(g.backend, snap, last=i == len(items) - 1),
+                                        g.scenes + branch_scenes[:period], tuple(sels), g.k + period))
+                    alive.append(parts[-1])
+                alive.remove(g)  # its handle went on in the last part
+            finally:
+                step.close()
+            for part in parts:
+                go_on(part)
+            report(min(h.k for h in [*(h for h, _ in in_flight), *tails]))
+        # after the last decision: every group at once, one period at a time, rebased after each
+        # like the main line before (a reload, not an in-memory continuation: the two differ by
+        # ~1e-3 m after 3 s)
+        while any(g.k < n_steps for g in tails):
+            moving = [g for g in tails if g.k < n_steps]
+            n = [min(period, n_steps - g.k) for g in moving]
+            moves = [runner.advance(g.backend, [KEEP] * m) for g, m in zip(moving, n)]
+            for g, m, mv in zip(moving, n, moves):
+                g.scenes.extend(mv.result())
+                g.k += m
+            report(min(g.k for g in tails))
+        finished = {sel: g.scenes for g in tails for sel in g.selectors}
+    finally:  # normally only the groups' handles; after an error also what a decision had made
         try:
             runner.close()
         finally:
-            for _, step in starts:
+            for _, step in in_flight:
                 step.close()
-            for g in [*groups, *new_groups]:
+            for g in alive:
                 g.backend.close()
     return RunResult(decisions, finished, chosen)

@@ -20,7 +20,8 @@ VEL_SCALE_MPS = 10.0
 def temporal_window(y: torch.Tensor) -> torch.Tensor:
     """(..., T, N, C) -> (..., T, N, 3C): slices t-1, t, t+1 (zero padded at both ends)."""
     yp = F.pad(y, (0, 0, 0, 0, 1, 1))
-    return torch.cat([yp[..., :-2, :, :], yp[..., 1:-1, :, :], yp[..., 2:, :, :]], dim=-1)
+    t = y.shape[-3]
+    return torch.cat([yp.narrow(-3, 0, t), yp.narrow(-3, 1, t), yp.narrow(-3, 2, t)], dim=-1)
 
 
 class GraphConvBlock(nn.Module):
@@ -128,9 +129,12 @@ def _gru_update(gi: torch.Tensor, gh: torch.Tensor, h: torch.Tensor) -> torch.Te
     ``r, z = sigmoid(gi_rz + gh_rz)``, ``n = tanh(gi_n + r * gh_n)``, ``h' = (1 - z) n + z h``
     (written with few fused ops: on a CPU each op costs a few microseconds of overhead)."""
     k = h.shape[-1]
-    rz = torch.sigmoid(gi[..., :2 * k] + gh[..., :2 * k])
-    n = torch.tanh(torch.addcmul(gi[..., 2 * k:], rz[..., :k], gh[..., 2 * k:]))
-    return torch.lerp(n, h, rz[..., k:])
+    # split, not slices: a slice's backward writes into a zero-filled copy of the whole input
+    gi_rz, gi_n = gi.split([2 * k, k], -1)
+    gh_rz, gh_n = gh.split([2 * k, k], -1)
+    r, z = torch.sigmoid(gi_rz + gh_rz).split(k, -1)
+    n = torch.tanh(torch.addcmul(gi_n, r, gh_n))
+    return torch.lerp(n, h, z)
 
 
 class GroupedDecoders(nn.Module):
@@ -197,8 +201,9 @@ class GroupedDecoders(nn.Module):
 
         gi = x @ w["e_wih"] + w["e_bih"]  # (G, M, T, 3H): input gates of every step at once
         h = x.new_zeros(x.shape[0], m, w["e_whh"].shape[1])
-        for t in range(x.shape[2]):
-            h = _gru_update(gi[:, :, t], torch.baddbmm(w["e_bhh"], h, w["e_whh"]), h)
+        # unbind, not gi[:, :, t]: each indexing's backward would zero-fill a copy of all of gi
+        for gi_t in gi.unbind(2):
+            h = _gru_update(gi_t, torch.baddbmm(w["e_bhh"], h, w["e_whh"]), h)
         # Decoder step as ONE matmul: [p, v, h] @ W -> (pre-activation r|z, input part of n,
         # hidden part of n), with the input scaling and the head's 10 m/s folded into the
         # stacked weights (the same maths as `TrajectoryDecoder.forward`, fewer ops).
@@ -218,12 +223,13 @@ class GroupedDecoders(nn.Module):
         h_w, v_b = w["h_w"] * VEL_SCALE_MPS, v0 + VEL_SCALE_MPS * w["h_b"]
         p, v = p0, v0
         traj = []
+        guide_k = gd.unbind(2) if guided else None
         for k in range(n_steps):
-            inp = [p, v, gd[:, :, k] - p, h] if guided else [p, v, h]
-            g = torch.baddbmm(b_step, torch.cat(inp, dim=-1), w_step)
-            rz = torch.sigmoid(g[..., :2 * hid])
-            n = torch.tanh(torch.addcmul(g[..., 2 * hid:3 * hid], rz[..., :hid], g[..., 3 * hid:]))
-            h = torch.lerp(n, h, rz[..., hid:])
+            inp = [p, v, guide_k[k] - p, h] if guided else [p, v, h]
+            g_rz, g_ni, g_nh = torch.baddbmm(b_step, torch.cat(inp, dim=-1), w_step).split([2 * hid, hid, hid], -1)
+            r, z = torch.sigmoid(g_rz).split(hid, -1)
+            n = torch.tanh(torch.addcmul(g_ni, r, g_nh))
+            h = torch.lerp(n, h, z)
             v = torch.baddbmm(v_b, h, h_w)  # v0 + 10 m/s * head(h)
             p = torch.add(p, v, alpha=dt)
             traj.append(p)

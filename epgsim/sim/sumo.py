@@ -320,7 +320,9 @@ class SumoBackend:
 
     def rebase(self) -> None:
         """Make the present state this handle's origin (saved now), so that switching it in
-        later reloads it without replaying any moves. The simulation it describes is unchanged."""
+        later reloads it without replaying any moves. The state it describes is unchanged, but
+        going on from a reload is not bit for bit going on in memory (measured: 8e-4 m apart
+        after 3 s of keep), so a world must reload at the same points on every path."""
         if self._origin is not None and not self._log:
             return
         self.activate()
