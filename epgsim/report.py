@@ -118,7 +118,7 @@ def write_decisions_csv(decisions: list[Decision], path: Path) -> None:
     preds = list(decisions[0].predicted) if decisions else []
     w = csv.writer(buf)
     w.writerow(["t_s", "selectors", "plan", "chosen_by", "leaves_road", "breaks_comfort", "true_score",
-                *[f"{p}_score" for p in preds], "true_collision", "true_min_ttc_s", "true_min_gap_m",
+                *[f"{p}_score" for p in preds], "true_collision", "true_at_fault_collision", "true_min_ttc_s", "true_min_gap_m",
                 "true_max_follower_decel_mps2", "progress_m", *[f"{p}_ade_m" for p in preds]])
     for d in decisions:
         for k, name in enumerate(d.plan_names):
@@ -128,6 +128,7 @@ def write_decisions_csv(decisions: list[Decision], path: Path) -> None:
                         "|".join(s for s, c in d.chosen.items() if c == name), int(d.plan_flags[k]["leaves_road"]),
                         int(d.plan_flags[k]["breaks_comfort"]), f"{d.scores['true'][k]:.4f}",
                         *[f"{d.scores[p][k]:.4f}" for p in preds], int(t["collided"] or d.true_collision_event[k]),
+                        int(t["at_fault_collision"]),
                         f"{t['min_ttc_s']:.3f}", f"{t['min_gap_m']:.3f}", f"{t['max_follower_decel_mps2']:.3f}",
                         f"{t['progress_m']:.2f}", *ades])
     write_text(path, buf.getvalue())
@@ -152,7 +153,7 @@ def plans_table(d: Decision) -> str:
     for k, name in enumerate(d.plan_names):
         t = d.safety["true"][k]
         ades = [f"{a:>13.2f}" if a == a else f"{'-':>13}" for a in plan_ades(d, k).values()]
-        coll = "yes" if (t["collided"] or d.true_collision_event[k]) else "no"
+        coll = ("yes" if t["at_fault_collision"] else "hit") if (t["collided"] or d.true_collision_event[k]) else "no"
         ttc = t["min_ttc_s"]
         lines.append(f"{name:<18}" + "".join(f"{d.scores[p][k]:>16.3f}" for p in preds) + f"{d.scores['true'][k]:>12.3f}"
                      f"{coll:>10}{ttc if np.isfinite(ttc) else float('inf'):>10.2f}{t['min_gap_m']:>10.2f}" + "".join(ades))

@@ -101,8 +101,49 @@ def test_stopped_leader_collides_and_scores_zero():
     # gap 35 m closes at 15 m/s: contact at 2.33 s, first overlap at 2.4 s (step 12)
     assert out["collided"] and out["collision_step"] == 12
     assert out["collision_time_s"] == pytest.approx(2.4)
+    assert out["at_fault_collision"] and out["at_fault_collision_time_s"] == pytest.approx(2.4)
     assert out["min_ttc_s"] == 0.0
     assert plan_score(out, progress_ref_m=out["progress_m"]) == 0.0
+
+
+def test_at_fault_rear_end_lane_change_and_cut_in():
+    t = DT * np.arange(F + 1)
+    v = np.ones((1, F + 1), bool)
+    # a follower 20 m behind at 25 m/s runs into the ego (15 m/s): |dx| < 5 when 20 - 10 t < 5,
+    # first overlap at t = 1.6 s (step 8); not the ego's fault
+    e, o = scene(0.0, 15.0, -20.0, 25.0)
+    assert S.collision(e, CAR, o, CAR[None], v) == (True, 8, 0)
+    assert not S.at_fault_profile(e, CAR, o, CAR[None], v).any()
+    # the ego running into a slower leader (the mirror image): its fault, at the same step
+    e, o = scene(0.0, 25.0, 20.0, 15.0)
+    af = S.at_fault_profile(e, CAR, o, CAR[None], v)
+    assert af[0, 8] and af.sum() == 1  # counted once, where the overlap starts
+    # the ego moving left at 1 m/s into a car alongside in the left lane (dy 3.5 m): |dy| < 2
+    # when 3.5 - t < 2, first overlap at t = 1.6 s: its fault; the car moving right into the
+    # ego instead: not its fault
+    ego_lc = line(0.0, 20.0, 0.0, 1.0, t=t)
+    beside = line(1.0, 20.0, 3.5, t=t)[None]
+    af = S.at_fault_profile(ego_lc, CAR, beside, CAR[None], v, ego_heading=np.zeros(F + 1),
+                            others_heading=np.zeros((1, F + 1)))
+    assert af[0, 8] and af.sum() == 1
+    cut = line(1.0, 20.0, 3.5, -1.0, t=t)[None]
+    ego_keep = line(0.0, 20.0, t=t)
+    af = S.at_fault_profile(ego_keep, CAR, cut, CAR[None], v, ego_heading=np.zeros(F + 1),
+                            others_heading=np.zeros((1, F + 1)))
+    assert S.collision(ego_keep, CAR, cut, CAR[None], v, np.zeros(F + 1), np.zeros((1, F + 1)))[:2] == (True, 8)
+    assert not af.any()
+    # a stopped ego is never at fault
+    e, o = scene(0.0, 0.0, -20.0, 10.0)
+    assert S.collision(e, CAR, o, CAR[None], v)[0] and not S.at_fault_profile(e, CAR, o, CAR[None], v).any()
+
+
+def test_run_into_from_behind_does_not_zero_the_plan():
+    follower = line(-20.0, 25.0)[None]
+    out = S.plan_safety(line(0.0, 15.0), CAR, follower, CAR[None], np.ones((1, F), bool),
+                        ego_xy0=np.zeros(2), others_xy0=np.array([[-20.0, 0.0]]))
+    assert out["collided"] and out["collision_time_s"] == pytest.approx(1.6)
+    assert not out["at_fault_collision"] and math.isnan(out["at_fault_collision_time_s"])
+    assert plan_score(out, progress_ref_m=out["progress_m"]) > 0.0
 
 
 def test_invalid_points_are_ignored():
@@ -213,7 +254,7 @@ def test_comfort_yaw_rate_on_a_circle():
 
 
 def safe(progress=100.0, **kw):
-    d = {"collided": False, "ttc_violation": False, "min_gap_m": 20.0, "comfortable": True,
+    d = {"collided": False, "at_fault_collision": False, "ttc_violation": False, "min_gap_m": 20.0, "comfortable": True,
          "max_follower_decel_mps2": 0.0, "progress_m": progress}
     d.update(kw)
     return d
@@ -221,7 +262,8 @@ def safe(progress=100.0, **kw):
 
 def test_scoring():
     assert plan_score(safe(), 100.0) == pytest.approx(1.0)
-    assert plan_score(safe(collided=True), 100.0) == 0.0
+    assert plan_score(safe(collided=True, at_fault_collision=True), 100.0) == 0.0
+    assert plan_score(safe(collided=True), 100.0) == pytest.approx(1.0)  # run into from behind
     assert plan_score(safe(), 100.0) == plan_score(safe(), 100.0)
     assert plan_score(safe(progress=100.0), 100.0) > plan_score(safe(progress=80.0), 100.0)
     assert plan_score(safe(progress=80.0), 100.0) == pytest.approx((5 * 0.8 + 9) / 14)

@@ -160,3 +160,13 @@ def test_plan_signal_pairs_natural_and_planned_windows():
     assert r["pairs"] == 1  # the window at 9 s has no planned twin
     assert r["all_m"] == 1.5 and r["all_n"] == 2  # (3 + 0) / 2
     assert r["behind_m"] == 3.0 and r["behind_same_lane_m"] == 3.0 and r["behind_n"] == 1
+
+
+def test_training_wall_time_adds_up_resumed_runs():
+    from epgsim.evaluate.accuracy import training_wall_s
+
+    one_run = [{"wall_s": 10.0}, {"wall_s": 25.0}, {"wall_s": 40.0}]
+    resumed = [{"wall_s": 10.0}, {"wall_s": 25.0}, {"wall_s": 12.0}, {"wall_s": 30.0}]  # resumed after epoch 2
+    assert training_wall_s(one_run) == 40.0
+    assert training_wall_s(resumed) == 55.0
+    assert training_wall_s([]) == 0.0

@@ -3,7 +3,8 @@
 ``split-ngsim SRC DST``: the distinct NGSIM files of SRC (byte-identical copies dropped),
 sorted by name, alternately into DST/finetune and DST/test (and all of them into DST/all).
 ``table DIR``: reads DIR/eval_synthetic.json, eval_ablation.json and eval_ngsim.json (written
-by `epgsim eval`) and DIR/plan_signal.json, and writes DIR/accuracy.md and DIR/accuracy.json.
+by `epgsim eval`), DIR/plan_signal.json and the default checkpoint's training record, and writes
+DIR/accuracy.md and DIR/accuracy.json.
 ``plan-signal DATA OUT``: how much the ego's plan moves its neighbours in a generated dataset
 (`plan_signal`), written to OUT (JSON).
 """
@@ -120,8 +121,39 @@ def table(d: Path) -> None:
         md += [f"| {a} | {ABLATIONS[a]} | {r['ade']:.3f} | {r['fde5']:.3f} | {r['rmse_s']['5']:.3f} | {_f(r['planned_behind_ade'])} |"
                for a, r in rows.items()]
         md.append("")
+    md += _training_section(out)
     (d / "accuracy.md").write_text("\n".join(md) + "\n")
     (d / "accuracy.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+
+
+def training_wall_s(history: list[dict]) -> float:
+    """Wall seconds of a training from its per-epoch records (cumulative ``wall_s``; the clock
+    restarts at each ``--resume``, so the runs are added up)."""
+    if not history:
+        return 0.0
+    return sum(a["wall_s"] for a, b in zip(history, history[1:]) if b["wall_s"] < a["wall_s"]) + history[-1]["wall_s"]
+
+
+def _training_section(out: dict) -> list[str]:
+    """What training the shipped default checkpoint took, from its own metadata (the training
+    loop's wall time per epoch, as `epgsim train` recorded it; data loading not included)."""
+    from epgsim.predict.checkpoint import DEFAULT_CHECKPOINT, load
+
+    _, _, meta = load(DEFAULT_CHECKPOINT)
+    hist, cfg = meta.get("history", []), meta.get("train_config", {})
+    if not hist:
+        return []
+    wall = training_wall_s(hist)
+    out["training_default"] = {"epochs": len(hist), "threads": cfg.get("threads"), "wall_s": wall,
+                               "train_windows": meta["data"]["train_windows"], "val_ade": meta["val"]["ade"],
+                               "history": hist}
+    md = ["## Training the default checkpoint", "",
+          f"{meta['model_name']}, {meta['data']['train_windows']} training windows, {len(hist)} epochs, "
+          f"{cfg.get('threads')} threads: {wall / 60:.1f} min of training loop "
+          f"(`epgsim train`'s own clock; best validation ADE {meta['val']['ade']:.3f} m).", "",
+          "| epoch | train loss | validation ADE | lr after | wall s (cumulative per run) |", "|---|---|---|---|---|"]
+    md += [f"| {h['epoch']} | {h['train_loss']:.3f} | {h['val_ade']:.3f} | {h['lr']:g} | {h['wall_s']:.0f} |" for h in hist]
+    return md + [""]
 
 
 def _f(v: float) -> str:

@@ -25,7 +25,9 @@ Methods (all exact on the hand-built constant-velocity / constant-acceleration s
 ``tests/test_safety.py``):
 
 - footprints are oriented rectangles; overlap by the separating axis theorem (4 axes), strict:
-  boxes that only touch do not overlap;
+  boxes that only touch do not overlap; each overlap is also judged for fault
+  (`at_fault_profile`: like nuPlan, being run into from behind or cut in on is not the ego's
+  fault, running into a leader or changing lanes into a car is);
 - TTC at step s: ego and agent are projected forward at their step-s velocities with their
   step-s headings held (nuPlan's assumption) and the first time their rectangles overlap is
   found ANALYTICALLY (swept SAT: on each axis the projected centre distance moves linearly in
@@ -242,6 +244,37 @@ def collision(ego_xy, ego_size, others_xy, others_size, others_valid, ego_headin
     return True, s, int(np.flatnonzero(hit[:, s])[0])
 
 
+def at_fault_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading=None,
+                     others_heading=None, dt: float = DT_S, ego_vel=None, others_vel=None) -> np.ndarray:
+    """(N, T) bool: an overlap with agent i STARTS at step s and the ego is at fault for it.
+
+    In the spirit of nuPlan's at-fault collisions, with the road axes (x along the road): never
+    while the ego is stopped (< 0.05 m/s); otherwise the boxes met along the axis of the smaller
+    penetration -- longitudinally (a rear-end: the ego is at fault when the agent's centre is
+    ahead of its own, i.e. the ego ran into it; being run into from behind is not its fault) or
+    laterally (side by side: the ego is at fault when it moves towards the agent at least as
+    fast, sideways, as the agent moves towards it: its own lane change, not the agent's cut-in).
+    """
+    e, es, o, os_, v, eh, oh = _prep(ego_xy, ego_size, others_xy, others_size, others_valid,
+                                     ego_heading, others_heading, dt)
+    hit = oriented_box_overlap(e[None], eh[None], es, o, oh, os_[:, None, :]) & v
+    start = hit & ~np.concatenate([np.zeros((hit.shape[0], 1), bool), hit[:, :-1]], axis=1)
+    ev = velocity(e, dt) if ego_vel is None else np.asarray(ego_vel, float).reshape(e.shape)
+    ov = velocity(o, dt, v) if others_vel is None else np.asarray(others_vel, float).reshape(o.shape)
+    ev = np.where(np.isfinite(ev), ev, 0.0)
+    ov = np.where(np.isfinite(ov), ov, 0.0)
+    dx = o[..., 0] - e[None, :, 0]
+    dy = o[..., 1] - e[None, :, 1]
+    pen_lon = (es[0] + os_[:, None, 0]) / 2.0 - np.abs(dx)
+    pen_lat = (es[1] + os_[:, None, 1]) / 2.0 - np.abs(dy)
+    side = np.where(dy >= 0.0, 1.0, -1.0)
+    ego_towards = ev[None, :, 1] * side
+    agent_towards = -ov[..., 1] * side
+    fault = np.where(pen_lat < pen_lon, ego_towards >= agent_towards, dx > 0.0)
+    moving = np.hypot(ev[:, 0], ev[:, 1]) >= STOPPED_MPS
+    return start & fault & moving[None]
+
+
 def ttc_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading=None,
                 others_heading=None, dt: float = DT_S, ego_vel=None, others_vel=None,
                 horizon_s: float = TTC_HORIZON_S, front_only: bool = True) -> np.ndarray:
@@ -415,7 +448,8 @@ def plan_safety(ego_future, ego_size, others_future, others_size, others_valid, 
     timeline, else derived from the motion.
 
     Returns collided, collision_step (timeline step or -1), collision_time_s (from t0; NaN when
-    none), collision_with (agent index or -1), min_ttc_s, ttc_violation, min_gap_m, small_gap
+    none), collision_with (agent index or -1), at_fault_collision and at_fault_collision_time_s
+    (`at_fault_profile`), min_ttc_s, ttc_violation, min_gap_m, small_gap
     (< 2 m), max_follower_decel_mps2, progress_m, comfortable and comfort (`comfort`'s dict).
     """
     ego_future = np.asarray(ego_future, float)
@@ -450,6 +484,8 @@ def plan_safety(ego_future, ego_size, others_future, others_size, others_valid, 
         oh = heading_from_motion(ov)
 
     collided, step, with_i = collision(e, ego_size, o, others_size, v, eh, oh, dt)
+    fault = at_fault_profile(e, ego_size, o, others_size, v, eh, oh, dt, ego_vel=ev, others_vel=ov)
+    fault_steps = np.flatnonzero(fault.any(axis=0))
     t_ttc = min_ttc(e, ego_size, o, others_size, v, eh, oh, dt, ego_vel=ev, others_vel=ov,
                     horizon_s=ttc_horizon_s)
     gap = min_gap(e, ego_size, o, others_size, v, dt)
@@ -460,6 +496,8 @@ def plan_safety(ego_future, ego_size, others_future, others_size, others_valid, 
         "collision_step": step,
         "collision_time_s": float((step + offset) * dt) if collided else float("nan"),
         "collision_with": with_i,
+        "at_fault_collision": bool(fault_steps.size),
+        "at_fault_collision_time_s": float((fault_steps[0] + offset) * dt) if fault_steps.size else float("nan"),
         "min_ttc_s": t_ttc,
         "ttc_violation": ttc_violation(t_ttc, ttc_threshold_s),
         "min_gap_m": gap,

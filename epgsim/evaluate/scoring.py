@@ -6,7 +6,8 @@ the progress of the best plan among the candidates (normally the largest ``progr
     score = M * (5 * P + 5 * C_ttc + 2 * C_comfort + 2 * C_follow) / 14,  in [0, 1]
 
 multiplicative penalties M (their product):
-    0    if the footprints collide (``collided``);
+    0    if the footprints collide and the ego is at fault (``at_fault_collision``; PDM-Closed's
+         "no at-fault collisions": a follower that runs into the ego does not zero the plan);
     0.5  if the TTC bound is violated (``ttc_violation``: min TTC < 0.95 s) -- a halving, not
          a 0, because on PREDICTED futures a violation is often a prediction artefact;
     0.5  if ``min_gap_m`` < 2 m (a bumper-to-bumper gap that small, ahead or behind);
@@ -33,7 +34,7 @@ WEIGHTS = {"progress": 5.0, "ttc": 5.0, "comfort": 2.0, "follower": 2.0}
 
 def sub_scores(safety: dict, progress_ref_m: float) -> dict:
     """The multiplier and the four weighted sub-scores (module docstring)."""
-    mult = 0.0 if safety["collided"] else 1.0
+    mult = 0.0 if safety["at_fault_collision"] else 1.0
     if safety["ttc_violation"]:
         mult *= TTC_PENALTY
     if safety["min_gap_m"] < SMALL_GAP_M:

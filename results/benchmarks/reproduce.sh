@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Reproduces every row of results/benchmarks/accuracy.md (run from the repository root with the
-# virtual environment of `make install` active). About 2.5 hours on a 2-core CPU machine.
+# virtual environment of `make install` active). About 3.5 hours on a 2-core CPU machine.
 set -euo pipefail
 B=results/benchmarks
 M=data/models
@@ -13,16 +13,17 @@ epgsim generate scenarios/us101_onramp.yaml --out data/test_us101 --episodes 12 
 # alternately into a fine-tuning half (6 files) and a test half (5 files)
 python -m epgsim.evaluate.accuracy split-ngsim ../shared/data/ngsim_us101_dev data/ngsim_dev
 
-# models (two jobs at a time, one thread each): the main rows on every window for 3 epochs
-epgsim train --data data/train_us101_v2 --config $B/train_full.yaml --model epg_mgcn --out $M/epg_mgcn.pt &
-epgsim train --data data/train_us101_v2 --config $B/train_full.yaml --model no_plan --out $M/no_plan.pt
+# models. The default checkpoint (the EPG-MGCN row; epgsim/checkpoints/default.pt is a copy):
+# alone on the machine, both cores, every window for 4 epochs (its training time is reported)
+epgsim train --data data/train_us101_v2 --config $B/train_default.yaml --model epg_mgcn --out $M/epg_mgcn.pt
+# the other main rows, two jobs at a time, one thread each, every window for 4 epochs
+epgsim train --data data/train_us101_v2 --config $B/train_full.yaml --model no_plan --out $M/no_plan.pt &
+epgsim train --data data/train_us101_v2 --config $B/train_full.yaml --model vlstm --out $M/vlstm.pt
 wait
-epgsim train --data data/train_us101_v2 --config $B/train_full.yaml --model vlstm --out $M/vlstm.pt &
 # the ablation rows on a 15,000-window subsample for 3 epochs (train.yaml: the budget of session 1)
 for m in A1 A2 A3 A4 A5 A6; do
   epgsim train --data data/train_us101_v2 --config $B/train.yaml --model $m --max-windows 15000 --epochs 3 --out $M/$m.pt
 done
-wait
 epgsim train --data data/ngsim_dev/finetune --config $B/train.yaml --model epg_mgcn --init $M/epg_mgcn.pt --epochs 6 --out $M/epg_mgcn_ft.pt
 
 # evaluations (constant velocity is always included)
