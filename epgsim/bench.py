@@ -16,6 +16,27 @@ SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 SIM_SCENARIOS = {"sumo": ["us101_onramp", "i80_congested"], "highway_env": ["highway_env_mixed"]}
 
 
+def cpu_ticks(stat: str = "/proc/stat") -> list[int] | None:
+    """The machine's CPU time counters (the ``cpu`` line of /proc/stat: user, nice, system,
+    idle, iowait, irq, softirq, steal, ...), or None where there is no such file."""
+    try:
+        with open(stat) as f:
+            first = f.readline().split()
+    except OSError:
+        return None
+    return [int(v) for v in first[1:]] if first and first[0] == "cpu" else None
+
+
+def steal_fraction(before: list[int] | None, after: list[int] | None) -> float | None:
+    """Share of the CPU time between two `cpu_ticks` readings that the hypervisor gave to other
+    machines (steal): a benchmark taken while it is high ran on a slowed host. None when unknown."""
+    if before is None or after is None or len(before) < 8 or len(after) < 8:
+        return None
+    d = [a - b for a, b in zip(after[:8], before[:8])]
+    total = sum(d)
+    return round(d[7] / total, 4) if total > 0 else None
+
+
 def _activate(backend) -> None:
     """Load a backend's state outside the timed region (SUMO reloads lazily)."""
     activate = getattr(backend, "activate", None)

@@ -19,11 +19,11 @@ branches of one decision point together, see below) and ``close()``.
 All return at once, so the caller can predict while the branches play.
 
 A group of SUMO branches that start from one state plays in one worker, which reloads that state
-once and plays the branches in forked children, one after the other (`_play_forked`). A fork copies the loaded
-simulation bit for bit, so a child plays exactly what a reload would have given (tested against
-the in-process runner), for about 10 ms (fork, pickling, exit) instead of a full reload (about
-50-65 ms at the default scenario's ~400 vehicles). Without ``os.fork``, the branches are
-submitted one by one.
+once and plays the branches in forked children, one after the other (`_play_forked`). A fork
+copies the loaded simulation bit for bit, so a child plays exactly what a reload would have
+given (tested against the in-process runner), for about 10 ms (fork, pickling, exit) instead of
+a full reload (about 50-65 ms at the default scenario's ~400 vehicles). Without ``os.fork``, the
+branches are submitted one by one.
 """
 
 from __future__ import annotations

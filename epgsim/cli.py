@@ -366,9 +366,12 @@ def bench_generate(quick: bool, json_out: str) -> int:
 def bench_run(file: str, repeats: int, workers: int | None, json_out: str) -> int:
     """Wall time of the whole `epgsim run FILE` command, median of several fresh runs."""
     from epgsim.bench import bench_run as run
+    from epgsim.bench import cpu_ticks, steal_fraction
 
     load_scenario(file)  # a bad file: one clear error before anything runs
+    before = cpu_ticks()
     result = run(file, repeats=repeats, workers=workers, log=click.echo)
+    result["host_cpu_steal_fraction"] = steal_fraction(before, cpu_ticks())
     click.echo(f"median {result['median_wall_s']:.1f} s wall for {result['duration_s']:.0f} s of scenario; "
                f"identical summaries: {result['identical_summaries']}")
     write_json(json_out, result)
@@ -382,11 +385,16 @@ def bench_run(file: str, repeats: int, workers: int | None, json_out: str) -> in
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), default="results/bench/predict.json", show_default=True)
 def bench_predict(checkpoint: str, calls: int, json_out: str) -> int:
     """Milliseconds per predictor call, K = 1, 3, 5, 10 plans for N = 10, 30, 60 agents."""
+    from epgsim.bench import cpu_ticks, steal_fraction
     from epgsim.predict.bench import bench_predict as run
 
+    before = cpu_ticks()
     result = run(checkpoint, calls=calls)
+    result["host_cpu_steal_fraction"] = steal_fraction(before, cpu_ticks())
     for n, row in result["ms"].items():
         click.echo(f"N={n:>3}: " + "  ".join(f"K={k} {v:6.2f} ms" for k, v in row.items()))
+    if result["host_cpu_steal_fraction"]:
+        click.echo(f"the host took {100 * result['host_cpu_steal_fraction']:.0f}% of the CPU time meanwhile (steal)")
     write_json(json_out, result)
     click.echo(f"wrote {json_out}")
     return 0

@@ -56,3 +56,16 @@ def test_simulate_writes_ngsim_csv_that_reads_back(tmp_path):
     assert np.array_equal(back.lane[v], expected.lane[v])
     assert np.abs(back.size - expected.size).max() < 2e-3
     assert summary["vehicles_per_class"]["truck"] == int((expected.category == 1).sum())
+
+
+def test_host_steal_fraction_from_cpu_counters(tmp_path):
+    from epgsim.bench import cpu_ticks, steal_fraction
+
+    stat = tmp_path / "stat"
+    stat.write_text("cpu  100 0 20 300 0 0 0 80 0 0\ncpu0 1 2 3\n")
+    before = cpu_ticks(str(stat))
+    assert before == [100, 0, 20, 300, 0, 0, 0, 80, 0, 0]
+    after = [160, 0, 30, 330, 0, 0, 0, 180, 0, 0]  # +60 user, +10 system, +30 idle, +100 steal
+    assert steal_fraction(before, after) == 0.5
+    assert steal_fraction(None, after) is None and steal_fraction(before, before) is None
+    assert cpu_ticks(str(tmp_path / "missing")) is None
