@@ -70,14 +70,20 @@ def _warm() -> None:
     import epgsim.sim.sumo  # noqa: F401  (libsumo's import is the slow part of a worker's start)
 
 
-def _play_pickled(handle_bytes: bytes, commands: Sequence[EgoCommand], snapshot_at: int | None
-                  ) -> tuple[list[Scene], bytes | None]:
-    scenes, snap = play(pickle.loads(handle_bytes), commands, snapshot_at)
+def _play_packed(handle, commands: Sequence[EgoCommand], snapshot_at: int | None
+                 ) -> tuple[list[Scene], bytes | None]:
+    """`play`, with the snapshot pickled (for another process) and closed here."""
+    scenes, snap = play(handle, commands, snapshot_at)
     if snap is None:
         return scenes, None
     payload = pickle.dumps(snap)
     snap.close()
     return scenes, payload
+
+
+def _play_pickled(handle_bytes: bytes, commands: Sequence[EgoCommand], snapshot_at: int | None
+                  ) -> tuple[list[Scene], bytes | None]:
+    return _play_packed(pickle.loads(handle_bytes), commands, snapshot_at)
 
 
 def _fork_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None) -> tuple[int, int]:
@@ -89,8 +95,7 @@ def _fork_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None
         os.close(r)
         code = 0
         try:
-            scenes, snap = play(handle, commands, snapshot_at)
-            out = ("ok", (scenes, None if snap is None else pickle.dumps(snap)))
+            out = ("ok", _play_packed(handle, commands, snapshot_at))
         except BaseException:  # noqa: BLE001 - reported to the parent
             out, code = ("error", traceback.format_exc()), 1
         try:
@@ -170,14 +175,16 @@ class _Done:
 
 
 class _Remote:
-    """A branch playing in a worker; its snapshot comes back as a handle of this process."""
+    """A branch playing in a worker; its snapshot comes back as a handle of this process.
+    ``index``: the future gives a group's results (`_play_forked`), this branch's is that one."""
 
-    def __init__(self, future: Future):
-        self._future, self._out = future, None
+    def __init__(self, future: Future, index: int | None = None):
+        self._future, self._index, self._out = future, index, None
 
     def _get(self):
         if self._out is None:
-            scenes, payload = self._future.result()
+            out = self._future.result()
+            scenes, payload = out if self._index is None else out[self._index]
             # an unpickled handle never owns the work directory: meant to be `adopt`ed
             self._out = (scenes, None if payload is None else pickle.loads(payload))
         return self._out
@@ -187,20 +194,6 @@ class _Remote:
 
     def snapshot(self):
         return self._get()[1]
-
-
-class _InGroup(_Remote):
-    """Branch ``i`` of a group playing in a worker (`_play_forked`)."""
-
-    def __init__(self, future: Future, i: int):
-        super().__init__(future)
-        self._i = i
-
-    def _get(self):
-        if self._out is None:
-            scenes, payload = self._future.result()[self._i]
-            self._out = (scenes, None if payload is None else pickle.loads(payload))
-        return self._out
 
 
 class BranchRunner:
@@ -265,7 +258,7 @@ class ProcessBranchRunner(BranchRunner):
         # among the workers, which costs one reload each; the closed loop keeps every worker
         # busy with several groups at once)
         future = self._executor().submit(_play_forked, payload, [list(c) for c in commands], list(snapshot_at))
-        return [_InGroup(future, i) for i in range(len(handles))]
+        return [_Remote(future, i) for i in range(len(handles))]
 
     def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:
         if getattr(handle, "name", None) != "sumo" or getattr(handle, "_log", None):

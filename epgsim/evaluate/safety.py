@@ -237,6 +237,11 @@ def collision(ego_xy, ego_size, others_xy, others_size, others_valid, ego_headin
     the lowest index when several overlap at that step)."""
     hit = overlap_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading,
                           others_heading, dt)
+    return _first_overlap(hit)
+
+
+def _first_overlap(hit: np.ndarray) -> tuple[bool, int, int]:
+    """`collision`'s result from an `overlap_profile`."""
     steps = np.flatnonzero(hit.any(axis=0))
     if steps.size == 0:
         return False, -1, -1
@@ -258,6 +263,11 @@ def at_fault_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego
     e, es, o, os_, v, eh, oh = _prep(ego_xy, ego_size, others_xy, others_size, others_valid,
                                      ego_heading, others_heading, dt)
     hit = oriented_box_overlap(e[None], eh[None], es, o, oh, os_[:, None, :]) & v
+    return _at_fault(hit, e, es, o, os_, v, dt, ego_vel, others_vel)
+
+
+def _at_fault(hit, e, es, o, os_, v, dt, ego_vel, others_vel) -> np.ndarray:
+    """`at_fault_profile` from its overlap profile ``hit`` (N, T) and `_prep`'s arrays."""
     start = hit & ~np.concatenate([np.zeros((hit.shape[0], 1), bool), hit[:, :-1]], axis=1)
     ev = velocity(e, dt) if ego_vel is None else np.asarray(ego_vel, float).reshape(e.shape)
     ov = velocity(o, dt, v) if others_vel is None else np.asarray(others_vel, float).reshape(o.shape)
@@ -483,8 +493,11 @@ def plan_safety(ego_future, ego_size, others_future, others_size, others_valid, 
     if oh is None:
         oh = heading_from_motion(ov)
 
-    collided, step, with_i = collision(e, ego_size, o, others_size, v, eh, oh, dt)
-    fault = at_fault_profile(e, ego_size, o, others_size, v, eh, oh, dt, ego_vel=ev, others_vel=ov)
+    # one overlap profile for the collision and its fault
+    hit = overlap_profile(e, ego_size, o, others_size, v, eh, oh, dt)
+    collided, step, with_i = _first_overlap(hit)
+    fault = _at_fault(hit, e, np.asarray(ego_size, float).reshape(2), o,
+                      np.asarray(others_size, float).reshape(N, 2), v, dt, ev, ov)
     fault_steps = np.flatnonzero(fault.any(axis=0))
     t_ttc = min_ttc(e, ego_size, o, others_size, v, eh, oh, dt, ego_vel=ev, others_vel=ov,
                     horizon_s=ttc_horizon_s)
