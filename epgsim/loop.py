@@ -31,11 +31,17 @@ from epgsim.evaluate import safety as S
 from epgsim.evaluate.scoring import best_plan, plan_score
 from epgsim.scenario import Scenario
 from epgsim.sim import KEEP, STEP_S, Scene, make_backend
-from planners.base import Planner, check_plans
+from planners.base import Planner, check_plans, takes_traffic
 from planners.library import EgoPlan
 
 SELECTORS = ("epg_mgcn", "cv", "keep", "oracle")
 SAFETY_RADIUS_M = 60.0  # true safety is judged against every vehicle this close to the ego at t0
+#: what the ego perceives [m along the road, ahead and behind]: the planner's traffic and the
+#: vehicles of the predicted safety check. The predictors see only their window (+/-27.4 m, the
+#: paper's +/-90 ft); a perceived vehicle outside it is extrapolated at constant velocity.
+#: Without it a slow leader 30-60 m ahead is invisible to the plan and its predicted safety,
+#: and an ego at 17 m/s closes 30 m on a stopped car in under 2 s.
+PERCEPTION_RADIUS_M = SAFETY_RADIUS_M
 #: the world of `epgsim run` / `epgsim compare` (SUMO): vehicles this far [m] behind the ego are
 #: taken out (`SumoBackend.prune_behind_m`). A vehicle 300 m behind would need 55 m/s more
 #: than the ego to reach the 27 m neighbourhood within the 5 s horizon; in the default scenario
@@ -54,6 +60,37 @@ def run_backend(scenario: Scenario):
         backend.prune_behind_m = PRUNE_BEHIND_M
         backend.scene_radius_m = SCENE_RADIUS_M
     return backend
+
+def perceived_traffic(scene: Scene, radius_m: float = PERCEPTION_RADIUS_M) -> Scene:
+    """The vehicles within ``radius_m`` along the road of the ego in ``scene`` (world frame,
+    the ego not among them: ``ego_id`` -1), as a planner's ``traffic`` (`planners.base.Planner`)."""
+    e = scene.ego_index
+    near = (np.abs(scene.xy[:, 0] - scene.xy[e, 0]) <= radius_m) & (scene.ids != scene.ego_id)
+    return Scene(t=scene.t, ids=scene.ids[near], category=scene.category[near], xy=scene.xy[near],
+                 velocity=scene.velocity[near], heading=scene.heading[near], size=scene.size[near],
+                 lane=scene.lane[near], ego_id=-1)
+
+
+@dataclass(frozen=True)
+class OutsideWindow:
+    """Perceived vehicles that are not in the predictors' window, extrapolated at constant
+    velocity, in the window's local frame. Shapes (M vehicles): ids (M,), xy0 (M, 2) [m] now,
+    future (M, F, 2) [m] at t0 + 0.2 s ... t0 + 5 s, size (M, 2) [m]."""
+
+    ids: np.ndarray
+    xy0: np.ndarray
+    future: np.ndarray
+    size: np.ndarray
+
+    @staticmethod
+    def of(window: Window, traffic: Scene) -> "OutsideWindow":
+        out = ~np.isin(traffic.ids, window.ids)
+        xy0 = to_local(traffic.xy[out], window.origin, window.heading_rad)
+        vel = to_local(traffic.velocity[out], np.zeros(2), window.heading_rad)  # rotated only
+        t = STEP_S * np.arange(1, N_FUTURE + 1)
+        future = xy0[:, None, :] + vel[:, None, :] * t[None, :, None]
+        return OutsideWindow(traffic.ids[out].astype(np.int64), xy0, future, traffic.size[out].astype(float))
+
 
 #: (window, plans (K, 25, 2) local) -> predicted futures (K, N, 25, 2) local, agent 0 = the plan
 PlanPredictor = Callable[[Window, np.ndarray], np.ndarray]
@@ -162,7 +199,10 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
     window = current_window(scenes, scenario)
     scene0 = scenes[-1]
     ego = backend.ego_state
-    plans: list[EgoPlan] = check_plans(planner.propose(window, ego, backend.road_geometry, backend.limits), planner_name)
+    traffic = perceived_traffic(scene0)
+    extra = {"traffic": traffic} if takes_traffic(planner) else {}
+    plans: list[EgoPlan] = check_plans(planner.propose(window, ego, backend.road_geometry, backend.limits, **extra),
+                                       planner_name)
     names = [p.name for p in plans]
     plans_local = np.stack([to_local(p.future, window.origin, window.heading_rad) for p in plans])
     pending: dict[str, object] = {}
@@ -188,7 +228,7 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
     if early:
         submit(set(names) if snapshot_at is not None else set())
     predicted = {name: pred(window, plans_local) for name, pred in predictors.items()}
-    predicted_safety = _predicted_safety(window, plans_local, predicted)
+    predicted_safety = _predicted_safety(window, plans_local, predicted, OutsideWindow.of(window, traffic))
     if not early:
         scores = _scores(predicted_safety)
         submit({"keep" if sel == "keep" else best_plan(dict(zip(names, scores[sel].tolist())))
@@ -201,17 +241,27 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
     return PendingStep(finish, pending)
 
 
-def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[str, np.ndarray]
-                      ) -> dict[str, list[dict]]:
-    """Per predictor, the safety of every plan on its predicted futures (the window's agents)."""
-    sizes = window.size
+def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[str, np.ndarray],
+                      outside: OutsideWindow | None = None) -> dict[str, list[dict]]:
+    """Per predictor, the safety of every plan on its predicted futures: the window's agents
+    as predicted, then the perceived vehicles ``outside`` the window at constant velocity."""
     now = window.history_valid[1:, -1]
     xy0 = np.where(now[:, None], window.history[1:, -1], np.nan)
-    return {name: [S.plan_safety(plans_local[k], sizes[0], pred[k, 1:], sizes[1:],
-                                 np.repeat(now[:, None], N_FUTURE, axis=1),
-                                 ego_xy0=np.zeros(2), others_xy0=xy0, dt=STEP_S)
-                   for k in range(len(plans_local))]
-            for name, pred in predicted.items()}
+    valid = np.repeat(now[:, None], N_FUTURE, axis=1)
+    sizes = window.size[1:]
+    if outside is not None and len(outside.ids):
+        xy0 = np.concatenate([xy0, outside.xy0])
+        valid = np.concatenate([valid, np.ones((len(outside.ids), N_FUTURE), bool)])
+        sizes = np.concatenate([sizes, outside.size])
+    out = {}
+    for name, pred in predicted.items():
+        others = pred[:, 1:]
+        if outside is not None and len(outside.ids):
+            others = np.concatenate([others, np.broadcast_to(outside.future, (len(pred),) + outside.future.shape)], 1)
+        out[name] = [S.plan_safety(plans_local[k], window.size[0], others[k], sizes, valid,
+                                   ego_xy0=np.zeros(2), others_xy0=xy0, dt=STEP_S)
+                     for k in range(len(plans_local))]
+    return out
 
 
 def _scores(safety: dict[str, list[dict]]) -> dict[str, np.ndarray]:

@@ -26,7 +26,11 @@ from planners.library import EgoPlan, Plan, realise
 class Planner(Protocol):
     """``propose(window, ego, road, limits) -> list[EgoPlan]`` with distinct names; ``window``
     holds the history of the ego (agent 0) and its neighbours in the window's local frame
-    (``window.origin``, ``window.heading_rad``), ``ego`` the ego's exact kinematic state."""
+    (``window.origin``, ``window.heading_rad``), ``ego`` the ego's exact kinematic state.
+
+    A planner may also take a keyword ``traffic=None``: the closed loop then passes a Scene of
+    every vehicle the ego perceives now (world frame, the ego not among them;
+    `epgsim.loop.perceived_traffic`: within 60 m, further than the window's +/-27 m)."""
 
     def propose(self, window: Window, ego: EgoState, road: RoadGeometry, limits: EgoLimits) -> list[EgoPlan]: ...
 
@@ -44,9 +48,21 @@ class LibraryPlanner:
             specs = [p for p in specs if p.name in names]
         self.plans = [Plan.of(p.kind, name=p.name, accel_mps2=p.accel_mps2, lane_change_s=p.lane_change_s) for p in specs]
 
-    def propose(self, window: Window, ego: EgoState, road: RoadGeometry, limits: EgoLimits) -> list[EgoPlan]:
-        traffic = traffic_now(window, ego) if window is not None else None
+    def propose(self, window: Window, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
+                traffic: Scene | None = None) -> list[EgoPlan]:
+        """Every plan realised from ``ego``, its acceleration capped by IDM towards the leader
+        in ``traffic`` (else the window's neighbours, `traffic_now`) at constant velocity."""
+        if traffic is None and window is not None:
+            traffic = traffic_now(window, ego)
         return [realise(p, ego, road, limits, traffic=traffic) for p in self.plans]
+
+
+def takes_traffic(planner) -> bool:
+    """Whether ``planner.propose`` accepts the ``traffic`` keyword (`Planner`)."""
+    try:
+        return "traffic" in inspect.signature(planner.propose).parameters
+    except (TypeError, ValueError):
+        return False
 
 
 def traffic_now(window: Window, ego: EgoState) -> Scene:
@@ -83,8 +99,9 @@ def load_planner(spec: str | None, scenario, names: list[str] | None = None) -> 
     if propose is None or not callable(propose):
         raise UserError(f"planner: {spec} has no method propose(window, ego, road, limits)")
     params = list(inspect.signature(propose).parameters)
-    if len(params) != 5:
-        raise UserError(f"planner: {spec}.propose must take (self, window, ego, road, limits), takes ({', '.join(params)})")
+    if len(params) not in (5, 6) or (len(params) == 6 and params[5] != "traffic"):
+        raise UserError(f"planner: {spec}.propose must take (self, window, ego, road, limits[, traffic]), "
+                        f"takes ({', '.join(params)})")
     try:
         planner = cls(scenario)
     except Exception as e:  # noqa: BLE001

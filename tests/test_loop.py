@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -42,10 +43,11 @@ def test_user_planner_loaded_and_checked():
         plans = check_plans(p.propose(None, ego, RoadGeometry(5, 3.7), EgoLimits()), "user_planners:TwoPlans")
         assert [q.name for q in plans] == ["keep", "decelerate"]
         for spec, msg in [("user_planners:NoPropose", "has no method propose"),
-                          ("user_planners:WrongSignature", "must take (self, window, ego, road, limits)"),
+                          ("user_planners:WrongSignature", "must take (self, window, ego, road, limits[, traffic])"),
+                          ("user_planners:WrongSixth", "must take (self, window, ego, road, limits[, traffic])"),
                           ("user_planners:Missing", "has no class 'Missing'"),
                           ("no_such_module_xyz:P", "cannot import module")]:
-            with pytest.raises(UserError, match=msg.replace("(", r"\(").replace(")", r"\)")):
+            with pytest.raises(UserError, match=re.escape(msg)):
                 load_planner(spec, sc)
         junk = load_planner("user_planners:ReturnsJunk", sc)
         with pytest.raises(UserError, match="non-empty list"):
@@ -116,3 +118,83 @@ def test_closed_loop_same_result_with_worker_processes():
         xb = np.array([s.xy[s.ego_index] for s in b.trajectories[sel]])
         assert np.array_equal(xa, xb) and len(xa) == 51
     assert workdirs() == before  # every handle closed: the work directories are gone
+
+
+def _cv_scenes(x0: dict[int, tuple[float, float, float]], n: int = 16) -> list:
+    """n Scenes 0.2 s apart of cars at constant speed: id -> (x0 [m], y [m], speed [m/s]); id 0 is the ego."""
+    from epgsim.sim.base import Scene
+
+    ids = np.array(sorted(x0), np.int64)
+    out = []
+    for k in range(n):
+        t = 0.2 * k
+        xy = np.array([[x0[i][0] + x0[i][2] * t, x0[i][1]] for i in ids])
+        vel = np.array([[x0[i][2], 0.0] for i in ids])
+        out.append(Scene(t=round(t, 6), ids=ids, category=np.zeros(len(ids), np.int8), xy=xy, velocity=vel,
+                         heading=np.zeros(len(ids)), size=np.tile([4.0, 2.0], (len(ids), 1)),
+                         lane=np.zeros(len(ids), np.int16)))
+    return out
+
+
+def test_perceived_traffic_and_vehicles_outside_the_window():
+    """At t = 3 s: ego (id 0, 20 m/s) at x = 60 m; car 1 20 m ahead (in the +/-27.4 m window),
+    car 2 (15 m/s) 35 m ahead (perceived, outside the window), car 3 100 m ahead (not perceived)."""
+    from epgsim.loop import OutsideWindow, current_window, perceived_traffic
+
+    scenes = _cv_scenes({0: (0.0, 1.85, 20.0), 1: (20.0, 1.85, 20.0), 2: (50.0, 1.85, 15.0), 3: (100.0, 1.85, 20.0)})
+    sc = parse_scenario(BASE)
+    w = current_window(scenes, sc)
+    assert w.ids.tolist() == [0, 1]
+    traffic = perceived_traffic(scenes[-1])
+    assert traffic.ids.tolist() == [1, 2] and traffic.ego_id == -1
+    out = OutsideWindow.of(w, traffic)
+    assert out.ids.tolist() == [2]
+    # local frame: origin at the ego now; car 2 at 50 + 15 * 3 = 95 m, 35 m ahead
+    np.testing.assert_allclose(out.xy0, [[35.0, 0.0]])
+    np.testing.assert_allclose(out.future[0, :, 0], 35.0 + 15.0 * 0.2 * np.arange(1, 26))
+    np.testing.assert_allclose(out.future[0, :, 1], 0.0)
+
+
+def test_predicted_safety_sees_a_stopped_car_outside_the_window():
+    """A stopped car 40 m ahead of the ego (20 m/s, 'keep' for 5 s = 100 m): outside the
+    predictors' window, but perceived; the predicted safety check must report the collision."""
+    from epgsim.loop import OutsideWindow, _predicted_safety, current_window, perceived_traffic
+
+    scenes = _cv_scenes({0: (0.0, 1.85, 20.0), 2: (100.0, 1.85, 0.0)})
+    w = current_window(scenes, parse_scenario(BASE))
+    assert w.ids.tolist() == [0]  # the stopped car is 40 m ahead now: not in the window
+    plan = np.stack([20.0 * 0.2 * np.arange(1, 26), np.zeros(25)], -1)[None]  # (1, 25, 2) local
+    pred = {"p": plan[:, None]}  # (K=1, N=1, F, 2): the ego only
+    blind = _predicted_safety(w, plan, pred)["p"][0]
+    assert not blind["collided"] and blind["min_gap_m"] == np.inf
+    seen = _predicted_safety(w, plan, pred, OutsideWindow.of(w, perceived_traffic(scenes[-1])))["p"][0]
+    # bumper gap 40 - 4 = 36 m closes at 20 m/s: contact after 1.8 s, overlap from 2.0 s
+    assert seen["collided"] and seen["at_fault_collision"]
+    assert seen["collision_time_s"] == pytest.approx(2.0)
+    assert seen["min_ttc_s"] == 0.0
+
+
+def test_planner_with_traffic_keyword_gets_the_perceived_traffic():
+    from epgsim.loop import current_window
+    from epgsim.sim.ego import EgoState
+    from planners.base import takes_traffic
+
+    sys.path.insert(0, str(TESTS))
+    try:
+        sc = parse_scenario(BASE)
+        p = load_planner("user_planners:TrafficAware", sc)
+        assert takes_traffic(p) and not takes_traffic(load_planner("user_planners:TwoPlans", sc))
+        assert takes_traffic(load_planner(None, sc))
+    finally:
+        sys.path.remove(str(TESTS))
+    # the library planner: a car at 10 m/s 40 m ahead, seen only in the perceived traffic, caps 'keep'
+    from epgsim.loop import perceived_traffic
+    scenes = _cv_scenes({0: (0.0, 1.85, 20.0), 2: (70.0, 1.85, 10.0)})
+    w = current_window(scenes, sc)
+    ego = EgoState(x_m=60.0, y_m=1.85, speed_mps=20.0, lane=0)
+    lib = load_planner(None, sc, ["keep"])
+    blind = lib.propose(w, ego, RoadGeometry(5, 3.7), EgoLimits())[0]
+    capped = lib.propose(w, ego, RoadGeometry(5, 3.7), EgoLimits(), traffic=perceived_traffic(scenes[-1]))[0]
+    lead_x = 100.0 + 10.0 * 0.2 * np.arange(1, 26)
+    assert (blind.future[:, 0] > lead_x).any()  # drives through the slower car
+    assert (lead_x - capped.future[:, 0] > 5.0).all() and capped.speed[-1] < 12.0

@@ -24,6 +24,24 @@ class WrongSignature:
         return []
 
 
+class WrongSixth:
+    def __init__(self, scenario):
+        pass
+
+    def propose(self, window, ego, road, limits, scene):
+        return []
+
+
+class TrafficAware:
+    """Takes the optional ``traffic`` keyword (`planners.base.Planner`)."""
+
+    def __init__(self, scenario):
+        pass
+
+    def propose(self, window, ego, road, limits, traffic=None):
+        return [realise(Plan.of("keep"), ego, road, limits, traffic=traffic)]
+
+
 class ReturnsJunk:
     def __init__(self, scenario):
         pass
