@@ -258,9 +258,8 @@ def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[s
         others = pred[:, 1:]
         if outside is not None and len(outside.ids):
             others = np.concatenate([others, np.broadcast_to(outside.future, (len(pred),) + outside.future.shape)], 1)
-        out[name] = [S.plan_safety(plans_local[k], window.size[0], others[k], sizes, valid,
-                                   ego_xy0=np.zeros(2), others_xy0=xy0, dt=STEP_S)
-                     for k in range(len(plans_local))]
+        out[name] = S.plan_safety_batch(plans_local, window.size[0], others, sizes, valid,
+                                        ego_xy0=np.zeros(2), others_xy0=xy0, dt=STEP_S)
     return out
 
 
@@ -281,10 +280,15 @@ def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local
     true_valid = np.zeros((K, N, N_FUTURE), bool)
     e0 = scene0.ego_index
     near_ids = scene0.ids[(np.abs(scene0.xy[:, 0] - scene0.xy[e0, 0]) <= SAFETY_RADIUS_M) & (scene0.ids != scene0.ego_id)]
-    true_safety: list[dict] = []
     events = np.zeros(K, bool)
     deviation = 0.0
     sizes = window.size
+    # true safety: every vehicle near the ego at t0 (not only the window's agents), on each
+    # branch while its scenes hold it
+    near_rows = [scene0.index_of(int(v)) for v in near_ids]
+    M = len(near_rows)
+    near_xy = np.zeros((K, M, N_FUTURE, 2))
+    near_valid = np.zeros((K, M, N_FUTURE), bool)
     for k, (plan, future) in enumerate(zip(plans, futures)):
         events[k] = any((s.collisions == scene0.ego_id).any() for s in future)
         driven = np.array([s.xy[s.ego_index] for s in future])
@@ -296,13 +300,14 @@ def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local
             if c is not None:
                 true_valid[k, j] = tk.valid[:, c]
                 true[k, j] = np.where(tk.valid[:, c, None], to_local(tk.xy[:, c], window.origin, window.heading_rad), 0.0)
-        # true safety: every vehicle near the ego at t0, not only the window's agents
-        cols = [col[int(v)] for v in near_ids if int(v) in col]
-        o_xy = to_local(np.swapaxes(tk.xy[:, cols], 0, 1), window.origin, window.heading_rad)
-        o_xy0 = to_local(np.array([scene0.xy[scene0.index_of(int(tk.ids[c]))] for c in cols]).reshape(-1, 2),
-                         window.origin, window.heading_rad)
-        true_safety.append(S.plan_safety(plans_local[k], sizes[0], o_xy, tk.size[cols], tk.valid[:, cols].T,
-                                         ego_xy0=np.zeros(2), others_xy0=o_xy0, dt=STEP_S))
+        for m, vid in enumerate(near_ids):
+            c = col.get(int(vid))
+            if c is not None:
+                near_valid[k, m] = tk.valid[:, c]
+                near_xy[k, m] = to_local(tk.xy[:, c], window.origin, window.heading_rad)
+    near_xy0 = to_local(scene0.xy[near_rows].reshape(-1, 2), window.origin, window.heading_rad)
+    true_safety = S.plan_safety_batch(plans_local, sizes[0], near_xy, scene0.size[near_rows].reshape(-1, 2),
+                                      near_valid, ego_xy0=np.zeros(2), others_xy0=near_xy0, dt=STEP_S)
     safety = {**predicted_safety, "true": true_safety}
     scores = _scores(safety)
     flags = [{"leaves_road": p.leaves_road, "breaks_comfort": p.breaks_comfort} for p in plans]

@@ -300,3 +300,32 @@ def test_plan_safety_end_to_end_scores_rank():
     ref = max(keep["progress_m"], brake["progress_m"])
     scores = {"keep": plan_score(keep, ref), "brake": plan_score(brake, ref)}
     assert best_plan(scores) == "brake" and scores["keep"] == 0.0
+
+
+def test_plan_safety_batch_equals_one_plan_at_a_time():
+    """Three plans, each with its own futures of 4 agents (one absent now, one leaving):
+    the batch gives exactly the dict `plan_safety` gives for each plan alone."""
+    from epgsim.evaluate.safety import plan_safety, plan_safety_batch
+
+    rng = np.random.default_rng(3)
+    t = 0.2 * np.arange(1, 26)
+    plans = np.stack([np.stack([v * t, lat * np.clip(t / 3, 0, 1)], -1) for v, lat in ((20, 0), (14, 0), (18, 3.7))])
+    xy0 = np.array([[12.0, 0.0], [-30.0, 0.2], [np.nan, np.nan], [5.0, 3.7]])
+    speeds = np.array([13.0, 16.0, 20.0, 19.0])
+    base = np.nan_to_num(xy0)[:, None, :] + np.stack([speeds[:, None] * t, np.zeros((4, 25))], -1)  # (4, 25, 2)
+    base[2, :, 1] = -3.7  # absent now, then in the lane to the right
+    others = np.stack([base + rng.normal(0.0, 0.1 * (k + 1), base.shape) for k in range(3)])
+    valid = np.ones((4, 25), bool)
+    valid[3, 15:] = False
+    size = np.array([[4.8, 1.9], [12.0, 2.5], [4.5, 1.8], [2.2, 0.8]])
+    batch = plan_safety_batch(plans, [4.8, 1.9], others, size, valid, ego_xy0=np.zeros(2), others_xy0=xy0)
+    assert len(batch) == 3
+    for k in range(3):
+        one = plan_safety(plans[k], [4.8, 1.9], others[k], size, valid, ego_xy0=np.zeros(2), others_xy0=xy0)
+        assert one.keys() == batch[k].keys()
+        for key, value in one.items():
+            if isinstance(value, float) and np.isnan(value):
+                assert np.isnan(batch[k][key]), key
+            else:
+                assert batch[k][key] == value, key
+    assert any(b["collided"] for b in batch) and not all(b["collided"] for b in batch)

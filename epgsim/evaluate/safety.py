@@ -267,22 +267,23 @@ def at_fault_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego
 
 
 def _at_fault(hit, e, es, o, os_, v, dt, ego_vel, others_vel) -> np.ndarray:
-    """`at_fault_profile` from its overlap profile ``hit`` (N, T) and `_prep`'s arrays."""
-    start = hit & ~np.concatenate([np.zeros((hit.shape[0], 1), bool), hit[:, :-1]], axis=1)
+    """`at_fault_profile` from its overlap profile ``hit`` (..., N, T) and `_prep`'s arrays:
+    e (..., T, 2), o (..., N, T, 2), v (..., N, T), os_ (N, 2); leading dims (plans) broadcast."""
+    start = hit & ~np.concatenate([np.zeros(hit.shape[:-1] + (1,), bool), hit[..., :-1]], axis=-1)
     ev = velocity(e, dt) if ego_vel is None else np.asarray(ego_vel, float).reshape(e.shape)
     ov = velocity(o, dt, v) if others_vel is None else np.asarray(others_vel, float).reshape(o.shape)
     ev = np.where(np.isfinite(ev), ev, 0.0)
     ov = np.where(np.isfinite(ov), ov, 0.0)
-    dx = o[..., 0] - e[None, :, 0]
-    dy = o[..., 1] - e[None, :, 1]
+    dx = o[..., 0] - e[..., None, :, 0]
+    dy = o[..., 1] - e[..., None, :, 1]
     pen_lon = (es[0] + os_[:, None, 0]) / 2.0 - np.abs(dx)
     pen_lat = (es[1] + os_[:, None, 1]) / 2.0 - np.abs(dy)
     side = np.where(dy >= 0.0, 1.0, -1.0)
-    ego_towards = ev[None, :, 1] * side
+    ego_towards = ev[..., None, :, 1] * side
     agent_towards = -ov[..., 1] * side
     fault = np.where(pen_lat < pen_lon, ego_towards >= agent_towards, dx > 0.0)
-    moving = np.hypot(ev[:, 0], ev[:, 1]) >= STOPPED_MPS
-    return start & fault & moving[None]
+    moving = np.hypot(ev[..., 0], ev[..., 1]) >= STOPPED_MPS
+    return start & fault & moving[..., None, :]
 
 
 def ttc_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading=None,
@@ -295,17 +296,23 @@ def ttc_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego_head
                                      ego_heading, others_heading, dt)
     ev = velocity(e, dt) if ego_vel is None else np.asarray(ego_vel, float).reshape(e.shape)
     ov = velocity(o, dt, v) if others_vel is None else np.asarray(others_vel, float).reshape(o.shape)
-    ok = v & np.isfinite(ov).all(-1) & np.isfinite(ev).all(-1)[None]
+    return _ttc(e, eh, es, ev, o, oh, os_, ov, v, horizon_s, front_only)
+
+
+def _ttc(e, eh, es, ev, o, oh, os_, ov, v, horizon_s: float, front_only: bool) -> np.ndarray:
+    """`ttc_profile` from `_prep`'s arrays and the velocities: e (..., T, 2), eh (..., T),
+    ev (..., T, 2), o / ov (..., N, T, 2), oh / v (..., N, T), os_ (N, 2) -> (..., N, T)."""
+    ok = v & np.isfinite(ov).all(-1) & np.isfinite(ev).all(-1)[..., None, :]
     ev0 = np.where(np.isfinite(ev), ev, 0.0)
     ov0 = np.where(ok[..., None], ov, 0.0)
-    ttc = time_to_overlap(e[None], eh[None], es, ev0[None], o, oh, os_[:, None, :], ov0)
+    ttc = time_to_overlap(e[..., None, :, :], eh[..., None, :], es, ev0[..., None, :, :], o, oh,
+                          os_[:, None, :], ov0)
     if front_only:
-        u = np.stack([np.cos(eh), np.sin(eh)], -1)  # (T, 2)
-        ahead = ((o - e[None]) * u[None]).sum(-1) > 0.0
-        moving = np.hypot(ev0[:, 0], ev0[:, 1]) >= STOPPED_MPS
-        ok &= ahead & moving[None]
-    ttc = np.where(ok & (ttc <= horizon_s), ttc, np.inf)
-    return ttc
+        u = np.stack([np.cos(eh), np.sin(eh)], -1)  # (..., T, 2)
+        ahead = ((o - e[..., None, :, :]) * u[..., None, :, :]).sum(-1) > 0.0
+        moving = np.hypot(ev0[..., 0], ev0[..., 1]) >= STOPPED_MPS
+        ok &= ahead & moving[..., None, :]
+    return np.where(ok & (ttc <= horizon_s), ttc, np.inf)
 
 
 def min_ttc(*args, **kw) -> float:
@@ -320,10 +327,28 @@ def ttc_violation(min_ttc_s: float, threshold_s: float = TTC_THRESHOLD_S) -> boo
 
 
 def _corridor(e, es, o, os_, v):
-    dx = o[..., 0] - e[None, :, 0]
-    dy = o[..., 1] - e[None, :, 1]
+    dx = o[..., 0] - e[..., None, :, 0]
+    dy = o[..., 1] - e[..., None, :, 1]
     inside = v & (np.abs(dy) < (es[1] + os_[:, None, 1]) / 2.0)
     return dx, inside
+
+
+def _gaps(e, es, o, os_, v) -> np.ndarray:
+    """`gap_profile` from `_prep`'s arrays (leading dims broadcast) -> (..., N, T)."""
+    dx, inside = _corridor(e, es, o, os_, v)
+    return np.where(inside, np.abs(dx) - (es[0] + os_[:, None, 0]) / 2.0, np.inf)
+
+
+def _follower_decel(e, es, o, os_, v, dt: float) -> np.ndarray:
+    """`max_follower_decel` from `_prep`'s arrays: (...) [m/s^2] over the agents and steps."""
+    lead = o.shape[:-3]
+    if e.shape[-2] < 3 or o.shape[-3] == 0:
+        return np.zeros(lead)
+    dx, inside = _corridor(e, es, o, os_, v)
+    x = o[..., 0]
+    acc = (x[..., 2:] - 2.0 * x[..., 1:-1] + x[..., :-2]) / (dt * dt)
+    ok = v[..., 2:] & v[..., 1:-1] & v[..., :-2] & inside[..., 1:-1] & (dx[..., 1:-1] < 0.0)
+    return np.maximum(0.0, np.where(ok, -acc, -np.inf).max(axis=(-2, -1)))
 
 
 def gap_profile(ego_xy, ego_size, others_xy, others_size, others_valid, dt: float = DT_S) -> np.ndarray:
@@ -331,8 +356,7 @@ def gap_profile(ego_xy, ego_size, others_xy, others_size, others_valid, dt: floa
     (|dy| < (w_ego + w_i) / 2), ahead or behind; inf where i is out of the corridor or invalid."""
     e, es, o, os_, v, _, _ = _prep(ego_xy, ego_size, others_xy, others_size, others_valid,
                                    np.zeros(len(ego_xy)), np.zeros(np.shape(others_valid)), dt)
-    dx, inside = _corridor(e, es, o, os_, v)
-    return np.where(inside, np.abs(dx) - (es[0] + os_[:, None, 0]) / 2.0, np.inf)
+    return _gaps(e, es, o, os_, v)
 
 
 def min_gap(ego_xy, ego_size, others_xy, others_size, others_valid, dt: float = DT_S) -> float:
@@ -347,15 +371,7 @@ def max_follower_decel(ego_xy, ego_size, others_xy, others_size, others_valid, d
     neighbours are valid. 0 when there is no follower or none brakes."""
     e, es, o, os_, v, _, _ = _prep(ego_xy, ego_size, others_xy, others_size, others_valid,
                                    np.zeros(len(ego_xy)), np.zeros(np.shape(others_valid)), dt)
-    if e.shape[0] < 3 or o.shape[0] == 0:
-        return 0.0
-    dx, inside = _corridor(e, es, o, os_, v)
-    x = o[..., 0]
-    acc = (x[:, 2:] - 2.0 * x[:, 1:-1] + x[:, :-2]) / (dt * dt)
-    ok = v[:, 2:] & v[:, 1:-1] & v[:, :-2] & inside[:, 1:-1] & (dx[:, 1:-1] < 0.0)
-    if not ok.any():
-        return 0.0
-    return float(max(0.0, (-acc[ok]).max()))
+    return float(_follower_decel(e, es, o, os_, v, dt))
 
 
 def progress(ego_xy, ego_xy0=None) -> float:
@@ -466,57 +482,92 @@ def plan_safety(ego_future, ego_size, others_future, others_size, others_valid, 
     others_future = np.asarray(others_future, float)
     F = ego_future.shape[0]
     N = others_future.shape[0]
+    return plan_safety_batch(
+        ego_future[None], ego_size, others_future.reshape(1, N, F, 2), others_size,
+        np.asarray(others_valid, bool).reshape(N, F), ego_xy0=ego_xy0, others_xy0=others_xy0, ego_v0=ego_v0,
+        others_v0=others_v0, ego_heading=None if ego_heading is None else np.asarray(ego_heading, float)[None],
+        others_heading=None if others_heading is None else np.asarray(others_heading, float)[None], dt=dt,
+        ttc_threshold_s=ttc_threshold_s, ttc_horizon_s=ttc_horizon_s)[0]
+
+
+def plan_safety_batch(ego_future, ego_size, others_future, others_size, others_valid, *,
+                      ego_xy0=None, others_xy0=None, ego_v0=None, others_v0=None,
+                      ego_heading=None, others_heading=None, dt: float = DT_S,
+                      ttc_threshold_s: float = TTC_THRESHOLD_S, ttc_horizon_s: float = TTC_HORIZON_S) -> list[dict]:
+    """`plan_safety` for K plans of one ego among the same N agents, in one vectorised pass
+    (identical results): ego_future (K, F, 2), others_future (K, N, F, 2) (each plan its own
+    futures of the agents), others_valid (N, F) or (K, N, F), headings (K, F) / (K, N, F) or on
+    the full timeline; ego_size, others_size, ego_xy0, others_xy0, ego_v0 and others_v0 as in
+    `plan_safety` (the present is the same for every plan). Returns one dict per plan."""
+    ego_future = np.asarray(ego_future, float)
+    others_future = np.asarray(others_future, float)
+    K, F = ego_future.shape[:2]
+    N = others_future.shape[1]
+    if ego_future.shape != (K, F, 2) or others_future.shape != (K, N, F, 2):
+        raise ValueError(f"ego_future must be (K, F, 2) and others_future (K, N, F, 2), got "
+                         f"{ego_future.shape} and {others_future.shape}")
     if (ego_xy0 is None) != (others_xy0 is None) and N > 0:
         raise ValueError("give both ego_xy0 and others_xy0, or neither")
     current = ego_xy0 is not None
-    e = _with_current(ego_future, ego_xy0, 0)
-    o = _with_current(others_future, others_xy0, 1)
-    v = np.asarray(others_valid, bool).reshape(N, F)
+    es = np.asarray(ego_size, float).reshape(2)
+    os_ = np.asarray(others_size, float).reshape(N, 2)
+    e = ego_future if not current else np.concatenate(
+        [np.broadcast_to(np.asarray(ego_xy0, float).reshape(1, 1, 2), (K, 1, 2)), ego_future], axis=1)
+    o = others_future if not current else np.concatenate(
+        [np.broadcast_to(np.asarray(others_xy0, float).reshape(1, N, 1, 2), (K, N, 1, 2)), others_future], axis=2)
+    v = np.broadcast_to(np.asarray(others_valid, bool), (K, N, F))
     if current:
-        v0 = np.isfinite(o[:, 0]).all(-1) if N else np.zeros(0, bool)
-        v = np.concatenate([v0[:, None], v], axis=1)
-    T = e.shape[0]
-    eh = _heading_on(ego_heading, F, T, ())
-    oh = _heading_on(others_heading, F, T, (N,))
+        v0 = np.isfinite(o[0, :, 0]).all(-1) if N else np.zeros(0, bool)
+        v = np.concatenate([np.broadcast_to(v0[None, :, None], (K, N, 1)), v], axis=2)
+    T = e.shape[1]
+    eh = _heading_on(ego_heading, F, T, (K,))
+    oh = _heading_on(others_heading, F, T, (K, N))
+    v = v & np.isfinite(o).all(-1)
     o = np.where(v[..., None], o, 0.0)
 
-    ev = velocity(e, dt)
-    ov = velocity(o, dt, v)
+    ev = velocity(e, dt)  # (K, T, 2)
+    ov = velocity(o, dt, v)  # (K, N, T, 2)
     if current and ego_v0 is not None:
-        ev[0] = np.asarray(ego_v0, float).reshape(2)
+        ev[:, 0] = np.asarray(ego_v0, float).reshape(2)
     if current and others_v0 is not None and N:
         ov0 = np.asarray(others_v0, float).reshape(N, 2)
-        use = np.isfinite(ov0).all(-1) & v[:, 0]
-        ov[use, 0] = ov0[use]
+        use = np.isfinite(ov0).all(-1)[None] & v[:, :, 0]
+        ov[:, :, 0] = np.where(use[..., None], ov0[None], ov[:, :, 0])
     if eh is None:
         eh = heading_from_motion(ev)
     if oh is None:
         oh = heading_from_motion(ov)
 
     # one overlap profile for the collision and its fault
-    hit = overlap_profile(e, ego_size, o, others_size, v, eh, oh, dt)
-    collided, step, with_i = _first_overlap(hit)
-    fault = _at_fault(hit, e, np.asarray(ego_size, float).reshape(2), o,
-                      np.asarray(others_size, float).reshape(N, 2), v, dt, ev, ov)
-    fault_steps = np.flatnonzero(fault.any(axis=0))
-    t_ttc = min_ttc(e, ego_size, o, others_size, v, eh, oh, dt, ego_vel=ev, others_vel=ov,
-                    horizon_s=ttc_horizon_s)
-    gap = min_gap(e, ego_size, o, others_size, v, dt)
-    cf = comfort(e, dt, eh if ego_heading is not None else None)
+    eb, ehb, evb = e[:, None], eh[:, None], ev[:, None]  # (K, 1, T, ...) against the agents' (K, N, T, ...)
+    hit = oriented_box_overlap(eb, ehb, es, o, oh, os_[None, :, None, :]) & v
+    fault = _at_fault(hit, e, es, o, os_, v, dt, ev, ov)
+    ttc = _ttc(e, eh, es, ev, o, oh, os_, ov, v, ttc_horizon_s, front_only=True)
+    gap = _gaps(e, es, o, os_, v)
+    follow = _follower_decel(e, es, o, os_, v, dt)
     offset = 0 if current else 1
-    return {
-        "collided": collided,
-        "collision_step": step,
-        "collision_time_s": float((step + offset) * dt) if collided else float("nan"),
-        "collision_with": with_i,
-        "at_fault_collision": bool(fault_steps.size),
-        "at_fault_collision_time_s": float((fault_steps[0] + offset) * dt) if fault_steps.size else float("nan"),
-        "min_ttc_s": t_ttc,
-        "ttc_violation": ttc_violation(t_ttc, ttc_threshold_s),
-        "min_gap_m": gap,
-        "small_gap": bool(gap < SMALL_GAP_M),
-        "max_follower_decel_mps2": max_follower_decel(e, ego_size, o, others_size, v, dt),
-        "progress_m": progress(ego_future, ego_xy0),
-        "comfortable": cf["comfortable"],
-        "comfort": cf,
-    }
+    x0 = e[:, 0, 0] if not current else np.full(K, float(np.asarray(ego_xy0, float).reshape(2)[0]))
+    out = []
+    for k in range(K):
+        collided, step, with_i = _first_overlap(hit[k])
+        fault_steps = np.flatnonzero(fault[k].any(axis=0))
+        t_ttc = float(ttc[k].min()) if ttc[k].size else float("inf")
+        g = float(gap[k].min()) if gap[k].size else float("inf")
+        cf = comfort(e[k], dt, eh[k] if ego_heading is not None else None)
+        out.append({
+            "collided": collided,
+            "collision_step": step,
+            "collision_time_s": float((step + offset) * dt) if collided else float("nan"),
+            "collision_with": with_i,
+            "at_fault_collision": bool(fault_steps.size),
+            "at_fault_collision_time_s": float((fault_steps[0] + offset) * dt) if fault_steps.size else float("nan"),
+            "min_ttc_s": t_ttc,
+            "ttc_violation": ttc_violation(t_ttc, ttc_threshold_s),
+            "min_gap_m": g,
+            "small_gap": bool(g < SMALL_GAP_M),
+            "max_follower_decel_mps2": float(follow[k]),
+            "progress_m": float(ego_future[k, -1, 0] - x0[k]),
+            "comfortable": cf["comfortable"],
+            "comfort": cf,
+        })
+    return out
