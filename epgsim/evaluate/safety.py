@@ -139,30 +139,30 @@ def _slope(a: np.ndarray, dt: float, window: int = JERK_WINDOW) -> np.ndarray:
 # ----------------------------------------------------------------------------- geometry
 
 
-def _axes(yaw: np.ndarray) -> np.ndarray:
-    """(..., 2, 2): unit vectors of the length and width directions."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], -2)
-
-
 def _sat(d, yaw_a, size_a, yaw_b, size_b, *vectors):
-    """The 4 SAT axes: (R (..., 4) sum of the two boxes' half-extents, then each vector in
-    ``vectors`` (..., 2) projected on the axes (..., 4))."""
+    """The 4 SAT axes (A's length and width directions, then B's): R (..., 4), the sum of the two
+    boxes' half-extents on each axis, then each vector in ``vectors`` (..., 2) (``d`` first)
+    projected on the axes (..., 4). Written out per axis (a box's extent on an axis at angle
+    phi to its own length direction is half_l |cos phi| + half_w |sin phi|): elementwise ops on
+    the broadcast shapes, no stacked axis matrices."""
     yaw_a, yaw_b = np.asarray(yaw_a, float), np.asarray(yaw_b, float)
     size_a, size_b = np.asarray(size_a, float), np.asarray(size_b, float)
-    lead = np.broadcast_shapes(np.shape(d)[:-1], yaw_a.shape, yaw_b.shape, size_a.shape[:-1],
-                               size_b.shape[:-1], *(np.shape(v)[:-1] for v in vectors))
-    ax_a = _axes(np.broadcast_to(yaw_a, lead))
-    ax_b = _axes(np.broadcast_to(yaw_b, lead))
-    axes = np.concatenate([ax_a, ax_b], -2)  # (..., 4, 2)
+    la, wa = size_a[..., 0] / 2.0, size_a[..., 1] / 2.0
+    lb, wb = size_b[..., 0] / 2.0, size_b[..., 1] / 2.0
+    ca, sa, cb, sb = np.cos(yaw_a), np.sin(yaw_a), np.cos(yaw_b), np.sin(yaw_b)
+    cos_d = np.abs(ca * cb + sa * sb)  # |cos(b - a)|
+    sin_d = np.abs(ca * sb - sa * cb)  # |sin(b - a)|
+    R = np.stack(np.broadcast_arrays(la + lb * cos_d + wb * sin_d, wa + lb * sin_d + wb * cos_d,
+                                     la * cos_d + wa * sin_d + lb, la * sin_d + wa * cos_d + wb), -1)
 
-    def radius(box_axes, size):  # sum_j half_j * |axis_k . box_axis_j|  -> (..., 4)
-        half = np.broadcast_to(size, lead + (2,)) / 2.0
-        return (np.abs(np.einsum("...kc,...jc->...kj", axes, box_axes)) * half[..., None, :]).sum(-1)
+    def project(vec):
+        vec = np.asarray(vec, float)
+        x, y = vec[..., 0], vec[..., 1]
+        return np.stack(np.broadcast_arrays(x * ca + y * sa, y * ca - x * sa, x * cb + y * sb, y * cb - x * sb), -1)
 
-    proj = [np.einsum("...kc,...c->...k", axes, np.broadcast_to(np.asarray(v, float), lead + (2,)))
-            for v in (d,) + vectors]
-    return radius(ax_a, size_a) + radius(ax_b, size_b), proj
+    proj = [project(v) for v in (d,) + vectors]
+    shape = np.broadcast_shapes(R.shape, *(q.shape for q in proj))
+    return np.broadcast_to(R, shape), [np.broadcast_to(q, shape) for q in proj]
 
 
 def oriented_box_overlap(xy_a, yaw_a, size_a, xy_b, yaw_b, size_b) -> np.ndarray:
