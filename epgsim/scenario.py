@@ -150,6 +150,10 @@ class Generation(_Model):
     planned_share: Range(0.0, 1.0) = 0.5  # share of the ego's decision segments that follow a drawn plan
     decision_period_s: Range(1.0, 20.0) = 5.0  # a new plan (or natural driving) every ... [s]
     branches_per_decision: Range(0, 5, int) = 1  # counterfactual branches played at each decision
+    # what the branches play: "drawn" plans (random kind, magnitude and timing, capped by IDM,
+    # lane changes only into gaps), or "library": every plan of `plans`, realised exactly as the
+    # closed loop realises its candidates (executed lane changes; branches_per_decision ignored)
+    branch_plans: Literal["drawn", "library"] = "drawn"
     other_egos_radius_m: Range(0.0, 500.0) = 60.0  # other vehicles this close to the ego also serve as egos
     other_egos_stride_s: Range(0.2, 10.0) = 1.0  # ... every ... seconds (natural windows)
     vary_traffic: bool = True  # draw demand, bottleneck speed and driver imperfection per episode

@@ -156,19 +156,20 @@ def test_perceived_traffic_and_vehicles_outside_the_window():
 
 
 def test_predicted_safety_sees_a_stopped_car_outside_the_window():
-    """A stopped car 40 m ahead of the ego (20 m/s, 'keep' for 5 s = 100 m): outside the
+    """A stopped car 41 m ahead of the ego (20 m/s, 'keep' for 5 s = 100 m): outside the
     predictors' window, but perceived; the predicted safety check must report the collision."""
     from epgsim.loop import OutsideWindow, _predicted_safety, current_window, perceived_traffic
 
-    scenes = _cv_scenes({0: (0.0, 1.85, 20.0), 2: (100.0, 1.85, 0.0)})
+    scenes = _cv_scenes({0: (0.0, 1.85, 20.0), 2: (101.0, 1.85, 0.0)})
     w = current_window(scenes, parse_scenario(BASE))
-    assert w.ids.tolist() == [0]  # the stopped car is 40 m ahead now: not in the window
+    assert w.ids.tolist() == [0]  # the stopped car is 41 m ahead now: not in the window
     plan = np.stack([20.0 * 0.2 * np.arange(1, 26), np.zeros(25)], -1)[None]  # (1, 25, 2) local
     pred = {"p": plan[:, None]}  # (K=1, N=1, F, 2): the ego only
     blind = _predicted_safety(w, plan, pred)["p"][0]
     assert not blind["collided"] and blind["min_gap_m"] == np.inf
     seen = _predicted_safety(w, plan, pred, OutsideWindow.of(w, perceived_traffic(scenes[-1])))["p"][0]
-    # bumper gap 40 - 4 = 36 m closes at 20 m/s: contact after 1.8 s, overlap from 2.0 s
+    # bumper gap 41 - 4 = 37 m closes at 20 m/s: contact after 1.85 s, overlap from 2.0 s, a
+    # rear-end into the car ahead: the ego's fault
     assert seen["collided"] and seen["at_fault_collision"]
     assert seen["collision_time_s"] == pytest.approx(2.0)
     assert seen["min_ttc_s"] == 0.0
@@ -198,3 +199,54 @@ def test_planner_with_traffic_keyword_gets_the_perceived_traffic():
     lead_x = 100.0 + 10.0 * 0.2 * np.arange(1, 26)
     assert (blind.future[:, 0] > lead_x).any()  # drives through the slower car
     assert (lead_x - capped.future[:, 0] > 5.0).all() and capped.speed[-1] < 12.0
+
+
+def test_training_branches_play_the_closed_loops_plans():
+    """generation.branch_plans = library: at every decision one planned window per plan of the
+    scenario, all with the main line's history, the ego's future the plan as the loop realises it."""
+    from epgsim.data.episodes import run_episode
+
+    sc = parse_scenario({**TINY_RUN, "generation": {"branch_plans": "library", "decision_period_s": 1.0,
+                                                    "other_egos_radius_m": 0.0, "vary_traffic": False,
+                                                    "planned_share": 0.0}})  # main line: natural driving
+    windows = run_episode(sc, 3)
+    branches = [w for w in windows if w.source == "branch"]
+    # 9 s at 5 Hz: decisions at steps 15 and 20 (3 s of history, 5 s of future left), 3 plans each
+    assert len(branches) == 2 * 3 and all(w.kind == "planned" for w in branches)
+    for d in range(2):
+        keep, dec, left = branches[3 * d:3 * d + 3]
+        for w in (dec, left):
+            assert np.array_equal(w.history, keep.history) and np.array_equal(w.ids, keep.ids)
+        ego = lambda w: w.future[0]  # noqa: E731  (local frame: origin at the ego now)
+        assert np.abs(ego(keep)[:, 1]).max() < 1e-6  # keep stays in its lane
+        assert ego(left)[-1, 1] == pytest.approx(3.7, abs=0.05)  # one lane to the left within 5 s
+        assert ego(dec)[-1, 0] < ego(keep)[-1, 0] - 5.0
+
+
+def test_closed_loop_hands_the_perceived_traffic_to_the_planner():
+    """A planner whose propose takes ``traffic`` gets, at the decision, exactly
+    `perceived_traffic` of the current scene; one without it is called without."""
+    from epgsim.loop import counterfactual_step, perceived_traffic, run_backend
+    from epgsim.predict.base import ConstantVelocityPredictor
+    from planners.library import Plan, realise
+
+    seen = []
+
+    class Spy:
+        def propose(self, window, ego, road, limits, traffic=None):
+            seen.append(traffic)
+            return [realise(Plan.of("keep"), ego, road, limits, traffic=traffic)]
+
+    sc = parse_scenario(TINY_RUN)
+    backend = run_backend(sc)
+    try:
+        scenes = [backend.reset(2)]
+        for _ in range(15):
+            scenes.append(backend.step())
+        d = counterfactual_step(backend, scenes, sc, Spy(), "spy", {"cv": ConstantVelocityPredictor().predict})
+    finally:
+        backend.close()
+    want = perceived_traffic(scenes[-1])
+    assert len(seen) == 1 and seen[0] is not None and len(want) > 0
+    assert np.array_equal(seen[0].ids, want.ids) and np.array_equal(seen[0].xy, want.xy)
+    assert d.plan_names == ("keep",)

@@ -132,6 +132,23 @@ def test_at_fault_rear_end_lane_change_and_cut_in():
                             others_heading=np.zeros((1, F + 1)))
     assert S.collision(ego_keep, CAR, cut, CAR[None], v, np.zeros(F + 1), np.zeros((1, F + 1)))[:2] == (True, 8)
     assert not af.any()
+
+
+def test_at_fault_fast_rear_end_is_judged_end_to_end():
+    """Closing at 30 m/s, the boxes go from 1 m apart to 5 m of length overlap in one 0.2 s
+    step, more than their 2 m of width overlap: the contact is still end to end (the length
+    axis is the one that came to overlap last), so being hit from behind is not the ego's fault
+    and hitting a car ahead is."""
+    v = np.ones((1, F + 1), bool)
+    # follower 26 m behind at 40 m/s, ego at 10 m/s: |dx| = 26 - 30 t, < 5 first at t = 0.8 s
+    # (dx = -2 m: 3 m of length overlap against 2 m of width)
+    e, o = scene(0.0, 10.0, -26.0, 40.0)
+    hit = S.overlap_profile(e, CAR, o, CAR[None], v)
+    assert np.flatnonzero(hit[0])[0] == 4
+    assert not S.at_fault_profile(e, CAR, o, CAR[None], v).any()
+    e, o = scene(0.0, 40.0, 26.0, 10.0)  # the mirror image: the ego runs into it
+    af = S.at_fault_profile(e, CAR, o, CAR[None], v)
+    assert af[0, 4] and af.sum() == 1
     # a stopped ego is never at fault
     e, o = scene(0.0, 0.0, -20.0, 10.0)
     assert S.collision(e, CAR, o, CAR[None], v)[0] and not S.at_fault_profile(e, CAR, o, CAR[None], v).any()
@@ -302,9 +319,10 @@ def test_plan_safety_end_to_end_scores_rank():
     assert best_plan(scores) == "brake" and scores["keep"] == 0.0
 
 
-def test_plan_safety_batch_equals_one_plan_at_a_time():
-    """Three plans, each with its own futures of 4 agents (one absent now, one leaving):
-    the batch gives exactly the dict `plan_safety` gives for each plan alone."""
+def test_plan_safety_batch_against_the_profile_functions():
+    """Three plans, each with its own futures of 4 agents (one absent now, one leaving): every
+    plan's dict from the batch equals what the public per-check functions give on that plan's
+    timeline (current state prepended), and `plan_safety` (one plan) gives the same dicts."""
     from epgsim.evaluate.safety import plan_safety, plan_safety_batch
 
     rng = np.random.default_rng(3)
@@ -318,14 +336,40 @@ def test_plan_safety_batch_equals_one_plan_at_a_time():
     valid = np.ones((4, 25), bool)
     valid[3, 15:] = False
     size = np.array([[4.8, 1.9], [12.0, 2.5], [4.5, 1.8], [2.2, 0.8]])
-    batch = plan_safety_batch(plans, [4.8, 1.9], others, size, valid, ego_xy0=np.zeros(2), others_xy0=xy0)
+    ego = np.array([4.8, 1.9])
+    batch = plan_safety_batch(plans, ego, others, size, valid, ego_xy0=np.zeros(2), others_xy0=xy0)
     assert len(batch) == 3
     for k in range(3):
-        one = plan_safety(plans[k], [4.8, 1.9], others[k], size, valid, ego_xy0=np.zeros(2), others_xy0=xy0)
-        assert one.keys() == batch[k].keys()
-        for key, value in one.items():
-            if isinstance(value, float) and np.isnan(value):
-                assert np.isnan(batch[k][key]), key
-            else:
-                assert batch[k][key] == value, key
-    assert any(b["collided"] for b in batch) and not all(b["collided"] for b in batch)
+        e = np.concatenate([np.zeros((1, 2)), plans[k]])
+        v = np.concatenate([np.isfinite(xy0).all(-1)[:, None], valid], 1)
+        o = np.where(v[..., None], np.concatenate([xy0[:, None], others[k]], 1), 0.0)
+        collided, step, with_i = S.collision(e, ego, o, size, v)
+        fault = np.flatnonzero(S.at_fault_profile(e, ego, o, size, v).any(0))
+        expected = {
+            "collided": collided, "collision_step": step, "collision_with": with_i,
+            "at_fault_collision": bool(fault.size), "min_ttc_s": S.min_ttc(e, ego, o, size, v),
+            "min_gap_m": S.min_gap(e, ego, o, size, v), "max_follower_decel_mps2": S.max_follower_decel(e, ego, o, size, v),
+            "progress_m": S.progress(plans[k], np.zeros(2)), "comfortable": S.comfort(e)["comfortable"],
+        }
+        for key, value in expected.items():
+            assert batch[k][key] == value, (k, key)
+        one = plan_safety(plans[k], ego, others[k], size, valid, ego_xy0=np.zeros(2), others_xy0=xy0)
+        assert {key: str(x) for key, x in one.items()} == {key: str(x) for key, x in batch[k].items()}
+    assert [b["collided"] for b in batch] == [True, False, True]
+
+
+def test_sat_extents_and_projections_at_30_degrees():
+    """`_sat` against its definition, R_k = sum over both boxes of sum_j half_j |a_k . b_j|
+    (a_k the 4 axes, b_j a box's own length and width directions), at angles where |cos| and
+    |sin| differ."""
+    def axes(yaw):
+        return np.array([[np.cos(yaw), np.sin(yaw)], [-np.sin(yaw), np.cos(yaw)]])
+
+    for ya, yb in ((0.0, np.radians(30.0)), (np.radians(10.0), np.radians(-65.0)), (np.radians(100.0), 0.3)):
+        sa, sb, d = np.array([4.8, 1.9]), np.array([12.0, 2.5]), np.array([3.0, -1.5])
+        R, (p,) = S._sat(d, ya, sa, yb, sb)
+        ax = np.concatenate([axes(ya), axes(yb)])
+        want = [sum(h * abs(ax[k] @ bj) for box, size in ((axes(ya), sa), (axes(yb), sb))
+                    for bj, h in zip(box, size / 2.0)) for k in range(4)]
+        np.testing.assert_allclose(R, want, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(p, ax @ d, rtol=0, atol=1e-12)

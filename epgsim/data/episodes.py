@@ -12,7 +12,9 @@ An episode (deterministic in scenario and seed):
    IDM-capped so that the data hold reactions, not crashes;
 3. at each decision the simulator is also branched ``branches_per_decision`` times and another
    drawn plan is played for 5 s: the same history with a different ego future, the
-   counterfactual pairs a real log cannot have;
+   counterfactual pairs a real log cannot have (``branch_plans: library``: instead, one branch
+   per plan of the scenario's library, each realised as the closed loop realises its candidates,
+   `_library_windows`);
 4. windows (`epgsim.data.windows`): the ego's at every frame of the main line (``planned`` when
    its 5 s future contains a drawn plan, else ``natural``), one per branch (``planned``), and
    ``natural`` windows of the other vehicles near the ego (any vehicle with a full window can
@@ -105,8 +107,11 @@ def run_episode(scenario: Scenario, seed: int) -> list[Window]:
         for k in range(n_steps):
             if k % period == 0:
                 if k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps:
-                    for _ in range(g.branches_per_decision):
-                        branch_windows += _branch_window(backend, scenes, rng, s.road.lanes, scene_id)
+                    if g.branch_plans == "library":
+                        branch_windows += _library_windows(backend, scenes, s, scene_id)
+                    else:
+                        for _ in range(g.branches_per_decision):
+                            branch_windows += _branch_window(backend, scenes, rng, s.road.lanes, scene_id)
                 if rng.random() < g.planned_share:
                     queue = _capped(_draw_plan(rng, scene, s.road.lanes).commands(period))
                     planned_step[k:k + period] = True
@@ -141,6 +146,28 @@ def _branch_window(backend, scenes: list[Scene], rng, n_lanes: int, scene_id: st
     return ws[:1]
 
 
+def _library_windows(backend, scenes: list[Scene], s: Scenario, scene_id: str) -> list[Window]:
+    """One planned window per plan of the scenario's library, all with the main line's history:
+    each plan realised from the ego's state with the perceived traffic and played on its own
+    branch for 5 s, exactly as `epgsim.loop` plays its candidate plans."""
+    from epgsim.loop import perceived_traffic
+    from planners.base import LibraryPlanner
+
+    plans = LibraryPlanner(s).propose(None, backend.ego_state, backend.road_geometry, backend.limits,
+                                      traffic=perceived_traffic(scenes[-1]))
+    out = []
+    for p in plans:
+        b = backend.branch()
+        try:
+            future = [b.step(c) for c in p.commands]
+        finally:
+            b.close()
+        tracks = Tracks.from_scenes(scenes[-N_HISTORY:] + future, STEP_S)
+        out += cut_windows(tracks, ego_ids=[int(tracks.ego_id)], stride=1, kind="planned",
+                           scene_id=scene_id, source="branch")[:1]
+    return out
+
+
 def _other_windows(tracks: Tracks, s: Scenario, scene_id: str) -> list[Window]:
     """Natural windows with other vehicles near the ego as egos."""
     g = s.generation
@@ -161,7 +188,8 @@ def simulated_seconds(scenario: Scenario) -> float:
     g = scenario.generation
     period, n_steps = round_steps(g.decision_period_s), round_steps(scenario.duration_s)
     decisions = sum(1 for k in range(0, n_steps, period) if k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps)
-    return scenario.duration_s + decisions * g.branches_per_decision * N_FUTURE * STEP_S
+    per_decision = len(scenario.plans) if g.branch_plans == "library" else g.branches_per_decision
+    return scenario.duration_s + decisions * per_decision * N_FUTURE * STEP_S
 
 
 def bare_episode(scenario: Scenario, seed: int) -> None:
@@ -176,7 +204,7 @@ def bare_episode(scenario: Scenario, seed: int) -> None:
         backend.reset(seed)
         for k in range(n_steps):
             if k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps:
-                for _ in range(g.branches_per_decision):
+                for _ in range(len(s.plans) if g.branch_plans == "library" else g.branches_per_decision):
                     b = backend.branch()
                     for _ in range(N_FUTURE):
                         b.bare_step()

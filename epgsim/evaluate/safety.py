@@ -1,11 +1,11 @@
-"""Safety and comfort of ONE candidate ego plan against the futures of the other agents.
+"""Safety and comfort of a candidate ego plan against the futures of the other agents.
 
 Pure numpy functions, used alike on PREDICTED futures (a predictor's output) and on TRUE ones
 (what the simulator then did). World frame of `epgsim.sim.base`: x along the road, y to the
 LEFT, metres and seconds, CENTRE positions, heading [rad] counter-clockwise from +x.
 
-Timeline. Every function below except `plan_safety` works on one common timeline of T steps,
-dt apart (dt = 0.2 s):
+Timeline. Every function below except `plan_safety` / `plan_safety_batch` works on one common
+timeline of T steps, dt apart (dt = 0.2 s):
 
     ego_xy (T, 2) [m]; ego_size (2,) [m] length, width; ego_heading (T,) [rad] or None
     others_xy (N, T, 2) [m]; others_size (N, 2) [m]; others_valid (N, T) bool;
@@ -15,7 +15,8 @@ Points where ``others_valid`` is False are ignored (their coordinates may be any
 included). A heading left None is derived from the motion (`heading_from_motion`); a velocity
 left None from finite differences of the positions (`velocity`).
 
-`plan_safety` builds that timeline from a plan: the F = 25 future steps (t0 + 0.2 s ... t0 + 5 s)
+`plan_safety` builds that timeline from a plan (`plan_safety_batch`: from K plans at once; the
+private helpers below `_prep` take leading plan dimensions, the agents' sizes shared): the F = 25 future steps (t0 + 0.2 s ... t0 + 5 s)
 with, when the current positions ``ego_xy0`` / ``others_xy0`` are given (recommended), the
 current state PREPENDED, so that T = F + 1 and timeline step s is at t0 + s * dt (step 0 is now);
 without them T = F and step s is at t0 + (s + 1) * dt. Its ``collision_time_s`` removes the
@@ -254,8 +255,8 @@ def at_fault_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego
     """(N, T) bool: an overlap with agent i STARTS at step s and the ego is at fault for it.
 
     In the spirit of nuPlan's at-fault collisions, with the road axes (x along the road): never
-    while the ego is stopped (< 0.05 m/s); otherwise the boxes met along the axis of the smaller
-    penetration -- longitudinally (a rear-end: the ego is at fault when the agent's centre is
+    while the ego is stopped (< 0.05 m/s); otherwise the boxes met on one axis (`_lateral_contact`:
+    the axis on which they came to overlap last) -- longitudinally (a rear-end: the ego is at fault when the agent's centre is
     ahead of its own, i.e. the ego ran into it; being run into from behind is not its fault) or
     laterally (side by side: the ego is at fault when it moves towards the agent at least as
     fast, sideways, as the agent moves towards it: its own lane change, not the agent's cut-in).
@@ -281,9 +282,27 @@ def _at_fault(hit, e, es, o, os_, v, dt, ego_vel, others_vel) -> np.ndarray:
     side = np.where(dy >= 0.0, 1.0, -1.0)
     ego_towards = ev[..., None, :, 1] * side
     agent_towards = -ov[..., 1] * side
-    fault = np.where(pen_lat < pen_lon, ego_towards >= agent_towards, dx > 0.0)
+    fault = np.where(_lateral_contact(pen_lon, pen_lat, v), ego_towards >= agent_towards, dx > 0.0)
     moving = np.hypot(ev[..., 0], ev[..., 1]) >= STOPPED_MPS
     return start & fault & moving[..., None, :]
+
+
+def _lateral_contact(pen_lon: np.ndarray, pen_lat: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(..., N, T) bool: the boxes met side by side (else end to end) at step s. The axis on
+    which the footprints came to overlap LAST between steps s - 1 and s: with the penetrations
+    changing linearly over the step, the one that crossed 0 later (an axis already overlapping
+    at s - 1 is not the contact axis). Without a valid step s - 1 (s = 0, or the agent just
+    appeared), the axis of the smaller penetration. The penetration alone misjudges fast
+    rear-ends: closing at 25 m/s, 5 m of length overlap in one step outweigh 2 m of width."""
+    prev_lon = np.concatenate([np.full(pen_lon.shape[:-1] + (1,), np.nan), pen_lon[..., :-1]], -1)
+    prev_lat = np.concatenate([np.full(pen_lat.shape[:-1] + (1,), np.nan), pen_lat[..., :-1]], -1)
+    prev_ok = np.concatenate([np.zeros(valid.shape[:-1] + (1,), bool), valid[..., :-1]], -1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # fraction of the step at which each penetration crossed 0 (> 1: not yet; < 0: before)
+        f_lon = np.where(prev_lon > 0.0, -np.inf, -prev_lon / (pen_lon - prev_lon))
+        f_lat = np.where(prev_lat > 0.0, -np.inf, -prev_lat / (pen_lat - prev_lat))
+    timed = prev_ok & np.isfinite(prev_lon) & np.isfinite(prev_lat) & ~((prev_lon > 0.0) & (prev_lat > 0.0))
+    return np.where(timed, f_lat > f_lon, pen_lat < pen_lon)
 
 
 def ttc_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading=None,
@@ -441,15 +460,6 @@ def comfort(ego_xy, dt: float = DT_S, ego_heading=None, window: int = JERK_WINDO
 # ----------------------------------------------------------------------------- one plan
 
 
-def _with_current(future, current, n_lead: int):
-    """Prepend ``current`` (..., 2) to ``future`` (..., F, 2) when given."""
-    future = np.asarray(future, float)
-    if current is None:
-        return future
-    cur = np.asarray(current, float).reshape(future.shape[:n_lead] + (1, 2))
-    return np.concatenate([cur, future], axis=-2)
-
-
 def _heading_on(heading, F: int, T: int, lead: tuple) -> np.ndarray | None:
     if heading is None:
         return None
@@ -509,6 +519,8 @@ def plan_safety_batch(ego_future, ego_size, others_future, others_size, others_v
     if (ego_xy0 is None) != (others_xy0 is None) and N > 0:
         raise ValueError("give both ego_xy0 and others_xy0, or neither")
     current = ego_xy0 is not None
+    if current and others_xy0 is None:  # no agents
+        others_xy0 = np.zeros((0, 2))
     es = np.asarray(ego_size, float).reshape(2)
     os_ = np.asarray(others_size, float).reshape(N, 2)
     e = ego_future if not current else np.concatenate(
@@ -539,8 +551,8 @@ def plan_safety_batch(ego_future, ego_size, others_future, others_size, others_v
         oh = heading_from_motion(ov)
 
     # one overlap profile for the collision and its fault
-    eb, ehb, evb = e[:, None], eh[:, None], ev[:, None]  # (K, 1, T, ...) against the agents' (K, N, T, ...)
-    hit = oriented_box_overlap(eb, ehb, es, o, oh, os_[None, :, None, :]) & v
+    # the ego (K, 1, T, ...) against the agents (K, N, T, ...)
+    hit = oriented_box_overlap(e[:, None], eh[:, None], es, o, oh, os_[None, :, None, :]) & v
     fault = _at_fault(hit, e, es, o, os_, v, dt, ev, ov)
     ttc = _ttc(e, eh, es, ev, o, oh, os_, ov, v, ttc_horizon_s, front_only=True)
     gap = _gaps(e, es, o, os_, v)
