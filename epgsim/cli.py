@@ -110,6 +110,58 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
 
 @cli.command()
 @click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--seeds", required=True, help="comma-separated seeds, e.g. 101,102,103")
+@click.option("--out", type=click.Path(file_okay=False), required=True)
+@click.option("--seconds", type=click.FloatRange(5, 3600), default=None, help="overrides the scenario's duration")
+@click.option("--workers", type=click.IntRange(1, 64), default=None,
+              help="processes that play the counterfactual branches (default: one per core, at most 4)")
+def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int | None) -> int:
+    """The closed loop of `epgsim run` on several seeds: per seed summary.json and decisions.csv
+    in OUT/seed-<n>/, and OUT/selectors.json with the selector outcomes over all of them."""
+    from tqdm import tqdm
+
+    from epgsim import report as R
+    from epgsim.loop import SELECTORS, closed_loop
+    from planners.base import load_planner
+
+    try:
+        seed_list = [int(x) for x in seeds.split(",") if x.strip()]
+    except ValueError:
+        raise UserError(f"--seeds: comma-separated integers, got {seeds!r}") from None
+    if not seed_list or any(not 0 <= x < 2**31 for x in seed_list) or len(set(seed_list)) != len(seed_list):
+        raise UserError(f"--seeds: distinct integers in [0, 2^31), got {seeds!r}")
+    sc = load_scenario(file, overrides={"duration_s": seconds} if seconds else None)
+    planner = load_planner(sc.planner, sc)
+    predictors = _predictors(sc)
+    out_dir = Path(out)
+    summaries = []
+    for seed in seed_list:
+        t0 = time.perf_counter()
+        bar = tqdm(total=sc.duration_s, unit="sim-s", desc=f"seed {seed}", disable=not sys.stderr.isatty(), leave=False)
+        result = closed_loop(sc, seed, planner, sc.planner or "library", predictors, SELECTORS,
+                             progress=bar.update, workers=workers)
+        bar.close()
+        if not result.decisions:
+            raise UserError(f"{file}: duration_s too short for a decision (needs at least 8 s)")
+        summ = R.summary(result, sc.name, seed, time.perf_counter() - t0)
+        d = out_dir / f"seed-{seed}"
+        d.mkdir(parents=True, exist_ok=True)
+        write_json(d / "summary.json", summ)
+        R.write_decisions_csv(result.decisions, d / "decisions.csv")
+        summaries.append(summ)
+        click.echo(f"seed {seed}: {summ['decisions']} decisions in {summ['wall_s']:.1f} s")
+    agg = R.aggregate_summaries(summaries)
+    agg["scenario"] = sc.name
+    write_json(out_dir / "selectors.json", agg)
+    click.echo("")
+    click.echo(f"over {len(seed_list)} seeds ({', '.join(map(str, seed_list))}):")
+    click.echo(R.selectors_table(agg["selectors"]))
+    click.echo(f"wrote {out_dir / 'selectors.json'}")
+    return 0
+
+
+@cli.command()
+@click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--at", "at_s", type=click.FloatRange(3.0, 3600), required=True, help="decision time [s] (>= 3 s of history)")
 @click.option("--plans", default=None, help="comma-separated plan names (default: all of the scenario's)")
 @click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None)

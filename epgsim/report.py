@@ -113,6 +113,34 @@ def summary(result: RunResult, scenario_name: str, seed: int, wall_s: float) -> 
     }
 
 
+def aggregate_summaries(summaries: list[dict]) -> dict:
+    """Selector outcomes over several runs (`summary` dicts, e.g. one per seed): per selector the
+    sums of collisions, TTC violations and decisions, regret and score lost averaged over all
+    decisions (weighted by each run's decision count), mean progress per run, smallest gap;
+    and per run, each selector's TTC violations and collisions side by side (the paired view:
+    the same seed is the same traffic)."""
+    if not summaries:
+        raise ValueError("no runs to aggregate")
+    out: dict = {"runs": len(summaries), "seeds": [s["seed"] for s in summaries], "selectors": {}, "per_run": []}
+    for sel in summaries[0]["selectors"]:
+        rows = [s["selectors"][sel] for s in summaries]
+        n = sum(r["decisions"] for r in rows)
+        out["selectors"][sel] = {
+            "collisions": sum(r["collisions"] for r in rows),
+            "ttc_violations": sum(r["ttc_violations"] for r in rows),
+            "decisions": n,
+            "regret": sum(r["regret"] * r["decisions"] for r in rows) / max(n, 1),
+            "regret_score": sum(r["regret_score"] * r["decisions"] for r in rows) / max(n, 1),
+            "progress_m": sum(r["progress_m"] for r in rows) / len(rows),
+            "min_gap_m": min(r["min_gap_m"] for r in rows),
+        }
+    for s in summaries:
+        out["per_run"].append({"seed": s["seed"], **{sel: {"ttc_violations": o["ttc_violations"],
+                                                            "collisions": o["collisions"]}
+                                                      for sel, o in s["selectors"].items()}})
+    return out
+
+
 def write_decisions_csv(decisions: list[Decision], path: Path) -> None:
     buf = io.StringIO()
     preds = list(decisions[0].predicted) if decisions else []

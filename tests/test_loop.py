@@ -250,3 +250,47 @@ def test_closed_loop_hands_the_perceived_traffic_to_the_planner():
     assert len(seen) == 1 and seen[0] is not None and len(want) > 0
     assert np.array_equal(seen[0].ids, want.ids) and np.array_equal(seen[0].xy, want.xy)
     assert d.plan_names == ("keep",)
+
+
+def test_aggregate_summaries_over_seeds():
+    from epgsim.report import aggregate_summaries
+
+    def sel(col, ttc, dec, regret, lost, prog, gap):
+        return {"collisions": col, "ttc_violations": ttc, "decisions": dec, "regret": regret,
+                "regret_score": lost, "progress_m": prog, "min_gap_m": gap}
+
+    a = {"seed": 1, "selectors": {"epg_mgcn": sel(0, 2, 10, 0.2, 0.05, 100.0, 3.0), "keep": sel(1, 1, 10, 0.9, 0.1, 90.0, 5.0)}}
+    b = {"seed": 2, "selectors": {"epg_mgcn": sel(1, 0, 30, 0.4, 0.01, 200.0, 1.5), "keep": sel(0, 3, 30, 0.5, 0.2, 80.0, 7.0)}}
+    agg = aggregate_summaries([a, b])
+    assert agg["runs"] == 2 and agg["seeds"] == [1, 2]
+    e, k = agg["selectors"]["epg_mgcn"], agg["selectors"]["keep"]
+    assert (e["collisions"], e["ttc_violations"], e["decisions"]) == (1, 2, 40)
+    assert e["regret"] == pytest.approx((0.2 * 10 + 0.4 * 30) / 40) and e["regret_score"] == pytest.approx(0.02)
+    assert e["progress_m"] == 150.0 and e["min_gap_m"] == 1.5
+    assert (k["collisions"], k["ttc_violations"], k["min_gap_m"]) == (1, 4, 5.0)
+    assert agg["per_run"][1] == {"seed": 2, "epg_mgcn": {"ttc_violations": 0, "collisions": 1},
+                                 "keep": {"ttc_violations": 3, "collisions": 0}}
+    with pytest.raises(ValueError):
+        aggregate_summaries([])
+
+
+def test_seeds_command(tmp_path):
+    torch.manual_seed(0)
+    cfg = ModelConfig(hidden=8)
+    ck.save(tmp_path / "m.pt", EPGMGCN(cfg), cfg, {"model_name": "epg_mgcn"})
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump({**TINY_RUN, "predictor": {"checkpoint": str(tmp_path / "m.pt")}}))
+    bad = subprocess.run([sys.executable, "-m", "epgsim.cli", "seeds", str(f), "--seeds", "1,x", "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--seeds" in bad.stderr and "Traceback" not in bad.stderr
+    out = tmp_path / "seeds"
+    p = subprocess.run([sys.executable, "-m", "epgsim.cli", "seeds", str(f), "--seeds", "2,3", "--out", str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    agg = json.loads((out / "selectors.json").read_text())
+    runs = [json.loads((out / f"seed-{s}" / "summary.json").read_text()) for s in (2, 3)]
+    assert agg["seeds"] == [2, 3] and [r["seed"] for r in runs] == [2, 3]
+    for name in ("epg_mgcn", "cv", "keep", "oracle"):
+        assert agg["selectors"][name]["decisions"] == sum(r["selectors"][name]["decisions"] for r in runs)
+        assert agg["selectors"][name]["ttc_violations"] == sum(r["selectors"][name]["ttc_violations"] for r in runs)
+    assert (out / "seed-3" / "decisions.csv").is_file() and "over 2 seeds" in p.stdout
