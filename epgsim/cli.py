@@ -57,6 +57,29 @@ def _predictors(sc) -> dict:
     return {"epg_mgcn": TorchPredictor(model).predict, "cv": ConstantVelocityPredictor().predict}
 
 
+def _closed_loop_to(out_dir: Path, file: str, sc, seed: int, planner, predictors: dict, workers: int | None,
+                    desc: str):
+    """One closed loop (every selector) with a progress bar; its summary.json and decisions.csv
+    written to ``out_dir``. Returns (RunResult, summary dict)."""
+    from tqdm import tqdm
+
+    from epgsim import report as R
+    from epgsim.loop import SELECTORS, closed_loop
+
+    t0 = time.perf_counter()
+    bar = tqdm(total=sc.duration_s, unit="sim-s", desc=desc, disable=not sys.stderr.isatty(), leave=False)
+    result = closed_loop(sc, seed, planner, sc.planner or "library", predictors, SELECTORS, progress=bar.update,
+                         workers=workers)
+    bar.close()
+    if not result.decisions:
+        raise UserError(f"{file}: duration_s too short for a decision (needs at least 8 s)")
+    summ = R.summary(result, sc.name, seed, time.perf_counter() - t0)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "summary.json", summ)
+    R.write_decisions_csv(result.decisions, out_dir / "decisions.csv")
+    return result, summ
+
+
 @cli.command()
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="default: results/runs/<scenario>-<time>/")
@@ -68,29 +91,15 @@ def _predictors(sc) -> dict:
 def run(file: str, out: str | None, seed: int | None, seconds: float | None, workers: int | None) -> int:
     """The closed loop: at every decision, predict all candidate plans in one batch, branch the
     simulator to play each for real, score them, let each selector pick; compare selectors."""
-    from tqdm import tqdm
-
     from epgsim import report as R
-    from epgsim.loop import SELECTORS, closed_loop
     from planners.base import load_planner
 
     sc = load_scenario(file, overrides={"duration_s": seconds} if seconds else None)
     seed = sc.seed if seed is None else seed
     out_dir = Path(out) if out else Path(sc.output.dir) / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     planner = load_planner(sc.planner, sc)
-    predictors = _predictors(sc)
-    t0 = time.perf_counter()
-    bar = tqdm(total=sc.duration_s, unit="sim-s", desc="run", disable=not sys.stderr.isatty(), leave=False)
-    result = closed_loop(sc, seed, planner, sc.planner or "library", predictors, SELECTORS, progress=bar.update,
-                         workers=workers)
-    bar.close()
-    wall = time.perf_counter() - t0
-    if not result.decisions:
-        raise UserError(f"{file}: duration_s too short for a decision (needs at least 8 s)")
-    summ = R.summary(result, sc.name, seed, wall)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "summary.json", summ)
-    R.write_decisions_csv(result.decisions, out_dir / "decisions.csv")
+    result, summ = _closed_loop_to(out_dir, file, sc, seed, planner, _predictors(sc), workers, "run")
+    wall = summ["wall_s"]
     typical = R.typical_decision(result.decisions)
     R.what_if_figure(typical, out_dir / "what_if.png")
     R.error_horizon_figure(result.decisions, out_dir / "error_vs_horizon.png")
@@ -118,10 +127,7 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
 def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int | None) -> int:
     """The closed loop of `epgsim run` on several seeds: per seed summary.json and decisions.csv
     in OUT/seed-<n>/, and OUT/selectors.json with the selector outcomes over all of them."""
-    from tqdm import tqdm
-
     from epgsim import report as R
-    from epgsim.loop import SELECTORS, closed_loop
     from planners.base import load_planner
 
     try:
@@ -136,18 +142,7 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
     out_dir = Path(out)
     summaries = []
     for seed in seed_list:
-        t0 = time.perf_counter()
-        bar = tqdm(total=sc.duration_s, unit="sim-s", desc=f"seed {seed}", disable=not sys.stderr.isatty(), leave=False)
-        result = closed_loop(sc, seed, planner, sc.planner or "library", predictors, SELECTORS,
-                             progress=bar.update, workers=workers)
-        bar.close()
-        if not result.decisions:
-            raise UserError(f"{file}: duration_s too short for a decision (needs at least 8 s)")
-        summ = R.summary(result, sc.name, seed, time.perf_counter() - t0)
-        d = out_dir / f"seed-{seed}"
-        d.mkdir(parents=True, exist_ok=True)
-        write_json(d / "summary.json", summ)
-        R.write_decisions_csv(result.decisions, d / "decisions.csv")
+        _, summ = _closed_loop_to(out_dir / f"seed-{seed}", file, sc, seed, planner, predictors, workers, f"seed {seed}")
         summaries.append(summ)
         click.echo(f"seed {seed}: {summ['decisions']} decisions in {summ['wall_s']:.1f} s")
     agg = R.aggregate_summaries(summaries)

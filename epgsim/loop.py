@@ -83,7 +83,7 @@ class OutsideWindow:
     size: np.ndarray
 
     @staticmethod
-    def of(window: Window, traffic: Scene) -> "OutsideWindow":
+    def of(window: Window, traffic: Scene) -> OutsideWindow:
         out = ~np.isin(traffic.ids, window.ids)
         xy0 = to_local(traffic.xy[out], window.origin, window.heading_rad)
         vel = to_local(traffic.velocity[out], np.zeros(2), window.heading_rad)  # rotated only
@@ -249,14 +249,15 @@ def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[s
     xy0 = np.where(now[:, None], window.history[1:, -1], np.nan)
     valid = np.repeat(now[:, None], N_FUTURE, axis=1)
     sizes = window.size[1:]
-    if outside is not None and len(outside.ids):
+    extra = outside is not None and len(outside.ids) > 0
+    if extra:
         xy0 = np.concatenate([xy0, outside.xy0])
         valid = np.concatenate([valid, np.ones((len(outside.ids), N_FUTURE), bool)])
         sizes = np.concatenate([sizes, outside.size])
     out = {}
     for name, pred in predicted.items():
         others = pred[:, 1:]
-        if outside is not None and len(outside.ids):
+        if extra:
             others = np.concatenate([others, np.broadcast_to(outside.future, (len(pred),) + outside.future.shape)], 1)
         out[name] = S.plan_safety_batch(plans_local, window.size[0], others, sizes, valid,
                                         ego_xy0=np.zeros(2), others_xy0=xy0, dt=STEP_S)
@@ -278,15 +279,13 @@ def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local
     K, N = len(plans), window.n_agents
     true = np.zeros((K, N, N_FUTURE, 2))
     true_valid = np.zeros((K, N, N_FUTURE), bool)
-    e0 = scene0.ego_index
-    near_ids = scene0.ids[(np.abs(scene0.xy[:, 0] - scene0.xy[e0, 0]) <= SAFETY_RADIUS_M) & (scene0.ids != scene0.ego_id)]
     events = np.zeros(K, bool)
     deviation = 0.0
     sizes = window.size
     # true safety: every vehicle near the ego at t0 (not only the window's agents), on each
     # branch while its scenes hold it
-    near_rows = [scene0.index_of(int(v)) for v in near_ids]
-    M = len(near_rows)
+    near = perceived_traffic(scene0, SAFETY_RADIUS_M)
+    M = len(near)
     near_xy = np.zeros((K, M, N_FUTURE, 2))
     near_valid = np.zeros((K, M, N_FUTURE), bool)
     for k, (plan, future) in enumerate(zip(plans, futures)):
@@ -300,14 +299,14 @@ def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local
             if c is not None:
                 true_valid[k, j] = tk.valid[:, c]
                 true[k, j] = np.where(tk.valid[:, c, None], to_local(tk.xy[:, c], window.origin, window.heading_rad), 0.0)
-        for m, vid in enumerate(near_ids):
+        for m, vid in enumerate(near.ids):
             c = col.get(int(vid))
             if c is not None:
                 near_valid[k, m] = tk.valid[:, c]
                 near_xy[k, m] = to_local(tk.xy[:, c], window.origin, window.heading_rad)
-    near_xy0 = to_local(scene0.xy[near_rows].reshape(-1, 2), window.origin, window.heading_rad)
-    true_safety = S.plan_safety_batch(plans_local, sizes[0], near_xy, scene0.size[near_rows].reshape(-1, 2),
-                                      near_valid, ego_xy0=np.zeros(2), others_xy0=near_xy0, dt=STEP_S)
+    true_safety = S.plan_safety_batch(plans_local, sizes[0], near_xy, near.size.reshape(-1, 2), near_valid,
+                                      ego_xy0=np.zeros(2), dt=STEP_S,
+                                      others_xy0=to_local(near.xy.reshape(-1, 2), window.origin, window.heading_rad))
     safety = {**predicted_safety, "true": true_safety}
     scores = _scores(safety)
     flags = [{"leaves_road": p.leaves_road, "breaks_comfort": p.breaks_comfort} for p in plans]

@@ -84,6 +84,13 @@ def _natural(scene: Scene) -> list[EgoCommand]:
     return [EgoCommand(target_speed=max(v, 0.0), follow_leader=True)] * round_steps(5.0)
 
 
+def branches_per_decision(s: Scenario) -> int:
+    """Branches an episode plays at each decision: one per plan of the library
+    (``generation.branch_plans: library``), else ``generation.branches_per_decision``."""
+    g = s.generation
+    return len(s.plans) if g.branch_plans == "library" else g.branches_per_decision
+
+
 def round_steps(seconds: float) -> int:
     return int(round(seconds / STEP_S))
 
@@ -188,8 +195,7 @@ def simulated_seconds(scenario: Scenario) -> float:
     g = scenario.generation
     period, n_steps = round_steps(g.decision_period_s), round_steps(scenario.duration_s)
     decisions = sum(1 for k in range(0, n_steps, period) if k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps)
-    per_decision = len(scenario.plans) if g.branch_plans == "library" else g.branches_per_decision
-    return scenario.duration_s + decisions * per_decision * N_FUTURE * STEP_S
+    return scenario.duration_s + decisions * branches_per_decision(scenario) * N_FUTURE * STEP_S
 
 
 def bare_episode(scenario: Scenario, seed: int) -> None:
@@ -204,7 +210,7 @@ def bare_episode(scenario: Scenario, seed: int) -> None:
         backend.reset(seed)
         for k in range(n_steps):
             if k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps:
-                for _ in range(len(s.plans) if g.branch_plans == "library" else g.branches_per_decision):
+                for _ in range(branches_per_decision(s)):
                     b = backend.branch()
                     for _ in range(N_FUTURE):
                         b.bare_step()

@@ -44,3 +44,12 @@ for m in epg_mgcn epg_mgcn_plan_decoder; do
 done
 epgsim eval --data data/test_us101 --checkpoint base=$M/exp_epg_mgcn.pt --checkpoint pd=$M/exp_epg_mgcn_plan_decoder.pt \
   --max-windows 6000 --json $B/exp_plan_decoder.json
+
+# an experiment, not adopted (README, "The closed loop on the default scenario"): fine-tuning the
+# default checkpoint on branches that play the closed loop's own plans
+epgsim generate $B/us101_library_branches.yaml --out data/train_us101_library --episodes 20 --workers 2 --seed 7000
+epgsim train --data data/train_us101_library --config $B/train_library_ft.yaml --model epg_mgcn \
+  --init epgsim/checkpoints/default.pt --out $M/epg_mgcn_lib.pt
+epgsim eval --data data/test_us101 --checkpoint epg_mgcn=epgsim/checkpoints/default.pt \
+  --checkpoint lib=$M/epg_mgcn_lib.pt --checkpoint no_plan=$M/no_plan.pt --json $B/exp_library_finetune_eval.json
+epgsim run $B/us101_onramp_lib_ft.yaml --out /tmp/run_lib && cp /tmp/run_lib/summary.json $B/exp_library_finetune_run.json
