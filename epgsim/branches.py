@@ -14,12 +14,13 @@ Both runners have ``submit(handle, commands, snapshot_at=None) -> Pending``
 ``Pending.snapshot()`` a handle of the state after ``snapshot_at`` commands, to be `adopt`ed:
 how the branch of the chosen plan also moves the closed loop's main line on), ``advance(handle, commands) -> Pending``
 (the same, but the handle lives on: it is moved on by the commands and rebased; the closed loop's
-steps after its last decision), ``submit_group(handles, commands, snapshot_at) -> [Pending]`` (the
+steps after its last decision), ``reset(handle, seed) -> Pending`` (its ``result()`` the first
+Scene: the warm-up plays in a worker while the caller loads its predictor), ``submit_group(handles, commands, snapshot_at) -> [Pending]`` (the
 branches of one decision point together, see below) and ``close()``.
 All return at once, so the caller can predict while the branches play.
 
 A group of SUMO branches that start from one state plays in one worker, which reloads that state
-once and plays the branches in forked children, one after the other (`_play_forked`). A fork
+once and plays the branches in forked children, all at once (`_play_forked`). A fork
 copies the loaded simulation bit for bit, so a child plays exactly what a reload would have
 given (tested against the in-process runner), for about 10 ms (fork, pickling, exit) instead of
 a full reload (about 50-65 ms at the default scenario's ~400 vehicles). Without ``os.fork``, the
@@ -123,14 +124,35 @@ def _collect(pid: int, r: int) -> tuple[list[Scene], bytes | None]:
 
 def _play_forked(handle_bytes: bytes, commands: Sequence[Sequence[EgoCommand]],
                  snapshot_at: Sequence[int | None]) -> list[tuple[list[Scene], bytes | None]]:
-    """A worker's job: load the branches' common origin once, then play each branch in a forked
-    child, one after the other; `_play_pickled`'s result per branch."""
+    """A worker's job: load the branches' common origin once, then play every branch in a forked
+    child of its own, all at once; `_play_pickled`'s result per branch. The children run side
+    by side, so a single group of branches also fills every core (each child waits on its pipe
+    until it is read: results are collected in order)."""
     handle = pickle.loads(handle_bytes)
     try:
         handle.activate()
-        return [_collect(*_fork_branch(handle, c, at)) for c, at in zip(commands, snapshot_at)]
+        children: list[tuple[int, int]] = []
+        try:
+            for c, at in zip(commands, snapshot_at):
+                children.append(_fork_branch(handle, c, at))
+            out = []
+            while children:
+                out.append(_collect(*children.pop(0)))  # reads to the end, reaps the child
+            return out
+        finally:
+            for pid, r in children:  # after a failure: end the others (EPIPE on their write)
+                os.close(r)
+                os.waitpid(pid, 0)
     finally:
         handle.close()
+
+
+def _reset_pickled(handle_bytes: bytes, seed: int) -> tuple[Scene, bytes]:
+    handle = pickle.loads(handle_bytes)
+    scene = handle.reset(seed)
+    payload = pickle.dumps(handle)
+    handle.close()
+    return scene, payload
 
 
 def _advance(handle, commands: Sequence[EgoCommand]) -> list[Scene]:
@@ -159,6 +181,17 @@ class _Adopt:
             scenes, payload = self._future.result()
             self._handle.adopt(pickle.loads(payload))
             self._scenes = scenes
+        return self._scenes
+
+
+class _AdoptReset(_Adopt):
+    """The pending result of a `reset` in a worker: its first Scene, the handle adopted."""
+
+    def result(self) -> Scene:
+        if self._scenes is None:
+            scene, payload = self._future.result()
+            self._handle.adopt(pickle.loads(payload))
+            self._scenes = scene
         return self._scenes
 
 
@@ -215,6 +248,10 @@ class BranchRunner:
     def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:
         return _Done(_advance(handle, commands))
 
+    def reset(self, handle, seed: int) -> Pending:
+        """``handle.reset(seed)``; ``result()`` is its first Scene (the handle is then reset)."""
+        return _Done(handle.reset(seed))
+
     def start(self) -> None:
         """Get ready (worker processes start in the background)."""
 
@@ -264,6 +301,13 @@ class ProcessBranchRunner(BranchRunner):
         if getattr(handle, "name", None) != "sumo" or getattr(handle, "_log", None):
             return super().advance(handle, commands)  # not at its origin: cannot be sent
         return _Adopt(handle, self._executor().submit(_advance_pickled, pickle.dumps(handle), list(commands)))
+
+    def reset(self, handle, seed: int) -> Pending:
+        """The reset (the traffic's warm-up) in a worker, while this process goes on (loads the
+        predictor); the handle adopts the worker's on ``result()``."""
+        if getattr(handle, "name", None) != "sumo":
+            return super().reset(handle, seed)
+        return _AdoptReset(handle, self._executor().submit(_reset_pickled, pickle.dumps(handle), seed))
 
     def start(self) -> None:
         """Spawn the workers now (they import libsumo meanwhile), one thread of numpy's BLAS

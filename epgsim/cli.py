@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import click
@@ -57,7 +58,20 @@ def _predictors(sc) -> dict:
     return {"epg_mgcn": TorchPredictor(model).predict, "cv": ConstantVelocityPredictor().predict}
 
 
-def _closed_loop_to(out_dir: Path, file: str, sc, seed: int, planner, predictors: dict, workers: int | None,
+def _predictor_loader(sc) -> Callable[[], dict]:
+    """`_predictors`, loaded on the first call (the closed loop calls it while a worker warms
+    the traffic up: torch's import and the checkpoint cost seconds), the same dict after."""
+    loaded: dict = {}
+
+    def load() -> dict:
+        if not loaded:
+            loaded.update(_predictors(sc))
+        return loaded
+
+    return load
+
+
+def _closed_loop_to(out_dir: Path, file: str, sc, seed: int, planner, predictors, workers: int | None,
                     desc: str):
     """One closed loop (every selector) with a progress bar; its summary.json and decisions.csv
     written to ``out_dir``. Returns (RunResult, summary dict)."""
@@ -98,7 +112,7 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
     seed = sc.seed if seed is None else seed
     out_dir = Path(out) if out else Path(sc.output.dir) / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     planner = load_planner(sc.planner, sc)
-    result, summ = _closed_loop_to(out_dir, file, sc, seed, planner, _predictors(sc), workers, "run")
+    result, summ = _closed_loop_to(out_dir, file, sc, seed, planner, _predictor_loader(sc), workers, "run")
     wall = summ["wall_s"]
     typical = R.typical_decision(result.decisions)
     R.what_if_figure(typical, out_dir / "what_if.png")
@@ -138,7 +152,7 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
         raise UserError(f"--seeds: distinct integers in [0, 2^31), got {seeds!r}")
     sc = load_scenario(file, overrides={"duration_s": seconds} if seconds else None)
     planner = load_planner(sc.planner, sc)
-    predictors = _predictors(sc)
+    predictors = _predictor_loader(sc)
     out_dir = Path(out)
     summaries = []
     for seed in seed_list:

@@ -353,7 +353,8 @@ class RunResult:
 
 
 def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: str,
-                predictors: dict[str, PlanPredictor], selectors: tuple[str, ...] = SELECTORS,
+                predictors: dict[str, PlanPredictor] | Callable[[], dict[str, PlanPredictor]],
+                selectors: tuple[str, ...] = SELECTORS,
                 period_s: float = 1.0, progress: Callable[[float], None] | None = None,
                 workers: int | None = 1) -> RunResult:
     """Every selector's closed loop over the scenario's duration, on one tree of exact branches.
@@ -365,8 +366,9 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
     decision as soon as its own is scored, while the others' branches still play, which keeps
     the workers busy. Decisions come out in time order, the oracle's group first at each time.
 
-    workers: processes that play the counterfactual branches (`epgsim.branches.make_runner`;
-    1 = all in this process). The result does not depend on it.
+    predictors: by name, or a function that loads them (called while a worker warms the
+    traffic up). workers: processes that play the counterfactual branches
+    (`epgsim.branches.make_runner`; 1 = all in this process). The result does not depend on it.
     The world is `run_backend`'s.
     """
     decisions: list[Decision] = []
@@ -399,10 +401,14 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
             tails.append(g)
 
     try:
-        runner.start()  # workers start while the traffic warms up
+        runner.start()
         root = run_backend(scenario)
-        alive.append(_Group(root, [root.reset(seed)], tuple(selectors), 0))
-        g0 = alive[0]
+        g0 = _Group(root, [], tuple(selectors), 0)
+        alive.append(g0)
+        first = runner.reset(root, seed)  # the traffic warms up in a worker ...
+        if callable(predictors):
+            predictors = predictors()  # ... while the predictors load here
+        g0.scenes.append(first.result())
         while g0.k < n_steps and not is_decision(g0.k):  # up to the first decision: here
             g0.scenes.append(root.step(KEEP))
             g0.k += 1

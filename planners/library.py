@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dataclasses import replace
+from typing import NamedTuple
 
 from epgsim.sim.base import STEP_S, EgoCommand, Scene
 from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry, step_ego
@@ -88,6 +88,16 @@ class EgoPlan:
         return self.plan.name
 
 
+class _Ahead(NamedTuple):
+    """The traffic as `epgsim.sim.ego.leader_gap` reads it (a Scene's fields; nobody is the ego)."""
+
+    ids: np.ndarray
+    xy: np.ndarray
+    size: np.ndarray
+    velocity: np.ndarray
+    ego_id: int = -1
+
+
 def realise(plan: Plan, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
             n_steps: int = HORIZON_STEPS, traffic: Scene | None = None) -> EgoPlan:
     """Play ``plan`` on the ego's own kinematics: the exact path a backend drives.
@@ -104,9 +114,13 @@ def realise(plan: Plan, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
     state = ego
     for k, c in enumerate(recipe):
         if traffic is not None:
-            ahead = replace(traffic, xy=traffic.xy + traffic.velocity * (k * STEP_S), ego_id=-1)
-            a = state.acceleration_for(replace(c, follow_leader=True), limits, ahead)
-            c = replace(c, acceleration=a)
+            # the traffic k steps on at constant velocity; only what `leader_gap` reads
+            ahead = _Ahead(traffic.ids, traffic.xy + traffic.velocity * (k * STEP_S), traffic.size, traffic.velocity)
+            a = state.acceleration_for(EgoCommand(acceleration=c.acceleration, target_speed=c.target_speed, lane_change=c.lane_change,
+                                                  lane_change_s=c.lane_change_s, follow_leader=True),
+                                       limits, ahead)
+            c = EgoCommand(acceleration=a, target_speed=c.target_speed, lane_change=c.lane_change,
+                           lane_change_s=c.lane_change_s, follow_leader=c.follow_leader)
         cmds.append(c)
         state = step_ego(state, c, limits, road, None, substeps=1)[-1]
         xy[k] = (state.x_m, state.y_m)

@@ -5,7 +5,7 @@ import pytest
 
 from epgsim.scenario import parse_scenario
 from epgsim.sim.base import Category, EgoCommand, KEEP
-from epgsim.sim.sumo import SumoBackend
+from epgsim.sim.sumo import PRUNE_EVERY, SumoBackend
 from backend_checks import follower_of_ego, max_diff, play
 
 SCENARIO = parse_scenario({
@@ -129,14 +129,25 @@ def _pruned(seed: int, prune_m: float | None) -> SumoBackend:
 
 
 def test_pruning_takes_out_vehicles_behind_and_branches_stay_exact():
+    import libsumo
+
     b = _pruned(3, 150.0)
-    scenes = [b.step(KEEP) for _ in range(5)]
-    for s in scenes:
+    scenes, on_grid = [], []
+    for _ in range(PRUNE_EVERY):
+        scenes.append(b.step(KEEP))
+        on_grid.append(round(libsumo.simulation.getTime() / 0.2) % PRUNE_EVERY == 0)
+    assert sum(on_grid) == 1  # pruned on a grid of simulation time, every PRUNE_EVERY steps
+    for s, grid in zip(scenes, on_grid):
+        if not grid:
+            continue
         ego_x = s.xy[s.ego_index, 0]
         front = s.xy[:, 0] + s.size[:, 0] / 2  # headings are small: front bumper ~ centre + L/2
         assert (front >= ego_x - 150.0 - 0.5).all()
     unpruned = SumoBackend(SCENARIO, collisions="ego")
-    assert len(unpruned.reset(3)) > len(scenes[0])  # something was taken out
+    unpruned.reset(3)
+    full = [unpruned.step(KEEP) for _ in range(PRUNE_EVERY)]
+    k = on_grid.index(True)
+    assert len(full[k]) > len(scenes[k])  # something was taken out
     unpruned.close()
     c1, c2 = b.branch(), b.branch()
     cmds = [EgoCommand(acceleration=-2.0)] * 8 + [KEEP] * 4
@@ -242,6 +253,34 @@ def test_group_of_branches_forked_in_a_worker_is_exact(env):
         lone.close()
 
 
+def test_a_failing_forked_branch_is_reported_and_the_others_end(env):
+    """The children of a group run side by side; when the first one fails, the error reaches
+    the caller and the others are ended and reaped (no child left behind, no hang)."""
+    import os
+    import pickle
+
+    from epgsim.branches import _play_forked
+
+    def children() -> set[int]:  # this process's children, alive or not yet reaped
+        me, out = os.getpid(), set()
+        for d in os.listdir("/proc"):
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == me:
+                        out.add(int(d))
+            except (OSError, ValueError, IndexError):
+                pass
+        return out
+
+    before = children()
+    handle = env.branch()
+    payload = pickle.dumps(handle)
+    handle.close()
+    with pytest.raises(RuntimeError, match="forked branch process failed"):
+        _play_forked(payload, [[None], [KEEP] * 4, [KEEP] * 4], [None, None, None])
+    assert children() == before
+
+
 def test_route_steps_change_nothing_in_the_motion(monkeypatch):
     import epgsim.sim.sumo as sumo_mod
 
@@ -260,3 +299,32 @@ def test_route_steps_change_nothing_in_the_motion(monkeypatch):
         runs.append([b.reset(6)] + play(b, [KEEP] * 40))
         b.close()
     assert max_diff(*runs) == 0.0
+
+
+def _radius_runs(radius_m: float) -> list[list]:
+    """The same 40 steps (hard braking, then full throttle) twice: with the candidates of
+    `_after_step`, and forgetting them at every step (every vehicle read)."""
+    runs = []
+    for candidates in (True, False):
+        b = _pruned(4, 150.0)
+        b.scene_radius_m = radius_m
+        scenes = []
+        for c in [EgoCommand(acceleration=-3.0)] * 15 + [EgoCommand(acceleration=2.0)] * 25:
+            if not candidates:
+                b._candidates = None
+            scenes.append(b.step(c))
+        runs.append(scenes)
+        b.close()
+    return runs
+
+
+def test_scenes_of_a_radius_equal_a_full_read_every_step(monkeypatch):
+    """Between two full reads only the candidates' positions are read: the Scenes are exactly
+    those of reading every vehicle at every step. Without the margin they are not (vehicles
+    enter the Scene's span between two full reads in this run)."""
+    import epgsim.sim.sumo as sumo
+
+    assert max_diff(*_radius_runs(10.0)) == 0.0
+    monkeypatch.setattr(sumo, "CANDIDATE_MARGIN_M", 0.0)
+    a, b = _radius_runs(10.0)
+    assert any(not np.array_equal(x.ids, y.ids) for x, y in zip(a, b))

@@ -170,3 +170,35 @@ def test_training_wall_time_adds_up_resumed_runs():
     assert training_wall_s(one_run) == 40.0
     assert training_wall_s(resumed) == 55.0
     assert training_wall_s([]) == 0.0
+
+
+def test_planned_behind_weight_weights_the_followers_of_planned_windows():
+    """Two windows (natural, planned), each with the ego, an agent ahead (error 1 m) and one
+    behind (error 3 m) at every step: weight 4 on the planned window's follower only."""
+    from epgsim.predict.base import displacement_loss
+    from epgsim.predict.train import batch_loss
+
+    B, N, H, F = 2, 3, 16, 25
+    hist = torch.zeros(B, N, H, 2)
+    hist[:, 1, :, 0], hist[:, 2, :, 0] = 10.0, -10.0  # local x: ahead, behind
+    future = torch.zeros(B, N, F, 2)
+    b = {"history": hist, "history_valid": torch.ones(B, N, H, dtype=torch.bool), "future": future,
+         "future_valid": torch.ones(B, N, F, dtype=torch.bool), "category": torch.zeros(B, N, dtype=torch.long),
+         "agent_mask": torch.ones(B, N, dtype=torch.bool), "ego_plan": torch.zeros(B, F, 2),
+         "kind": torch.tensor([0, 1])}
+
+    class Fixed(torch.nn.Module):  # predicts the future off by 1 m (ahead) and 3 m (behind)
+        def forward(self, history, history_valid, category, agent_mask, ego_plan):
+            out = torch.zeros(B, N, F, 2)
+            out[:, 1, :, 1], out[:, 2, :, 1] = 1.0, 3.0
+            return out
+
+    assert float(batch_loss(Fixed(), b)) == pytest.approx(2.0, abs=1e-5)  # the plain ADE
+    # natural: 1 and 3 (weight 1 each); planned: 1 (weight 1) and 3 (weight 4)
+    assert float(batch_loss(Fixed(), b, 4.0)) == pytest.approx((1 + 3 + 1 + 4 * 3) / 7, abs=1e-5)
+    w = torch.tensor([[1.0, 1.0, 2.0]])
+    loss = displacement_loss(Fixed()(None, None, None, None, None)[:1], future[:1], b["future_valid"][:1],
+                             b["agent_mask"][:1], agent_weight=w)
+    assert float(loss) == pytest.approx((1 + 2 * 3) / 3, abs=1e-5)
+    with pytest.raises(Exception):
+        TrainConfig(planned_behind_weight=0.5)

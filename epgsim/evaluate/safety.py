@@ -457,6 +457,23 @@ def comfort(ego_xy, dt: float = DT_S, ego_heading=None, window: int = JERK_WINDO
     return out
 
 
+_COMFORT_MEMO: dict[bytes, dict] = {}
+
+
+def _comfort_of(ego_xy: np.ndarray, dt: float, ego_heading: np.ndarray | None) -> dict:
+    """`comfort`, remembered for the last few hundred exact inputs: at a decision of the closed
+    loop the same plan's path is scored on the futures of every predictor and on its true
+    branch, and its comfort depends on that path alone. A copy of the dict each time."""
+    h = b"" if ego_heading is None else b"h" + np.ascontiguousarray(ego_heading, float).tobytes()
+    key = np.ascontiguousarray(ego_xy, float).tobytes() + repr(float(dt)).encode() + h
+    hit = _COMFORT_MEMO.get(key)
+    if hit is None:
+        if len(_COMFORT_MEMO) >= 512:
+            _COMFORT_MEMO.clear()
+        hit = _COMFORT_MEMO[key] = comfort(ego_xy, dt, ego_heading)
+    return dict(hit)
+
+
 # ----------------------------------------------------------------------------- one plan
 
 
@@ -565,7 +582,7 @@ def plan_safety_batch(ego_future, ego_size, others_future, others_size, others_v
         fault_steps = np.flatnonzero(fault[k].any(axis=0))
         t_ttc = float(ttc[k].min()) if ttc[k].size else float("inf")
         g = float(gap[k].min()) if gap[k].size else float("inf")
-        cf = comfort(e[k], dt, eh[k] if ego_heading is not None else None)
+        cf = _comfort_of(e[k], dt, eh[k] if ego_heading is not None else None)
         out.append({
             "collided": collided,
             "collision_step": step,

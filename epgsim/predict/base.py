@@ -176,7 +176,7 @@ def _point_mask(future_valid, agent_mask, exclude_ego: bool, xp):
 
 def displacement_loss(pred: torch.Tensor, future: torch.Tensor, future_valid: torch.Tensor,
                       agent_mask: torch.Tensor | None = None, exclude_ego: bool = True,
-                      eps: float = 1e-6) -> torch.Tensor:
+                      eps: float = 1e-6, agent_weight: torch.Tensor | None = None) -> torch.Tensor:
     """Masked mean Euclidean displacement (the ADE, differentiable) -- the training loss.
 
     Shapes: pred, future (..., N, F, 2), future_valid (..., N, F), agent_mask (..., N).
@@ -185,10 +185,13 @@ def displacement_loss(pred: torch.Tensor, future: torch.Tensor, future_valid: to
     distance (not its square) keeps the few large long-horizon / noisy-label errors from
     dominating the gradient. ``eps`` inside the square root keeps the gradient finite at zero
     error. The ego (row 0, its row is the plan) is excluded by default. 0 if nothing is valid.
+    ``agent_weight`` (..., N): a weight per agent (a weighted mean over the valid points).
     """
     m = _point_mask(future_valid, agent_mask, exclude_ego, torch)
     d = torch.sqrt(((pred - future) ** 2).sum(-1) + eps)
     w = m.to(d.dtype)
+    if agent_weight is not None:
+        w = w * agent_weight[..., None].to(d.dtype)
     return (d * w).sum() / w.sum().clamp_min(1.0)
 
 

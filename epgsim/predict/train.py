@@ -45,6 +45,10 @@ class TrainConfig(BaseModel):
     seed: int = Field(0, ge=0)
     threads: int = Field(2, ge=1, le=256)
     max_bad_batches: int = Field(20, ge=0)  # NaN guard: non-finite losses tolerated before aborting
+    #: loss weight of the neighbours behind the ego (local x < 0 at the current step) in planned
+    #: windows, against 1 for every other agent: the plan effect lives in the followers' futures,
+    #: a small share of all agents' points, so the plain ADE loss hardly asks for it (1: the ADE)
+    planned_behind_weight: float = Field(1.0, ge=1.0, le=100.0)
 
 
 def load_train_config(path: str | None, **overrides) -> TrainConfig:
@@ -107,11 +111,17 @@ def subsample(windows: list, n: int | None, seed: int) -> list:
     return [windows[i] for i in idx]
 
 
-def batch_loss(model, b: dict) -> torch.Tensor:
+def batch_loss(model, b: dict, planned_behind_weight: float = 1.0) -> torch.Tensor:
+    from epgsim.data.windows import WINDOW_KINDS
     from epgsim.predict.base import displacement_loss
 
     pred = model(b["history"], b["history_valid"], b["category"], b["agent_mask"], b["ego_plan"])
-    return displacement_loss(pred, b["future"], b["future_valid"], b["agent_mask"])
+    weight = None
+    if planned_behind_weight != 1.0:
+        planned = b["kind"] == WINDOW_KINDS.index("planned")  # (B,)
+        behind = b["history"][:, :, -1, 0] < 0  # (B, N): local x at the current step
+        weight = 1.0 + (planned_behind_weight - 1.0) * (planned[:, None] & behind).float()
+    return displacement_loss(pred, b["future"], b["future_valid"], b["agent_mask"], agent_weight=weight)
 
 
 @torch.no_grad()
@@ -200,7 +210,7 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         bar = tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not progress, leave=False)
         run_loss, n = 0.0, 0
         for b in bar:
-            loss = batch_loss(model, b)
+            loss = batch_loss(model, b, cfg.planned_behind_weight)
             if not torch.isfinite(loss):
                 bad += 1
                 if bad > cfg.max_bad_batches:

@@ -12,7 +12,7 @@ centre from its current y to the target lane centre along a quintic (minimum-jer
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -79,6 +79,15 @@ class EgoState:
         if self.cruise_mps is None:
             object.__setattr__(self, "cruise_mps", self.speed_mps)
 
+    def _evolved(self, **changes) -> "EgoState":
+        """`dataclasses.replace` without its field-by-field ``__init__`` (the hot path of every
+        step and of every plan's realisation; same result: ``cruise_mps`` is always set)."""
+        new = object.__new__(EgoState)
+        d = new.__dict__
+        d.update(self.__dict__)
+        d.update(changes)
+        return new
+
     @property
     def heading_rad(self) -> float:
         return math.atan2(self.lateral_speed_mps, max(self.speed_mps, 1e-3))
@@ -119,8 +128,7 @@ class EgoState:
         target = self.lane - command.lane_change  # +1 = left = lower index
         if not 0 <= target < road.n_lanes:
             return self  # off the mainline: ignored here, flagged by the planner
-        return replace(
-            self,
+        return self._evolved(
             lane=target,
             lc_from_y_m=self.y_m,
             lc_to_y_m=road.lane_center_y(target),
@@ -149,7 +157,7 @@ class EgoState:
                 lc = dict(lc_elapsed_s=0.0, lc_duration_s=0.0)
             else:
                 lc = dict(lc_elapsed_s=elapsed, lc_duration_s=self.lc_duration_s)
-        return replace(self, x_m=self.x_m + dx, y_m=y, speed_mps=v1, accel_mps2=accel, lateral_speed_mps=vy, **lc)
+        return self._evolved(x_m=self.x_m + dx, y_m=y, speed_mps=v1, accel_mps2=accel, lateral_speed_mps=vy, **lc)
 
 
 def leader_gap(

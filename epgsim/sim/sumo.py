@@ -35,6 +35,14 @@ from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry, step_ego
 from epgsim.sim.sumo_net import EGO_TYPE, SIM_STEP_S, TYPE_BY_ID, sumo_args, write_network, write_routes
 
 SUBSTEPS = round(STEP_S / SIM_STEP_S)
+#: vehicles behind the ego are pruned (`SumoBackend.prune_behind_m`), and every vehicle's
+#: position is read, on a grid of this many SUMO steps (1 s) of simulation time: the same
+#: steps on every path through the branch tree, so branching stays exact
+PRUNE_EVERY = 5
+#: between two full reads (at most 4 steps, 0.8 s) no vehicle moves this far [m] relative to
+#: the ego (125 m/s of relative speed), so the vehicles that can enter a Scene meanwhile are
+#: those within its span widened by it, and the ones departed since
+CANDIDATE_MARGIN_M = 100.0
 _get_position = libsumo._libsumo.vehicle_getPosition
 _get_angle = libsumo._libsumo.vehicle_getAngle
 _get_speed = libsumo._libsumo.vehicle_getSpeed
@@ -88,9 +96,12 @@ class SumoBackend:
         #: ego along the road (faster: counterfactual branches need only the ego's surroundings)
         self.scene_radius_m: float | None = None
         self._static_cache: tuple | None = None  # (vehicle ids, their static arrays) of the last read
+        #: the vehicles that may enter the Scene before the next full read (`_after_step`);
+        #: None after a (re)load: read them all
+        self._candidates: tuple[str, ...] | None = None
         #: None: every vehicle stays until it leaves the road; else a vehicle whose front bumper
-        #: falls this far [m] behind the ego's centre is taken out of the simulation at once
-        #: (`epgsim run`: it can no longer reach the ego's surroundings, and SUMO's cost, reloads
+        #: is this far [m] behind the ego's centre at a step of the `PRUNE_EVERY` grid is taken out
+        #: of the simulation (`epgsim run`: it can no longer reach the ego's surroundings, and SUMO's cost, reloads
         #: above all, grows with the vehicle count). Part of the simulated world: the main line
         #: and every branch apply it, so branching stays exact. Set before `reset`.
         self.prune_behind_m: float | None = None
@@ -105,6 +116,7 @@ class SumoBackend:
             libsumo.start(self._args)
             _Process.started = True
         _Process.active = self
+        self._candidates = None
         self._id_of, self._statics = {EGO: 0, **ids}, {}
         warm = round(self.scenario.traffic.warmup_s / SIM_STEP_S)
         for _ in range(warm):
@@ -137,7 +149,7 @@ class SumoBackend:
         self._apply_ego_settings()
         self._place_ego(self._ego)
         libsumo.simulationStep()
-        self._prune(self._ego)
+        self._after_step(self._ego)
 
     def _apply_ego_settings(self) -> None:
         # TraCI settings are not in SUMO's state files: set again after every (re)load.
@@ -165,28 +177,59 @@ class SumoBackend:
         else:  # a fresh process (a branch worker, `epgsim.branches`)
             libsumo.start(self._args + ["--load-state", str(self._origin)])
             _Process.started = True
+        self._candidates = None
         self._apply_ego_settings()
         for e in self._log:
             if e is not None:  # None: a bare step (benchmarks), the ego not placed
                 self._place_ego(e)
             libsumo.simulationStep()
-            self._prune(e)
+            self._after_step(e)
         _Process.active = self
 
-    def _prune(self, ego: EgoState | None) -> tuple[tuple[str, ...], np.ndarray] | None:
-        """Take out the vehicles `prune_behind_m` behind the ego (after every SUMO step); the
-        vehicles left and their front-bumper positions (n, 2) [m], or None when not pruning."""
-        if self.prune_behind_m is None or ego is None:
+    def _after_step(self, ego: EgoState | None) -> tuple[tuple[str, ...], np.ndarray] | None:
+        """After every SUMO step: on the prune grid, take out the vehicles `prune_behind_m`
+        behind the ego; return the vehicles a Scene may need and their front-bumper positions
+        (n, 2) [m], or None (read them all).
+
+        With ``scene_radius_m`` set, every vehicle's position is read only on the grid (every
+        `PRUNE_EVERY` steps, or after a reload, a teleport); in between only those of the
+        "candidates": the vehicles then within the Scene's span widened by `CANDIDATE_MARGIN_M`,
+        and those departed since. No vehicle can cross the margin in between, so the Scene is
+        the one a full read gives (tested)."""
+        if ego is None or (self.prune_behind_m is None and self.scene_radius_m is None):
             return None
+        step = round(libsumo.simulation.getTime() / SIM_STEP_S)
+        cands = self._candidates
+        if cands is not None and step % PRUNE_EVERY and self.scene_radius_m is not None:
+            sim = libsumo.simulation
+            if sim.getStartingTeleportIDList() or sim.getEndingTeleportIDList():
+                cands = None  # a teleport can put a vehicle anywhere: read them all
+            else:
+                gone, new = sim.getArrivedIDList(), sim.getDepartedIDList()
+                if gone or new:
+                    gone = set(gone)
+                    cands = self._candidates = tuple(v for v in cands if v not in gone) + tuple(new)
+            if cands is not None:
+                front = np.fromiter(chain.from_iterable(map(_get_position, cands)), float, 2 * len(cands)).reshape(-1, 2)
+                return cands, front
         ids = libsumo.vehicle.getIDList()
         front = np.fromiter(chain.from_iterable(map(_get_position, ids)), float, 2 * len(ids)).reshape(-1, 2)
-        behind = front[:, 0] < ego.x_m - self.prune_behind_m  # never the ego: its front is ahead
-        if behind.any():
-            for i in np.flatnonzero(behind):
-                libsumo.vehicle.remove(ids[i])
-            ids = tuple(v for v, b in zip(ids, behind) if not b)
-            front = front[~behind]
+        if self.prune_behind_m is not None and step % PRUNE_EVERY == 0:
+            behind = front[:, 0] < ego.x_m - self.prune_behind_m  # never the ego: its front is ahead
+            if behind.any():
+                for i in np.flatnonzero(behind):
+                    libsumo.vehicle.remove(ids[i])
+                ids = tuple(v for v, b in zip(ids, behind) if not b)
+                front = front[~behind]
+        if self.scene_radius_m is not None:
+            lo, hi = self._scene_span(ego)
+            near = (front[:, 0] >= lo - CANDIDATE_MARGIN_M) & (front[:, 0] <= hi + CANDIDATE_MARGIN_M)
+            self._candidates = tuple(v for v, k in zip(ids, near) if k)
         return ids, front
+
+    def _scene_span(self, ego: EgoState) -> tuple[float, float]:
+        """The span along the road [m] of the front bumpers of the vehicles a Scene holds."""
+        return ego.x_m - self.scene_radius_m, ego.x_m + self.scene_radius_m + 20.0
 
     def _save_state(self) -> Path:
         # unique across the branch worker processes (`epgsim.branches`), whose pids may repeat
@@ -203,7 +246,7 @@ class SumoBackend:
         for e in states:
             self._place_ego(e)
             libsumo.simulationStep()
-            present = self._prune(e)
+            present = self._after_step(e)
             self._log.append(e)
             for c in libsumo.simulation.getCollisions():
                 a, b = self._int_id(c.collider), self._int_id(c.victim)
@@ -233,7 +276,7 @@ class SumoBackend:
     def _read_scene(self, collisions: np.ndarray, teleports: np.ndarray,
                     present: tuple[tuple[str, ...], np.ndarray] | None = None) -> Scene:
         """The Scene of the loaded simulation; ``present``: the vehicle ids and front positions
-        `_prune` has just read (saves reading them twice)."""
+        `_after_step` has just read (a superset of the Scene's when ``scene_radius_m`` is set)."""
         V = libsumo.vehicle
         front = None
         if present is not None:
@@ -241,7 +284,7 @@ class SumoBackend:
         else:
             ids = V.getIDList()
         if self.scene_radius_m is not None:  # only the vehicles near the ego (front bumpers)
-            lo, hi = self._ego.x_m - self.scene_radius_m, self._ego.x_m + self.scene_radius_m + 20.0
+            lo, hi = self._scene_span(self._ego)
             if front is None:
                 ids = tuple(v for v in ids if lo <= _get_position(v)[0] <= hi)
             else:
@@ -372,7 +415,7 @@ class SumoBackend:
     def __getstate__(self) -> dict:
         if self._closed:
             raise SumoError("a closed handle cannot be sent to another process")
-        if self._origin is None or self._log:
+        if self._log:  # (a handle never reset has no origin: a worker may reset it)
             raise SumoError("only a handle at its origin (a fresh branch) can be sent to another process")
         state = dict(self.__dict__)
         state["_shared"] = None
