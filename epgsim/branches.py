@@ -20,7 +20,7 @@ branches of one decision point together, see below) and ``close()``.
 All return at once, so the caller can predict while the branches play.
 
 A group of SUMO branches that start from one state plays in one worker, which reloads that state
-once and plays the branches in forked children, all at once (`_play_forked`). A fork
+once and plays the branches in forked children, one after the other (`_play_forked`). A fork
 copies the loaded simulation bit for bit, so a child plays exactly what a reload would have
 given (tested against the in-process runner), for about 10 ms (fork, pickling, exit) instead of
 a full reload (about 50-65 ms at the default scenario's ~400 vehicles). Without ``os.fork``, the
@@ -124,25 +124,15 @@ def _collect(pid: int, r: int) -> tuple[list[Scene], bytes | None]:
 
 def _play_forked(handle_bytes: bytes, commands: Sequence[Sequence[EgoCommand]],
                  snapshot_at: Sequence[int | None]) -> list[tuple[list[Scene], bytes | None]]:
-    """A worker's job: load the branches' common origin once, then play every branch in a forked
-    child of its own, all at once; `_play_pickled`'s result per branch. The children run side
-    by side, so a single group of branches also fills every core (each child waits on its pipe
-    until it is read: results are collected in order)."""
+    """A worker's job: load the branches' common origin once, then play each branch in a forked
+    child, one after the other; `_play_pickled`'s result per branch. (Measured in session 5:
+    playing a group's children side by side, to fill both cores with one group, cost 4-8% more
+    CPU per run and no wall time, in paired runs: the workers already keep both cores busy, and
+    a dozen SUMO processes at once only share the caches.)"""
     handle = pickle.loads(handle_bytes)
     try:
         handle.activate()
-        children: list[tuple[int, int]] = []
-        try:
-            for c, at in zip(commands, snapshot_at):
-                children.append(_fork_branch(handle, c, at))
-            out = []
-            while children:
-                out.append(_collect(*children.pop(0)))  # reads to the end, reaps the child
-            return out
-        finally:
-            for pid, r in children:  # after a failure: end the others (EPIPE on their write)
-                os.close(r)
-                os.waitpid(pid, 0)
+        return [_collect(*_fork_branch(handle, c, at)) for c, at in zip(commands, snapshot_at)]
     finally:
         handle.close()
 

@@ -1,6 +1,7 @@
 """Reports of a closed-loop run, from recorded decisions and trajectories only.
 
-summary.json keys: ``selectors.<name>.{collisions, ttc_violations, min_gap_m, progress_m,
+summary.json keys: ``selectors.<name>.{collisions, ttc_violations, ttc_violations_avoidable
+(at decisions where some plan's true branch was safe), min_gap_m, progress_m,
 comfort, regret, regret_score, decisions}``; ``counterfactual.<predictor>.{ade, fde,
 ade_by_category, plan_effect_error, plan_effect_error_behind, true_plan_effect,
 true_plan_effect_behind}``; ``ego_path_max_deviation_m``.
@@ -21,6 +22,15 @@ from epgsim.loop import Decision, RunResult, choose
 from epgsim.sim.base import CATEGORY_NAMES, STEP_S
 
 
+def chosen_violation(true_safety: list[dict], k: int) -> tuple[bool, bool]:
+    """(whether plan ``k``'s true branch violates the TTC bound, whether that was avoidable: some
+    plan's true branch at the same decision has neither a TTC violation nor a collision).
+    ``true_safety``: one `plan_safety` dict per plan, on the true futures."""
+    violated = S.ttc_violation(true_safety[k]["min_ttc_s"])
+    safe_exists = any(not S.ttc_violation(r["min_ttc_s"]) and not r["collided"] for r in true_safety)
+    return violated, violated and safe_exists
+
+
 def selector_outcomes(result: RunResult) -> dict:
     out = {}
     for sel, scenes in result.trajectories.items():
@@ -30,10 +40,12 @@ def selector_outcomes(result: RunResult) -> dict:
         others = [c for c in range(tk.n_vehicles) if c != e]
         pairs = {tuple(p) for s in scenes for p in s.collisions.tolist() if s.ego_id in p}
         mine = [d for d in result.decisions if sel in d.selectors]
-        ttc_v, lost, differs = 0, [], 0
+        ttc_v, avoidable, lost, differs = 0, 0, [], 0
         for d in mine:
             k = d.plan_names.index(d.chosen[sel])
-            ttc_v += int(S.ttc_violation(d.safety["true"][k]["min_ttc_s"]))
+            violated, could_avoid = chosen_violation(d.safety["true"], k)
+            ttc_v += int(violated)
+            avoidable += int(could_avoid)
             best = choose(d, "oracle")
             differs += int(best != d.chosen[sel])
             lost.append(float(d.scores["true"][d.plan_names.index(best)] - d.scores["true"][k]))
@@ -41,6 +53,7 @@ def selector_outcomes(result: RunResult) -> dict:
         out[sel] = {
             "collisions": len(pairs),
             "ttc_violations": ttc_v,
+            "ttc_violations_avoidable": avoidable,
             "min_gap_m": float(gap),
             "progress_m": float(ego_xy[-1, 0] - ego_xy[0, 0]),
             "comfort": S.comfort(ego_xy, STEP_S),
@@ -128,6 +141,7 @@ def aggregate_summaries(summaries: list[dict]) -> dict:
         out["selectors"][sel] = {
             "collisions": sum(r["collisions"] for r in rows),
             "ttc_violations": sum(r["ttc_violations"] for r in rows),
+            "ttc_violations_avoidable": sum(r["ttc_violations_avoidable"] for r in rows),
             "decisions": n,
             "regret": sum(r["regret"] * r["decisions"] for r in rows) / max(n, 1),
             "regret_score": sum(r["regret_score"] * r["decisions"] for r in rows) / max(n, 1),
@@ -136,6 +150,7 @@ def aggregate_summaries(summaries: list[dict]) -> dict:
         }
     for s in summaries:
         out["per_run"].append({"seed": s["seed"], **{sel: {"ttc_violations": o["ttc_violations"],
+                                                            "ttc_violations_avoidable": o["ttc_violations_avoidable"],
                                                             "collisions": o["collisions"]}
                                                       for sel, o in s["selectors"].items()}})
     return out
@@ -189,9 +204,11 @@ def plans_table(d: Decision) -> str:
 
 
 def selectors_table(outcomes: dict) -> str:
-    lines = [f"{'selector':<10}{'collisions':>11}{'TTC viol.':>10}{'min gap m':>10}{'progress m':>11}{'regret':>8}{'score lost':>11}"]
+    lines = [f"{'selector':<10}{'collisions':>11}{'TTC viol.':>10}{'avoidable':>10}{'min gap m':>10}{'progress m':>11}"
+             f"{'regret':>8}{'score lost':>11}"]
     for s, o in outcomes.items():
-        lines.append(f"{s:<10}{o['collisions']:>11}{o['ttc_violations']:>10}{o['min_gap_m']:>10.2f}{o['progress_m']:>11.1f}"
+        lines.append(f"{s:<10}{o['collisions']:>11}{o['ttc_violations']:>10}{o['ttc_violations_avoidable']:>10}"
+                     f"{o['min_gap_m']:>10.2f}{o['progress_m']:>11.1f}"
                      f"{o['regret']:>8.2f}{o['regret_score']:>11.3f}")
     return "\n".join(lines)
 

@@ -252,12 +252,25 @@ def test_closed_loop_hands_the_perceived_traffic_to_the_planner():
     assert d.plan_names == ("keep",)
 
 
+def test_chosen_violation_avoidable_only_when_a_safe_plan_existed():
+    from epgsim.report import chosen_violation
+
+    def row(ttc, collided=False):
+        return {"min_ttc_s": ttc, "collided": collided}
+
+    assert chosen_violation([row(0.5), row(2.0)], 0) == (True, True)  # plan 1 was safe
+    assert chosen_violation([row(0.5), row(0.9)], 0) == (True, False)  # nothing was safe
+    assert chosen_violation([row(0.5), row(float("inf"), collided=True)], 0) == (True, False)
+    assert chosen_violation([row(0.5), row(0.95)], 1) == (False, False)  # 0.95 s meets the bound
+    assert chosen_violation([row(0.5), row(0.95)], 0) == (True, True)
+
+
 def test_aggregate_summaries_over_seeds():
     from epgsim.report import aggregate_summaries
 
     def sel(col, ttc, dec, regret, lost, prog, gap):
-        return {"collisions": col, "ttc_violations": ttc, "decisions": dec, "regret": regret,
-                "regret_score": lost, "progress_m": prog, "min_gap_m": gap}
+        return {"collisions": col, "ttc_violations": ttc, "ttc_violations_avoidable": ttc // 2, "decisions": dec,
+                "regret": regret, "regret_score": lost, "progress_m": prog, "min_gap_m": gap}
 
     a = {"seed": 1, "selectors": {"epg_mgcn": sel(0, 2, 10, 0.2, 0.05, 100.0, 3.0), "keep": sel(1, 1, 10, 0.9, 0.1, 90.0, 5.0)}}
     b = {"seed": 2, "selectors": {"epg_mgcn": sel(1, 0, 30, 0.4, 0.01, 200.0, 1.5), "keep": sel(0, 3, 30, 0.5, 0.2, 80.0, 7.0)}}
@@ -265,11 +278,12 @@ def test_aggregate_summaries_over_seeds():
     assert agg["runs"] == 2 and agg["seeds"] == [1, 2]
     e, k = agg["selectors"]["epg_mgcn"], agg["selectors"]["keep"]
     assert (e["collisions"], e["ttc_violations"], e["decisions"]) == (1, 2, 40)
+    assert (e["ttc_violations_avoidable"], k["ttc_violations_avoidable"]) == (1, 0 + 1)
     assert e["regret"] == pytest.approx((0.2 * 10 + 0.4 * 30) / 40) and e["regret_score"] == pytest.approx(0.02)
     assert e["progress_m"] == 150.0 and e["min_gap_m"] == 1.5
     assert (k["collisions"], k["ttc_violations"], k["min_gap_m"]) == (1, 4, 5.0)
-    assert agg["per_run"][1] == {"seed": 2, "epg_mgcn": {"ttc_violations": 0, "collisions": 1},
-                                 "keep": {"ttc_violations": 3, "collisions": 0}}
+    assert agg["per_run"][1] == {"seed": 2, "epg_mgcn": {"ttc_violations": 0, "ttc_violations_avoidable": 0, "collisions": 1},
+                                 "keep": {"ttc_violations": 3, "ttc_violations_avoidable": 1, "collisions": 0}}
     with pytest.raises(ValueError):
         aggregate_summaries([])
 

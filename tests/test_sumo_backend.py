@@ -254,8 +254,8 @@ def test_group_of_branches_forked_in_a_worker_is_exact(env):
 
 
 def test_a_failing_forked_branch_is_reported_and_the_others_end(env):
-    """The children of a group run side by side; when the first one fails, the error reaches
-    the caller and the others are ended and reaped (no child left behind, no hang)."""
+    """When the first branch of a group fails in its forked child, the error reaches the caller
+    and no child process is left behind (none running, none unreaped)."""
     import os
     import pickle
 

@@ -40,8 +40,9 @@ SUBSTEPS = round(STEP_S / SIM_STEP_S)
 #: steps on every path through the branch tree, so branching stays exact
 PRUNE_EVERY = 5
 #: between two full reads (at most 4 steps, 0.8 s) no vehicle moves this far [m] relative to
-#: the ego (125 m/s of relative speed), so the vehicles that can enter a Scene meanwhile are
-#: those within its span widened by it, and the ones departed since
+#: the ego (125 m/s of relative speed; no vehicle type is faster than 45 m/s, and the ego's
+#: desired speed is the limit, at most 45 m/s), so the vehicles that can enter a Scene meanwhile
+#: are those within its span widened by it, and the ones departed since
 CANDIDATE_MARGIN_M = 100.0
 _get_position = libsumo._libsumo.vehicle_getPosition
 _get_angle = libsumo._libsumo.vehicle_getAngle
@@ -263,6 +264,7 @@ class SumoBackend:
         """The bare simulator loop for benchmarks: SUMO steps, nothing of epgsim (the ego is not
         placed: SUMO drives it at its last speed). Logged as a bare step, so a restore replays it."""
         self.activate()
+        self._candidates = None  # departures and arrivals of these steps go unseen
         for _ in range(SUBSTEPS):
             libsumo.simulationStep()
             self._log.append(None)

@@ -53,3 +53,13 @@ epgsim train --data data/train_us101_library --config $B/train_library_ft.yaml -
 epgsim eval --data data/test_us101 --checkpoint epg_mgcn=epgsim/checkpoints/default.pt \
   --checkpoint lib=$M/epg_mgcn_lib.pt --checkpoint no_plan=$M/no_plan.pt --json $B/exp_library_finetune_eval.json
 epgsim run $B/us101_onramp_lib_ft.yaml --out /tmp/run_lib && cp /tmp/run_lib/summary.json $B/exp_library_finetune_run.json
+
+# an experiment, not adopted (session 5; README, "Prediction accuracy"): one more epoch from the
+# default checkpoint with the loss of the neighbours behind the ego in planned windows weighted x4
+epgsim train --data data/train_us101_v2 --config $B/train_behind_ft.yaml --model epg_mgcn \
+  --init epgsim/checkpoints/default.pt --out $M/epg_mgcn_behind_ft.pt
+epgsim eval --data data/test_us101 --checkpoint epg_mgcn=epgsim/checkpoints/default.pt \
+  --checkpoint behind_ft=$M/epg_mgcn_behind_ft.pt --checkpoint no_plan=$M/no_plan.pt --json $B/exp_behind_finetune_eval.json
+epgsim eval --data data/ngsim_dev/test --checkpoint epg_mgcn=epgsim/checkpoints/default.pt \
+  --checkpoint behind_ft=$M/epg_mgcn_behind_ft.pt --json $B/exp_behind_finetune_ngsim.json
+epgsim run $B/us101_onramp_behind_ft.yaml --out /tmp/run_behind && cp /tmp/run_behind/summary.json $B/exp_behind_finetune_run.json
