@@ -8,11 +8,10 @@ are epgsim's own, `epgsim.sim.ego`, so the path the predictor is given is the pa
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
-
-from typing import NamedTuple
 
 from epgsim.sim.base import STEP_S, EgoCommand, Scene
 from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry, step_ego
@@ -116,11 +115,8 @@ def realise(plan: Plan, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
         if traffic is not None:
             # the traffic k steps on at constant velocity; only what `leader_gap` reads
             ahead = _Ahead(traffic.ids, traffic.xy + traffic.velocity * (k * STEP_S), traffic.size, traffic.velocity)
-            a = state.acceleration_for(EgoCommand(acceleration=c.acceleration, target_speed=c.target_speed, lane_change=c.lane_change,
-                                                  lane_change_s=c.lane_change_s, follow_leader=True),
-                                       limits, ahead)
-            c = EgoCommand(acceleration=a, target_speed=c.target_speed, lane_change=c.lane_change,
-                           lane_change_s=c.lane_change_s, follow_leader=c.follow_leader)
+            a = state.acceleration_for(replace(c, follow_leader=True), limits, ahead)
+            c = replace(c, acceleration=a)
         cmds.append(c)
         state = step_ego(state, c, limits, road, None, substeps=1)[-1]
         xy[k] = (state.x_m, state.y_m)

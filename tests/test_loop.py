@@ -106,8 +106,16 @@ def test_closed_loop_same_result_with_worker_processes():
 
     workdirs = lambda: set(Path(tempfile.gettempdir()).glob("epgsim-sumo-*"))  # noqa: E731
     before = workdirs()
+    loaded = []
+
+    def loader():  # predictors may also come as a loader, called once while a worker warms up
+        loaded.append(1)
+        return {"cv": ConstantVelocityPredictor().predict}
+
     runs = [closed_loop(sc, 4, planner, "library", {"cv": ConstantVelocityPredictor().predict},
-                        ("cv", "keep", "oracle"), workers=w) for w in (1, 2)]
+                        ("cv", "keep", "oracle"), workers=1),
+            closed_loop(sc, 4, planner, "library", loader, ("cv", "keep", "oracle"), workers=2)]
+    assert loaded == [1]
     a, b = runs
     assert len(a.decisions) == len(b.decisions) >= 3
     for da, db in zip(a.decisions, b.decisions):

@@ -136,13 +136,19 @@ def test_pruning_takes_out_vehicles_behind_and_branches_stay_exact():
     for _ in range(PRUNE_EVERY):
         scenes.append(b.step(KEEP))
         on_grid.append(round(libsumo.simulation.getTime() / 0.2) % PRUNE_EVERY == 0)
-    assert sum(on_grid) == 1  # pruned on a grid of simulation time, every PRUNE_EVERY steps
+    for _ in range(PRUNE_EVERY):
+        scenes.append(b.step(KEEP))
+        on_grid.append(round(libsumo.simulation.getTime() / 0.2) % PRUNE_EVERY == 0)
+    assert sum(on_grid) == 2  # pruned on a grid of simulation time, every PRUNE_EVERY steps
+    behind_off_grid = 0
     for s, grid in zip(scenes, on_grid):
-        if not grid:
-            continue
         ego_x = s.xy[s.ego_index, 0]
         front = s.xy[:, 0] + s.size[:, 0] / 2  # headings are small: front bumper ~ centre + L/2
-        assert (front >= ego_x - 150.0 - 0.5).all()
+        if grid:
+            assert (front >= ego_x - 150.0 - 0.5).all()
+        else:
+            behind_off_grid += int((front < ego_x - 150.0 - 0.5).sum())
+    assert behind_off_grid > 0  # between grid steps a vehicle that fell behind stays a while
     unpruned = SumoBackend(SCENARIO, collisions="ego")
     unpruned.reset(3)
     full = [unpruned.step(KEEP) for _ in range(PRUNE_EVERY)]
@@ -325,6 +331,12 @@ def test_scenes_of_a_radius_equal_a_full_read_every_step(monkeypatch):
     import epgsim.sim.sumo as sumo
 
     assert max_diff(*_radius_runs(10.0)) == 0.0
+    # a Scene as long as the road: departures (road start, ramp) and arrivals (road end) fall
+    # inside the candidates' span, so their bookkeeping between full reads is exercised
+    wide = _radius_runs(700.0)
+    assert max_diff(*wide) == 0.0
+    firsts = [set(s.ids.tolist()) for s in wide[0]]
+    assert any(b - a for a, b in zip(firsts, firsts[1:])) and any(a - b for a, b in zip(firsts, firsts[1:]))
     monkeypatch.setattr(sumo, "CANDIDATE_MARGIN_M", 0.0)
     a, b = _radius_runs(10.0)
     assert any(not np.array_equal(x.ids, y.ids) for x, y in zip(a, b))

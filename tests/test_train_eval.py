@@ -200,5 +200,7 @@ def test_planned_behind_weight_weights_the_followers_of_planned_windows():
     loss = displacement_loss(Fixed()(None, None, None, None, None)[:1], future[:1], b["future_valid"][:1],
                              b["agent_mask"][:1], agent_weight=w)
     assert float(loss) == pytest.approx((1 + 2 * 3) / 3, abs=1e-5)
-    with pytest.raises(Exception):
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError):
         TrainConfig(planned_behind_weight=0.5)

@@ -81,7 +81,8 @@ class EgoState:
 
     def _evolved(self, **changes) -> "EgoState":
         """`dataclasses.replace` without its field-by-field ``__init__`` (the hot path of every
-        step and of every plan's realisation; same result: ``cruise_mps`` is always set)."""
+        step and of every plan's realisation; same result: ``cruise_mps`` is always set). The
+        keys must be field names: nothing checks them here."""
         new = object.__new__(EgoState)
         d = new.__dict__
         d.update(self.__dict__)

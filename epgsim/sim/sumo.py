@@ -97,9 +97,9 @@ class SumoBackend:
         #: ego along the road (faster: counterfactual branches need only the ego's surroundings)
         self.scene_radius_m: float | None = None
         self._static_cache: tuple | None = None  # (vehicle ids, their static arrays) of the last read
-        #: the vehicles that may enter the Scene before the next full read (`_after_step`);
-        #: None after a (re)load: read them all
-        self._candidates: tuple[str, ...] | None = None
+        #: (the Scene radius they were chosen for, the vehicles that may enter the Scene before
+        #: the next full read) (`_after_step`); None after a (re)load or a bare step: read them all
+        self._candidates: tuple[float, tuple[str, ...]] | None = None
         #: None: every vehicle stays until it leaves the road; else a vehicle whose front bumper
         #: is this far [m] behind the ego's centre at a step of the `PRUNE_EVERY` grid is taken out
         #: of the simulation (`epgsim run`: it can no longer reach the ego's surroundings, and SUMO's cost, reloads
@@ -198,10 +198,13 @@ class SumoBackend:
         and those departed since. No vehicle can cross the margin in between, so the Scene is
         the one a full read gives (tested)."""
         if ego is None or (self.prune_behind_m is None and self.scene_radius_m is None):
+            self._candidates = None  # a bare step (or nothing to track): they go unseen
             return None
         step = round(libsumo.simulation.getTime() / SIM_STEP_S)
-        cands = self._candidates
-        if cands is not None and step % PRUNE_EVERY and self.scene_radius_m is not None:
+        cands = None
+        if self._candidates is not None and self._candidates[0] == self.scene_radius_m:
+            cands = self._candidates[1]  # built for this Scene radius
+        if cands is not None and step % PRUNE_EVERY:
             sim = libsumo.simulation
             if sim.getStartingTeleportIDList() or sim.getEndingTeleportIDList():
                 cands = None  # a teleport can put a vehicle anywhere: read them all
@@ -209,7 +212,8 @@ class SumoBackend:
                 gone, new = sim.getArrivedIDList(), sim.getDepartedIDList()
                 if gone or new:
                     gone = set(gone)
-                    cands = self._candidates = tuple(v for v in cands if v not in gone) + tuple(new)
+                    cands = tuple(v for v in cands if v not in gone) + tuple(v for v in new if v not in gone)
+                    self._candidates = (self.scene_radius_m, cands)
             if cands is not None:
                 front = np.fromiter(chain.from_iterable(map(_get_position, cands)), float, 2 * len(cands)).reshape(-1, 2)
                 return cands, front
@@ -222,10 +226,11 @@ class SumoBackend:
                     libsumo.vehicle.remove(ids[i])
                 ids = tuple(v for v, b in zip(ids, behind) if not b)
                 front = front[~behind]
+        self._candidates = None
         if self.scene_radius_m is not None:
             lo, hi = self._scene_span(ego)
             near = (front[:, 0] >= lo - CANDIDATE_MARGIN_M) & (front[:, 0] <= hi + CANDIDATE_MARGIN_M)
-            self._candidates = tuple(v for v, k in zip(ids, near) if k)
+            self._candidates = (self.scene_radius_m, tuple(v for v, k in zip(ids, near) if k))
         return ids, front
 
     def _scene_span(self, ego: EgoState) -> tuple[float, float]:
