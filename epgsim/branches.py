@@ -125,10 +125,10 @@ def _collect(pid: int, r: int) -> tuple[list[Scene], bytes | None]:
 def _play_forked(handle_bytes: bytes, commands: Sequence[Sequence[EgoCommand]],
                  snapshot_at: Sequence[int | None]) -> list[tuple[list[Scene], bytes | None]]:
     """A worker's job: load the branches' common origin once, then play each branch in a forked
-    child, one after the other; `_play_pickled`'s result per branch. (Measured in session 5:
-    playing a group's children side by side, to fill both cores with one group, cost 4-8% more
-    CPU per run and no wall time, in paired runs: the workers already keep both cores busy, and
-    a dozen SUMO processes at once only share the caches.)"""
+    child, one after the other; `_play_pickled`'s result per branch. (Session 5: playing a
+    group's children side by side, to fill both cores with one group, cost more CPU and no wall
+    time in two paired runs: the workers already keep both cores busy, and a dozen SUMO processes
+    at once only share the caches.)"""
     handle = pickle.loads(handle_bytes)
     try:
         handle.activate()
@@ -161,28 +161,18 @@ def _advance_pickled(handle_bytes: bytes, commands: Sequence[EgoCommand]) -> tup
 
 
 class _Adopt:
-    """The pending result of an `advance` in a worker: adopted into the handle on `result`."""
+    """The pending result of an `advance` (its Scenes) or a `reset` (its first Scene) in a
+    worker, whose future gives (that result, the pickled handle): adopted on `result`."""
 
     def __init__(self, handle, future: Future):
-        self._handle, self._future, self._scenes = handle, future, None
+        self._handle, self._future, self._done, self._value = handle, future, False, None
 
-    def result(self) -> list[Scene]:
-        if self._scenes is None:
-            scenes, payload = self._future.result()
+    def result(self):
+        if not self._done:
+            value, payload = self._future.result()
             self._handle.adopt(pickle.loads(payload))
-            self._scenes = scenes
-        return self._scenes
-
-
-class _AdoptReset(_Adopt):
-    """The pending result of a `reset` in a worker: its first Scene, the handle adopted."""
-
-    def result(self) -> Scene:
-        if self._scenes is None:
-            scene, payload = self._future.result()
-            self._handle.adopt(pickle.loads(payload))
-            self._scenes = scene
-        return self._scenes
+            self._done, self._value = True, value
+        return self._value
 
 
 class _Done:
@@ -297,7 +287,7 @@ class ProcessBranchRunner(BranchRunner):
         predictor); the handle adopts the worker's on ``result()``."""
         if getattr(handle, "name", None) != "sumo":
             return super().reset(handle, seed)
-        return _AdoptReset(handle, self._executor().submit(_reset_pickled, pickle.dumps(handle), seed))
+        return _Adopt(handle, self._executor().submit(_reset_pickled, pickle.dumps(handle), seed))
 
     def start(self) -> None:
         """Spawn the workers now (they import libsumo meanwhile), one thread of numpy's BLAS

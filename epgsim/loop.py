@@ -228,7 +228,8 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
     if early:
         submit(set(names) if snapshot_at is not None else set())
     predicted = {name: pred(window, plans_local) for name, pred in predictors.items()}
-    predicted_safety = _predicted_safety(window, plans_local, predicted, OutsideWindow.of(window, traffic))
+    comforts = S.plan_comfort(plans_local, np.zeros(2), STEP_S)  # the same on every future
+    predicted_safety = _predicted_safety(window, plans_local, predicted, OutsideWindow.of(window, traffic), comforts)
     if not early:
         scores = _scores(predicted_safety)
         submit({"keep" if sel == "keep" else best_plan(dict(zip(names, scores[sel].tolist())))
@@ -236,13 +237,14 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
 
     def finish() -> Decision:
         return _score_step(window, scene0, plans, plans_local, predicted, predicted_safety,
-                           [pending[n].result() for n in names], selectors)
+                           [pending[n].result() for n in names], selectors, comforts)
 
     return PendingStep(finish, pending)
 
 
 def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[str, np.ndarray],
-                      outside: OutsideWindow | None = None) -> dict[str, list[dict]]:
+                      outside: OutsideWindow | None = None, comforts: list[dict] | None = None
+                      ) -> dict[str, list[dict]]:
     """Per predictor, the safety of every plan on its predicted futures: the window's agents
     as predicted, then the perceived vehicles ``outside`` the window at constant velocity."""
     now = window.history_valid[1:, -1]
@@ -260,7 +262,7 @@ def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[s
         if extra:
             others = np.concatenate([others, np.broadcast_to(outside.future, (len(pred),) + outside.future.shape)], 1)
         out[name] = S.plan_safety_batch(plans_local, window.size[0], others, sizes, valid,
-                                        ego_xy0=np.zeros(2), others_xy0=xy0, dt=STEP_S)
+                                        ego_xy0=np.zeros(2), others_xy0=xy0, dt=STEP_S, ego_comfort=comforts)
     return out
 
 
@@ -274,7 +276,8 @@ def _scores(safety: dict[str, list[dict]]) -> dict[str, np.ndarray]:
 
 def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local: np.ndarray,
                 predicted: dict[str, np.ndarray], predicted_safety: dict[str, list[dict]],
-                futures: list[list[Scene]], selectors: tuple[str, ...]) -> Decision:
+                futures: list[list[Scene]], selectors: tuple[str, ...], comforts: list[dict] | None = None
+                ) -> Decision:
     names = tuple(p.name for p in plans)
     K, N = len(plans), window.n_agents
     true = np.zeros((K, N, N_FUTURE, 2))
@@ -305,7 +308,7 @@ def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local
                 near_valid[k, m] = tk.valid[:, c]
                 near_xy[k, m] = to_local(tk.xy[:, c], window.origin, window.heading_rad)
     true_safety = S.plan_safety_batch(plans_local, sizes[0], near_xy, near.size.reshape(-1, 2), near_valid,
-                                      ego_xy0=np.zeros(2), dt=STEP_S,
+                                      ego_xy0=np.zeros(2), dt=STEP_S, ego_comfort=comforts,
                                       others_xy0=to_local(near.xy.reshape(-1, 2), window.origin, window.heading_rad))
     safety = {**predicted_safety, "true": true_safety}
     scores = _scores(safety)

@@ -9,7 +9,6 @@ are epgsim's own, `epgsim.sim.ego`, so the path the predictor is given is the pa
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import NamedTuple
 
 import numpy as np
 
@@ -87,16 +86,6 @@ class EgoPlan:
         return self.plan.name
 
 
-class _Ahead(NamedTuple):
-    """The traffic as `epgsim.sim.ego.leader_gap` reads it (a Scene's fields; nobody is the ego)."""
-
-    ids: np.ndarray
-    xy: np.ndarray
-    size: np.ndarray
-    velocity: np.ndarray
-    ego_id: int = -1
-
-
 def realise(plan: Plan, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
             n_steps: int = HORIZON_STEPS, traffic: Scene | None = None) -> EgoPlan:
     """Play ``plan`` on the ego's own kinematics: the exact path a backend drives.
@@ -113,8 +102,7 @@ def realise(plan: Plan, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
     state = ego
     for k, c in enumerate(recipe):
         if traffic is not None:
-            # the traffic k steps on at constant velocity; only what `leader_gap` reads
-            ahead = _Ahead(traffic.ids, traffic.xy + traffic.velocity * (k * STEP_S), traffic.size, traffic.velocity)
+            ahead = replace(traffic, xy=traffic.xy + traffic.velocity * (k * STEP_S), ego_id=-1)
             a = state.acceleration_for(replace(c, follow_leader=True), limits, ahead)
             c = replace(c, acceleration=a)
         cmds.append(c)

@@ -356,6 +356,12 @@ def test_plan_safety_batch_against_the_profile_functions():
         one = plan_safety(plans[k], ego, others[k], size, valid, ego_xy0=np.zeros(2), others_xy0=xy0)
         assert {key: str(x) for key, x in one.items()} == {key: str(x) for key, x in batch[k].items()}
     assert [b["collided"] for b in batch] == [True, False, True]
+    # the plans' comfort, computed once and handed in, is the one the batch computes itself
+    comforts = S.plan_comfort(plans, np.zeros(2))
+    assert [c for c in comforts] == [b["comfort"] for b in batch]
+    given = plan_safety_batch(plans, ego, others, size, valid, ego_xy0=np.zeros(2), others_xy0=xy0, ego_comfort=comforts)
+    assert [str(g) for g in given] == [str(b) for b in batch]
+    assert S.plan_comfort(plans[:1])[0] == S.comfort(plans[0])  # no current position: the plan alone
 
 
 def test_sat_extents_and_projections_at_30_degrees():

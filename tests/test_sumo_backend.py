@@ -259,7 +259,7 @@ def test_group_of_branches_forked_in_a_worker_is_exact(env):
         lone.close()
 
 
-def test_a_failing_forked_branch_is_reported_and_the_others_end(env):
+def test_a_failing_forked_branch_is_reported_and_no_child_is_left(env):
     """When the first branch of a group fails in its forked child, the error reaches the caller
     and no child process is left behind (none running, none unreaped)."""
     import os

@@ -457,23 +457,6 @@ def comfort(ego_xy, dt: float = DT_S, ego_heading=None, window: int = JERK_WINDO
     return out
 
 
-_COMFORT_MEMO: dict[bytes, dict] = {}
-
-
-def _comfort_of(ego_xy: np.ndarray, dt: float, ego_heading: np.ndarray | None) -> dict:
-    """`comfort`, remembered for the last few hundred exact inputs: at a decision of the closed
-    loop the same plan's path is scored on the futures of every predictor and on its true
-    branch, and its comfort depends on that path alone. A copy of the dict each time."""
-    h = b"" if ego_heading is None else b"h" + np.ascontiguousarray(ego_heading, float).tobytes()
-    key = np.ascontiguousarray(ego_xy, float).tobytes() + repr(float(dt)).encode() + h
-    hit = _COMFORT_MEMO.get(key)
-    if hit is None:
-        if len(_COMFORT_MEMO) >= 512:
-            _COMFORT_MEMO.clear()
-        hit = _COMFORT_MEMO[key] = comfort(ego_xy, dt, ego_heading)
-    return dict(hit)
-
-
 # ----------------------------------------------------------------------------- one plan
 
 
@@ -517,15 +500,28 @@ def plan_safety(ego_future, ego_size, others_future, others_size, others_valid, 
         ttc_threshold_s=ttc_threshold_s, ttc_horizon_s=ttc_horizon_s)[0]
 
 
+def plan_comfort(ego_future, ego_xy0=None, dt: float = DT_S) -> list[dict]:
+    """`comfort` of each of K plans (K, F, 2), on `plan_safety_batch`'s timeline (``ego_xy0``,
+    the current position, prepended when given; headings from the motion): its ``comfort``."""
+    ego_future = np.asarray(ego_future, float)
+    if ego_xy0 is not None:
+        x0 = np.broadcast_to(np.asarray(ego_xy0, float).reshape(1, 1, 2), (len(ego_future), 1, 2))
+        ego_future = np.concatenate([x0, ego_future], axis=1)
+    return [comfort(p, dt) for p in ego_future]
+
+
 def plan_safety_batch(ego_future, ego_size, others_future, others_size, others_valid, *,
                       ego_xy0=None, others_xy0=None, ego_v0=None, others_v0=None,
                       ego_heading=None, others_heading=None, dt: float = DT_S,
-                      ttc_threshold_s: float = TTC_THRESHOLD_S, ttc_horizon_s: float = TTC_HORIZON_S) -> list[dict]:
+                      ttc_threshold_s: float = TTC_THRESHOLD_S, ttc_horizon_s: float = TTC_HORIZON_S,
+                      ego_comfort: list[dict] | None = None) -> list[dict]:
     """`plan_safety` for K plans of one ego among the same N agents, in one vectorised pass
     (identical results): ego_future (K, F, 2), others_future (K, N, F, 2) (each plan its own
     futures of the agents), others_valid (N, F) or (K, N, F), headings (K, F) / (K, N, F) or on
     the full timeline; ego_size, others_size, ego_xy0, others_xy0, ego_v0 and others_v0 as in
-    `plan_safety` (the present is the same for every plan). Returns one dict per plan."""
+    `plan_safety` (the present is the same for every plan). ``ego_comfort``: the plans'
+    `plan_comfort`, when already known (a plan's comfort depends on its path alone, and the
+    closed loop scores each path on several futures). Returns one dict per plan."""
     ego_future = np.asarray(ego_future, float)
     others_future = np.asarray(others_future, float)
     K, F = ego_future.shape[:2]
@@ -582,7 +578,7 @@ def plan_safety_batch(ego_future, ego_size, others_future, others_size, others_v
         fault_steps = np.flatnonzero(fault[k].any(axis=0))
         t_ttc = float(ttc[k].min()) if ttc[k].size else float("inf")
         g = float(gap[k].min()) if gap[k].size else float("inf")
-        cf = _comfort_of(e[k], dt, eh[k] if ego_heading is not None else None)
+        cf = dict(ego_comfort[k]) if ego_comfort is not None else comfort(e[k], dt, eh[k] if ego_heading is not None else None)
         out.append({
             "collided": collided,
             "collision_step": step,
