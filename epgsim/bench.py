@@ -187,3 +187,113 @@ def bench_run(scenario: str | Path, repeats: int = 3, workers: int | None = None
         "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
         "python": platform.python_version(),
     }
+
+
+def bench_branch_tail(scenario: str | Path, seeds: tuple[int, ...] = (101, 102), every_s: float = 2.0,
+                      log: Callable[[str], None] = print) -> dict:
+    """What the run world's narrowed branch tails (`epgsim.loop.FAR_AHEAD_M`) change, and save.
+
+    Along a main line that keeps its lane, at every ``every_s`` from the first decision, the
+    counterfactual step is taken twice from the same state, in this process: the branches
+    played in full, and narrowed after the replanning period (1 s) as `epgsim run` plays them.
+    Compared: the neighbours' true futures after the narrowing (before it they must be equal),
+    the true plan effect (plan minus `keep`), the true safety and score of every plan and the
+    oracle's choice; and the wall time of the two steps (same host, same moments). The control
+    narrows twice as far ahead, beyond any physical reach in 4 s: what it changes is the random
+    draws alone (SUMO draws per lane, front to back, so a removed vehicle shifts those behind it)."""
+    import numpy as np
+
+    from epgsim.branches import BranchRunner
+    from epgsim.loop import FAR_AHEAD_M, run_backend, start_counterfactual_step
+    from epgsim.evaluate.scoring import best_plan
+    from epgsim.data.windows import N_FUTURE, N_HISTORY
+    from planners.base import load_planner
+
+    sc = load_scenario(scenario)
+    planner = load_planner(sc.planner, sc)
+    period = round(1.0 / STEP_S)
+    every = round(every_s / STEP_S)
+    n_steps = round(sc.duration_s / STEP_S)
+    dev_before, dev_after, dev_control, eff_dev, eff_true, beh_dev, beh_true = [], [], [], [], [], [], []
+    score_diff, oracle_same, ttc_flips, col_flips, plans_n, ms_full, ms_narrow = [], [], 0, 0, 0, [], []
+    runner = BranchRunner()
+    for seed in seeds:
+        root = run_backend(sc)
+        try:
+            scenes = [root.reset(seed)]
+            k = 0
+            while k + N_FUTURE <= n_steps:
+                if k >= N_HISTORY - 1 and (k - (N_HISTORY - 1)) % every == 0:
+                    t0 = time.perf_counter()
+                    full = start_counterfactual_step(root, scenes, sc, planner, "library", {}, (), runner).finish()
+                    t1 = time.perf_counter()
+                    narrow = start_counterfactual_step(root, scenes, sc, planner, "library", {}, (), runner,
+                                                       snapshot_at=period).finish()
+                    t2 = time.perf_counter()
+                    ms_full.append(1000 * (t1 - t0))
+                    ms_narrow.append(1000 * (t2 - t1))
+                    # the control: twice as far ahead, where the traffic cannot matter at all
+                    root.far_ahead_m = 2 * FAR_AHEAD_M
+                    try:
+                        far = start_counterfactual_step(root, scenes, sc, planner, "library", {}, (), runner,
+                                                        snapshot_at=period).finish()
+                    finally:
+                        root.far_ahead_m = FAR_AHEAD_M
+                    vc = full.true_valid & far.true_valid
+                    vc[:, 0] = False
+                    dev_control.append(np.linalg.norm(full.true - far.true, axis=-1)[:, :, period:][vc[:, :, period:]])
+                    v = full.true_valid & narrow.true_valid
+                    v[:, 0] = False  # the ego: its path is the plan in both
+                    d = np.linalg.norm(full.true - narrow.true, axis=-1)
+                    dev_before.append(d[:, :, :period][v[:, :, :period]])
+                    dev_after.append(d[:, :, period:][v[:, :, period:]])
+                    kk = full.plan_names.index("keep")
+                    behind = full.window.history[:, -1, 0] < 0
+                    for j in range(len(full.plan_names)):
+                        if j == kk:
+                            continue
+                        both = v[j] & v[kk]
+                        ef, en = full.true[j] - full.true[kk], narrow.true[j] - narrow.true[kk]
+                        e, m = np.linalg.norm(en - ef, axis=-1), np.linalg.norm(ef, axis=-1)
+                        eff_dev.append(e[both])
+                        eff_true.append(m[both])
+                        beh_dev.append(e[both & behind[:, None]])
+                        beh_true.append(m[both & behind[:, None]])
+                    sf, sn = full.scores["true"], narrow.scores["true"]
+                    score_diff.append(np.abs(sf - sn))
+                    names = list(full.plan_names)
+                    oracle_same.append(best_plan(dict(zip(names, sf.tolist())))
+                                       == best_plan(dict(zip(names, sn.tolist()))))
+                    for a, b in zip(full.safety["true"], narrow.safety["true"]):
+                        ttc_flips += a["ttc_violation"] != b["ttc_violation"]
+                        col_flips += a["collided"] != b["collided"]
+                    plans_n += len(names)
+                    log(f"seed {seed} t = {full.t_s:.1f} s: {ms_full[-1]:.0f} ms in full, {ms_narrow[-1]:.0f} ms narrowed")
+                scenes.append(root.step(KEEP))
+                k += 1
+        finally:
+            root.close()
+    cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0)  # noqa: E731
+    mean = lambda parts: round(float(cat(parts).mean()), 4) if cat(parts).size else None  # noqa: E731
+    return {
+        "what": "the counterfactual step with branches in full against narrowed after 1 s (vehicles "
+                f"{FAR_AHEAD_M:.0f} m ahead of the ego's position at the decision taken out), same states",
+        "scenario": str(scenario), "seeds": list(seeds), "every_s": every_s, "decisions": len(ms_full),
+        "plans": plans_n, "far_ahead_m": FAR_AHEAD_M,
+        "neighbour_deviation_before_narrowing_max_m": round(float(cat(dev_before).max()), 6) if cat(dev_before).size else None,
+        "neighbour_deviation_after_narrowing_mean_m": mean(dev_after),
+        "neighbour_deviation_after_narrowing_p95_m": round(float(np.percentile(cat(dev_after), 95)), 4),
+        "neighbour_deviation_after_narrowing_max_m": round(float(cat(dev_after).max()), 3),
+        "control_far_ahead_m": 2 * FAR_AHEAD_M,
+        "control_neighbour_deviation_mean_m": mean(dev_control),
+        "plan_effect_deviation_mean_m": mean(eff_dev), "true_plan_effect_mean_m": mean(eff_true),
+        "plan_effect_behind_deviation_mean_m": mean(beh_dev), "true_plan_effect_behind_mean_m": mean(beh_true),
+        "true_score_abs_difference_mean": mean(score_diff),
+        "true_score_abs_difference_max": round(float(cat(score_diff).max()), 4),
+        "oracle_choice_same_fraction": round(float(np.mean(oracle_same)), 4),
+        "plans_ttc_violation_flipped": int(ttc_flips), "plans_collision_flipped": int(col_flips),
+        "median_ms_full": round(statistics.median(ms_full), 1),
+        "median_ms_narrowed": round(statistics.median(ms_narrow), 1),
+        "median_ratio_narrowed_over_full": round(statistics.median(n / f for n, f in zip(ms_narrow, ms_full)), 3),
+        "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+    }

@@ -9,13 +9,13 @@ the same time in K processes. A SUMO handle at its origin is a state file plus a
 any process (BACKEND-FACTS.md), so the worker's futures are the ones this process would have
 computed (tested: identical Scenes with 1 and 2 workers).
 
-Both runners have ``submit(handle, commands, snapshot_at=None) -> Pending``
+Both runners have ``submit(handle, commands, snapshot_at=None, narrow_at=None) -> Pending``
 (``Pending.result()`` gives the list of Scenes, one per command; the handle is closed;
 ``Pending.snapshot()`` a handle of the state after ``snapshot_at`` commands, to be `adopt`ed:
 how the branch of the chosen plan also moves the closed loop's main line on), ``advance(handle, commands) -> Pending``
 (the same, but the handle lives on: it is moved on by the commands and rebased; the closed loop's
 steps after its last decision), ``reset(handle, seed) -> Pending`` (its ``result()`` the first
-Scene: the warm-up plays in a worker while the caller loads its predictor), ``submit_group(handles, commands, snapshot_at) -> [Pending]`` (the
+Scene: the warm-up plays in a worker while the caller loads its predictor), ``submit_group(handles, commands, snapshot_at, narrow_at=None) -> [Pending]`` (the
 branches of one decision point together, see below) and ``close()``.
 All return at once, so the caller can predict while the branches play.
 
@@ -45,15 +45,24 @@ class Pending(Protocol):
     def snapshot(self): ...  # `submit` only: the handle after ``snapshot_at`` commands, or None
 
 
-def play(handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None) -> tuple[list[Scene], object]:
+def play(handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None,
+         narrow_at: int | None = None) -> tuple[list[Scene], object]:
     """Step ``handle`` through ``commands`` and close it: its Scenes, and (``snapshot_at`` =
-    n) a handle of its state after n commands (`snapshot`), else None."""
+    n) a handle of its state after n commands (`snapshot`), else None.
+
+    ``narrow_at`` = m: after m commands (and after the snapshot), the handle takes out the
+    vehicles far ahead of where the ego was at the start (``drop_far_ahead``, SUMO; nothing on
+    other backends): the rest of the branch is a tail nobody continues from, and every branch
+    of one state narrows at the same step to the same place, so their worlds stay alike."""
     scenes, snap = [], None
     try:
+        x0 = handle.ego_state.x_m if narrow_at is not None and hasattr(handle, "drop_far_ahead") else None
         for i, c in enumerate(commands):
             scenes.append(handle.step(c))
             if snapshot_at == i + 1:
                 snap = snapshot(handle)
+            if x0 is not None and narrow_at == i + 1:
+                handle.drop_far_ahead(x0)
         return scenes, snap
     finally:
         handle.close()
@@ -71,10 +80,10 @@ def _warm() -> None:
     import epgsim.sim.sumo  # noqa: F401  (libsumo's import is the slow part of a worker's start)
 
 
-def _play_packed(handle, commands: Sequence[EgoCommand], snapshot_at: int | None
+def _play_packed(handle, commands: Sequence[EgoCommand], snapshot_at: int | None, narrow_at: int | None = None
                  ) -> tuple[list[Scene], bytes | None]:
     """`play`, with the snapshot pickled (for another process) and closed here."""
-    scenes, snap = play(handle, commands, snapshot_at)
+    scenes, snap = play(handle, commands, snapshot_at, narrow_at)
     if snap is None:
         return scenes, None
     payload = pickle.dumps(snap)
@@ -82,12 +91,13 @@ def _play_packed(handle, commands: Sequence[EgoCommand], snapshot_at: int | None
     return scenes, payload
 
 
-def _play_pickled(handle_bytes: bytes, commands: Sequence[EgoCommand], snapshot_at: int | None
-                  ) -> tuple[list[Scene], bytes | None]:
-    return _play_packed(pickle.loads(handle_bytes), commands, snapshot_at)
+def _play_pickled(handle_bytes: bytes, commands: Sequence[EgoCommand], snapshot_at: int | None,
+                  narrow_at: int | None = None) -> tuple[list[Scene], bytes | None]:
+    return _play_packed(pickle.loads(handle_bytes), commands, snapshot_at, narrow_at)
 
 
-def _fork_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None) -> tuple[int, int]:
+def _fork_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None,
+                 narrow_at: int | None = None) -> tuple[int, int]:
     """Play a branch of ``handle``'s loaded simulation in a forked child: (its pid, the pipe
     its result comes through)."""
     r, w = os.pipe()
@@ -96,7 +106,7 @@ def _fork_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None
         os.close(r)
         code = 0
         try:
-            out = ("ok", _play_packed(handle, commands, snapshot_at))
+            out = ("ok", _play_packed(handle, commands, snapshot_at, narrow_at))
         except BaseException:  # noqa: BLE001 - reported to the parent
             out, code = ("error", traceback.format_exc()), 1
         try:
@@ -123,7 +133,8 @@ def _collect(pid: int, r: int) -> tuple[list[Scene], bytes | None]:
 
 
 def _play_forked(handle_bytes: bytes, commands: Sequence[Sequence[EgoCommand]],
-                 snapshot_at: Sequence[int | None]) -> list[tuple[list[Scene], bytes | None]]:
+                 snapshot_at: Sequence[int | None], narrow_at: int | None = None
+                 ) -> list[tuple[list[Scene], bytes | None]]:
     """A worker's job: load the branches' common origin once, then play each branch in a forked
     child, one after the other; `_play_pickled`'s result per branch. (Session 5: playing a
     group's children side by side, to fill both cores with one group, cost more CPU and no wall
@@ -132,7 +143,7 @@ def _play_forked(handle_bytes: bytes, commands: Sequence[Sequence[EgoCommand]],
     handle = pickle.loads(handle_bytes)
     try:
         handle.activate()
-        return [_collect(*_fork_branch(handle, c, at)) for c, at in zip(commands, snapshot_at)]
+        return [_collect(*_fork_branch(handle, c, at, narrow_at)) for c, at in zip(commands, snapshot_at)]
     finally:
         handle.close()
 
@@ -214,16 +225,18 @@ class BranchRunner:
 
     workers = 1
 
-    def submit(self, handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None) -> Pending:
-        return _Done(*play(handle, commands, snapshot_at))
+    def submit(self, handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None,
+               narrow_at: int | None = None) -> Pending:
+        return _Done(*play(handle, commands, snapshot_at, narrow_at))
 
     def submit_group(self, handles: Sequence, commands: Sequence[Sequence[EgoCommand]],
-                     snapshot_at: Sequence[int | None]) -> list[Pending]:
+                     snapshot_at: Sequence[int | None], narrow_at: int | None = None) -> list[Pending]:
         """`submit` for each (handle, commands, snapshot_at); the handles are fresh branches of
-        one handle (one state), which lets a runner play them together."""
+        one handle (one state), which lets a runner play them together; all narrow (`play`)
+        at ``narrow_at``."""
         if not len(handles) == len(commands) == len(snapshot_at):
             raise ValueError("submit_group: one commands list and one snapshot_at per handle")
-        return [self.submit(h, c, s) for h, c, s in zip(handles, commands, snapshot_at)]
+        return [self.submit(h, c, s, narrow_at) for h, c, s in zip(handles, commands, snapshot_at)]
 
     def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:
         return _Done(_advance(handle, commands))
@@ -254,19 +267,20 @@ class ProcessBranchRunner(BranchRunner):
         self.workers = workers
         self._pool: ProcessPoolExecutor | None = None
 
-    def submit(self, handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None) -> Pending:
+    def submit(self, handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None,
+               narrow_at: int | None = None) -> Pending:
         if getattr(handle, "name", None) != "sumo":  # deep copies are cheap: play them here
-            return super().submit(handle, commands, snapshot_at)
+            return super().submit(handle, commands, snapshot_at, narrow_at)
         payload = pickle.dumps(handle)  # now: the pool pickles its arguments later, in a thread
         handle.close()  # this process's copy; the worker plays (and closes) its own
-        return _Remote(self._executor().submit(_play_pickled, payload, list(commands), snapshot_at))
+        return _Remote(self._executor().submit(_play_pickled, payload, list(commands), snapshot_at, narrow_at))
 
     def submit_group(self, handles: Sequence, commands: Sequence[Sequence[EgoCommand]],
-                     snapshot_at: Sequence[int | None]) -> list[Pending]:
+                     snapshot_at: Sequence[int | None], narrow_at: int | None = None) -> list[Pending]:
         origins = {getattr(h, "origin_file", None) for h in handles}
         if (not hasattr(os, "fork") or len(handles) < 2 or len(origins) != 1 or None in origins
                 or not len(handles) == len(commands) == len(snapshot_at)):
-            return super().submit_group(handles, commands, snapshot_at)
+            return super().submit_group(handles, commands, snapshot_at, narrow_at)
         payload = pickle.dumps(handles[0])
         for h in handles:  # this process's copies; the worker's children play their own
             h.close()
@@ -274,7 +288,8 @@ class ProcessBranchRunner(BranchRunner):
         # other, each in a forked child (measured: ~8% less CPU per run than splitting a group
         # among the workers, which costs one reload each; the closed loop keeps every worker
         # busy with several groups at once)
-        future = self._executor().submit(_play_forked, payload, [list(c) for c in commands], list(snapshot_at))
+        future = self._executor().submit(_play_forked, payload, [list(c) for c in commands], list(snapshot_at),
+                                         narrow_at)
         return [_Remote(future, i) for i in range(len(handles))]
 
     def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:

@@ -131,6 +131,17 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
     return 0
 
 
+def _seed_list(seeds: str) -> list[int]:
+    """``--seeds``: distinct comma-separated integers, or one clear error."""
+    try:
+        seed_list = [int(x) for x in seeds.split(",") if x.strip()]
+    except ValueError:
+        raise UserError(f"--seeds: comma-separated integers, got {seeds!r}") from None
+    if not seed_list or any(not 0 <= x < 2**31 for x in seed_list) or len(set(seed_list)) != len(seed_list):
+        raise UserError(f"--seeds: distinct integers in [0, 2^31), got {seeds!r}")
+    return seed_list
+
+
 @cli.command()
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--seeds", required=True, help="comma-separated seeds, e.g. 101,102,103")
@@ -144,12 +155,7 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
     from epgsim import report as R
     from planners.base import load_planner
 
-    try:
-        seed_list = [int(x) for x in seeds.split(",") if x.strip()]
-    except ValueError:
-        raise UserError(f"--seeds: comma-separated integers, got {seeds!r}") from None
-    if not seed_list or any(not 0 <= x < 2**31 for x in seed_list) or len(set(seed_list)) != len(seed_list):
-        raise UserError(f"--seeds: distinct integers in [0, 2^31), got {seeds!r}")
+    seed_list = _seed_list(seeds)
     sc = load_scenario(file, overrides={"duration_s": seconds} if seconds else None)
     planner = load_planner(sc.planner, sc)
     predictors = _predictor_loader(sc)
@@ -435,6 +441,27 @@ def bench_run(file: str, repeats: int, workers: int | None, json_out: str) -> in
     result["host_cpu_steal_fraction"] = steal_fraction(before, cpu_ticks())
     click.echo(f"median {result['median_wall_s']:.1f} s wall for {result['duration_s']:.0f} s of scenario; "
                f"identical summaries: {result['identical_summaries']}")
+    write_json(json_out, result)
+    click.echo(f"wrote {json_out}")
+    return 0
+
+
+@bench.command("tail")
+@click.argument("file", type=click.Path(dir_okay=False), default="scenarios/us101_onramp.yaml")
+@click.option("--seeds", default="101,102", show_default=True, help="comma-separated")
+@click.option("--every", "every_s", type=click.FloatRange(0.2, 60), default=2.0, show_default=True,
+              help="seconds between the compared decisions")
+@click.option("--json", "json_out", type=click.Path(dir_okay=False), default="results/bench/branch_tail.json", show_default=True)
+def bench_tail(file: str, seeds: str, every_s: float, json_out: str) -> int:
+    """What narrowing the counterfactual branches' tails changes in the truth, and saves."""
+    from epgsim.bench import bench_branch_tail as run
+
+    load_scenario(file)  # a bad file: one clear error before anything runs
+    result = run(file, _seed_list(seeds), every_s, log=click.echo)
+    click.echo(f"{result['decisions']} decisions: narrowed {result['median_ms_narrowed']:.0f} ms against "
+               f"{result['median_ms_full']:.0f} ms in full; neighbours moved {result['neighbour_deviation_after_narrowing_mean_m']} m "
+               f"on average; plan effect {result['plan_effect_deviation_mean_m']} of {result['true_plan_effect_mean_m']} m; "
+               f"oracle's choice the same at {100 * result['oracle_choice_same_fraction']:.0f}%")
     write_json(json_out, result)
     click.echo(f"wrote {json_out}")
     return 0

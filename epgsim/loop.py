@@ -49,15 +49,29 @@ PERCEPTION_RADIUS_M = SAFETY_RADIUS_M
 PRUNE_BEHIND_M = 300.0
 #: Scenes of the run world (main line and branches alike) hold the vehicles this close [m]
 SCENE_RADIUS_M = SAFETY_RADIUS_M + 40.0
+#: the run world's branch tails: after the replanning period (the part of a branch that the
+#: main line may go on from), a counterfactual branch takes out the vehicles whose front bumper
+#: is this far [m] ahead of where the ego was at the decision (`SumoBackend.far_ahead_m`,
+#: `epgsim.branches.play`'s ``narrow_at``). Vehicles only move forward, and in the 5 s horizon
+#: an ego below 46 m/s ends less than 230 m on, with its Scene reaching 120 m further: no
+#: vehicle taken out could have been in a Scene of the branch. It saves about two thirds of the
+#: tail's SUMO steps (most of the ~400 vehicles are the queue ahead at the bottleneck). Every
+#: branch of a decision takes out the same vehicles at the same step, so the plans' worlds stay
+#: alike; but SUMO draws its drivers' random imperfection per lane, front to back, so the draws
+#: behind a removed vehicle shift: a sample of the same traffic with other random numbers
+#: (measured, results/bench/branch_tail.json).
+FAR_AHEAD_M = 350.0
 
 
 def run_backend(scenario: Scenario):
     """The backend of the closed loop: only the ego's collisions reported (SUMO's own check
-    off: same motion, faster), vehicles far behind the ego taken out (`PRUNE_BEHIND_M`), Scenes
-    of the vehicles within 100 m of the ego."""
+    off: same motion, faster), vehicles far behind the ego taken out (`PRUNE_BEHIND_M`), and
+    far ahead in the tails of the counterfactual branches (`FAR_AHEAD_M`), Scenes of the
+    vehicles within 100 m of the ego."""
     backend = make_backend(scenario, collisions="ego")
     if hasattr(backend, "prune_behind_m"):
         backend.prune_behind_m = PRUNE_BEHIND_M
+        backend.far_ahead_m = FAR_AHEAD_M
         backend.scene_radius_m = SCENE_RADIUS_M
     return backend
 
@@ -194,7 +208,8 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
     waits for them and scores. Several steps can be started before the first is finished, so
     that all their branches play at once. With ``snapshot_at``, the branches of the plans that
     ``selectors`` may choose (known from the predictions; all of them for the oracle) keep a
-    snapshot of their state after that many steps."""
+    snapshot of their state after that many steps, and from then on every branch plays without
+    the vehicles far ahead (`FAR_AHEAD_M`); without it, the branches play in full."""
     runner = runner or BranchRunner()
     window = current_window(scenes, scenario)
     scene0 = scenes[-1]
@@ -215,7 +230,8 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
                 if hasattr(handles[-1], "scene_radius_m"):
                     handles[-1].scene_radius_m = SCENE_RADIUS_M
             played = runner.submit_group(handles, [p.commands for p in plans],
-                                         [snapshot_at if n in keep_state else None for n in names])
+                                         [snapshot_at if n in keep_state else None for n in names],
+                                         narrow_at=snapshot_at)
         except BaseException:
             for b in handles:
                 b.close()

@@ -340,3 +340,66 @@ def test_scenes_of_a_radius_equal_a_full_read_every_step(monkeypatch):
     monkeypatch.setattr(sumo, "CANDIDATE_MARGIN_M", 0.0)
     a, b = _radius_runs(10.0)
     assert any(not np.array_equal(x.ids, y.ids) for x, y in zip(a, b))
+
+
+def _ahead(seed: int, far_m: float | None) -> SumoBackend:
+    b = SumoBackend(SCENARIO, collisions="ego")
+    b.far_ahead_m = far_m
+    b.reset(seed)
+    b.step(KEEP)
+    return b
+
+
+def test_drop_far_ahead_takes_out_the_vehicles_ahead_and_a_reload_replays_it():
+    b = _ahead(3, 150.0)
+    x0 = b.ego_state.x_m
+    full, dropped, replayed = b.branch(), b.branch(), b.branch()
+    cmds = [EgoCommand(acceleration=-1.0)] * 2
+    for h in (full, dropped, replayed):
+        play(h, cmds)
+    before = full.step(KEEP)  # no drop: the reference
+    n = dropped.drop_far_ahead(x0)
+    after = dropped.step(KEEP)
+    front_before = before.xy[:, 0] + before.size[:, 0] / 2
+    beyond = set(before.ids[front_before > x0 + 150.0 + 10.0].tolist())  # 10 m: at most one step's travel
+    assert n > 0 and beyond
+    assert not beyond & set(after.ids.tolist())  # all taken out
+    kept = set(after.ids.tolist())
+    assert kept <= set(before.ids.tolist())
+    gone = set(before.ids.tolist()) - kept
+    assert (front_before[np.isin(before.ids, list(gone))] > x0 + 150.0 - 10.0).all()  # only those ahead
+    # the drop is part of the handle's simulation: switched out and back in, it is replayed
+    replayed.drop_far_ahead(x0)
+    r1 = play(dropped, [KEEP] * 4)
+    play(b, [KEEP])  # another handle's simulation loaded in between
+    r2 = [replayed.step(KEEP)] + play(replayed, [KEEP] * 3)
+    assert max_diff([after] + r1[:-1], r2) == 0.0
+    off = _ahead(3, None)
+    h = off.branch()
+    assert h.drop_far_ahead(x0) == 0 and not h._log  # nothing to drop, nothing logged
+    for x in (b, full, dropped, replayed, off, h):
+        x.close()
+
+
+def test_branches_narrow_after_the_snapshot_in_this_and_worker_processes():
+    from epgsim.branches import BranchRunner, ProcessBranchRunner, play as play_branch
+
+    b = _ahead(3, 150.0)
+    cmds = [EgoCommand(acceleration=-1.0)] * 3 + [KEEP] * 3
+    narrowed, snap_n = play_branch(b.branch(), cmds, snapshot_at=2, narrow_at=2)
+    whole, snap_w = play_branch(b.branch(), cmds, snapshot_at=2)
+    assert max_diff(narrowed[:2], whole[:2]) == 0.0
+    assert all(len(n) < len(w) for n, w in zip(narrowed[2:], whole[2:]))
+    # the snapshot is the state before the drop: both go on alike, with every vehicle
+    assert max_diff(play(snap_n, [KEEP] * 3), play(snap_w, [KEEP] * 3)) == 0.0
+    plans = [cmds, [KEEP] * 6]
+    here = BranchRunner().submit_group([b.branch() for _ in plans], plans, [2, None], narrow_at=2)
+    with ProcessBranchRunner(2) as runner:
+        there = runner.submit_group([b.branch() for _ in plans], plans, [2, None], narrow_at=2)
+        for x, y in zip(here, there):
+            assert max_diff(x.result(), y.result()) == 0.0
+        assert max_diff(there[0].result(), narrowed) == 0.0
+        for p in (here[0], there[0]):
+            p.snapshot().discard()
+    for x in (b, snap_n, snap_w):
+        x.close()

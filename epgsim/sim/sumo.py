@@ -54,6 +54,11 @@ class SumoError(RuntimeError):
     pass
 
 
+class _DropAhead(float):
+    """A log entry of `SumoBackend.drop_far_ahead`: the vehicles whose front bumper was beyond
+    this x [m] were taken out (replayed on a reload like the ego's moves)."""
+
+
 class _Process:
     """Which handle's simulation is loaded in this process's libsumo."""
 
@@ -85,7 +90,9 @@ class SumoBackend:
         self.net = write_network(scenario, self.workdir)
         self._shared = {"refs": 1}  # workdir lifetime shared by branches
         self._origin: Path | None = None  # state file this handle's simulation restarts from
-        self._log: list[EgoState | None] = []  # the ego's placements since the origin, one per SUMO step
+        #: since the origin: the ego's placement at each SUMO step (None: a bare step), and the
+        #: `_DropAhead`s between them
+        self._log: list[EgoState | _DropAhead | None] = []
         self._args: list[str] = []
         self._id_of: dict[str, int] = {}
         self._statics: dict[str, tuple[int, int, float, float]] = {}
@@ -106,6 +113,10 @@ class SumoBackend:
         #: above all, grows with the vehicle count). Part of the simulated world: the main line
         #: and every branch apply it, so branching stays exact. Set before `reset`.
         self.prune_behind_m: float | None = None
+        #: None: `drop_far_ahead` does nothing; else it takes out every vehicle whose front
+        #: bumper is more than this far [m] ahead of the ego's centre (`epgsim run`: the tail of a
+        #: counterfactual branch, which no selector continues from, `epgsim.loop.FAR_AHEAD_M`)
+        self.far_ahead_m: float | None = None
 
     # -- lifecycle -----------------------------------------------------------------------
     def reset(self, seed: int) -> Scene:
@@ -181,6 +192,9 @@ class SumoBackend:
         self._candidates = None
         self._apply_ego_settings()
         for e in self._log:
+            if isinstance(e, _DropAhead):
+                self._drop_beyond(e)
+                continue
             if e is not None:  # None: a bare step (benchmarks), the ego not placed
                 self._place_ego(e)
             libsumo.simulationStep()
@@ -273,6 +287,27 @@ class SumoBackend:
         for _ in range(SUBSTEPS):
             libsumo.simulationStep()
             self._log.append(None)
+
+    def drop_far_ahead(self, from_x_m: float) -> int:
+        """Take out every vehicle whose front bumper is more than `far_ahead_m` ahead of
+        ``from_x_m`` (nothing when it is None); how many. A change of this simulation's world
+        from now on, logged, so that a reload replays it."""
+        if self.far_ahead_m is None:
+            return 0
+        self.activate()
+        mark = _DropAhead(from_x_m + self.far_ahead_m)
+        self._log.append(mark)
+        return self._drop_beyond(mark)
+
+    def _drop_beyond(self, x_m: float) -> int:
+        ids = libsumo.vehicle.getIDList()
+        front = np.fromiter(chain.from_iterable(map(_get_position, ids)), float, 2 * len(ids)).reshape(-1, 2)
+        far = np.flatnonzero(front[:, 0] > x_m)
+        for i in far:
+            if ids[i] != EGO:
+                libsumo.vehicle.remove(ids[i])
+        self._candidates = None  # the next step reads them all
+        return int(far.size)
 
     def _int_id(self, sumo_id: str) -> int:
         i = self._id_of.get(sumo_id)
@@ -403,7 +438,8 @@ class SumoBackend:
         handle keeps its own lifetime bookkeeping and what it reads (``scene_radius_m``)."""
         if self._closed:
             raise SumoError("this SUMO backend was closed")
-        if other.prune_behind_m != self.prune_behind_m or other.workdir != self.workdir:
+        if (other.prune_behind_m, other.far_ahead_m, other.workdir) != (self.prune_behind_m, self.far_ahead_m,
+                                                                          self.workdir):
             raise SumoError("adopt: not a simulation of this handle's world")
         keep = {k: self.__dict__[k] for k in ("_shared", "_own_dir", "_closed", "scene_radius_m")}
         self.__dict__.update(other.__dict__)
