@@ -247,13 +247,14 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
     comforts = S.plan_comfort(plans_local, np.zeros(2), STEP_S)  # the same on every future
     predicted_safety = _predicted_safety(window, plans_local, predicted, OutsideWindow.of(window, traffic), comforts)
     if not early:
-        scores = _scores(predicted_safety)
+        scores = _scores(predicted_safety, scenario.scoring.ttc_soft_s)
         submit({"keep" if sel == "keep" else best_plan(dict(zip(names, scores[sel].tolist())))
                 for sel in selectors})
 
     def finish() -> Decision:
         return _score_step(window, scene0, plans, plans_local, predicted, predicted_safety,
-                           [pending[n].result() for n in names], selectors, comforts)
+                           [pending[n].result() for n in names], selectors, comforts,
+                           scenario.scoring.ttc_soft_s)
 
     return PendingStep(finish, pending)
 
@@ -282,18 +283,18 @@ def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[s
     return out
 
 
-def _scores(safety: dict[str, list[dict]]) -> dict[str, np.ndarray]:
+def _scores(safety: dict[str, list[dict]], ttc_soft_s: float | None = None) -> dict[str, np.ndarray]:
     out = {}
     for src, rows in safety.items():
         ref = max(r["progress_m"] for r in rows)
-        out[src] = np.array([plan_score(r, ref) for r in rows])
+        out[src] = np.array([plan_score(r, ref, ttc_soft_s) for r in rows])
     return out
 
 
 def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local: np.ndarray,
                 predicted: dict[str, np.ndarray], predicted_safety: dict[str, list[dict]],
-                futures: list[list[Scene]], selectors: tuple[str, ...], comforts: list[dict] | None = None
-                ) -> Decision:
+                futures: list[list[Scene]], selectors: tuple[str, ...], comforts: list[dict] | None = None,
+                ttc_soft_s: float | None = None) -> Decision:
     names = tuple(p.name for p in plans)
     K, N = len(plans), window.n_agents
     true = np.zeros((K, N, N_FUTURE, 2))
@@ -327,7 +328,7 @@ def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local
                                       ego_xy0=np.zeros(2), dt=STEP_S, ego_comfort=comforts,
                                       others_xy0=to_local(near.xy.reshape(-1, 2), window.origin, window.heading_rad))
     safety = {**predicted_safety, "true": true_safety}
-    scores = _scores(safety)
+    scores = _scores(safety, ttc_soft_s)
     flags = [{"leaves_road": p.leaves_road, "breaks_comfort": p.breaks_comfort} for p in plans]
     return Decision(window.t_s, selectors, window, names, plans_local, flags, true, true_valid, predicted, safety,
                     scores, events, deviation, {p.name: p.commands for p in plans})

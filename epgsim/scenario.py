@@ -159,6 +159,15 @@ class Generation(_Model):
     vary_traffic: bool = True  # draw demand, bottleneck speed and driver imperfection per episode
 
 
+class Scoring(_Model):
+    """The plan score of the closed loop (`epgsim.evaluate.scoring`)."""
+
+    #: None: C_ttc is 1 whenever the 0.95 s TTC bound holds; else a soft margin [s]: C_ttc rises
+    #: from 0 at the bound to 1 at this TTC, so plans that come close lose score (the violation
+    #: itself, and what is reported, stays nuPlan's 0.95 s)
+    ttc_soft_s: Range(1.0, 10.0) | None = None
+
+
 class Predictor(_Model):
     checkpoint: str = "default"  # "default" or a path
 
@@ -181,6 +190,7 @@ class Scenario(_Model):
     planner: str | None = None  # "module:Class"; default: the plan library of `planners`
     generation: Generation = Generation()
     predictor: Predictor = Predictor()
+    scoring: Scoring = Scoring()
     output: Output = Output()
 
     @property
@@ -189,7 +199,10 @@ class Scenario(_Model):
 
     def content_hash(self) -> str:
         """sha256 of the validated content (defaults filled in), independent of formatting."""
-        text = json.dumps(self.model_dump(mode="json"), sort_keys=True)
+        content = self.model_dump(mode="json")
+        if self.scoring == Scoring():  # added after datasets existed: at its default it is left
+            del content["scoring"]  # out, so they keep their hashes (scoring changes no data)
+        text = json.dumps(content, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
 
 

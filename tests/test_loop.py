@@ -316,3 +316,29 @@ def test_seeds_command(tmp_path):
         assert agg["selectors"][name]["decisions"] == sum(r["selectors"][name]["decisions"] for r in runs)
         assert agg["selectors"][name]["ttc_violations"] == sum(r["selectors"][name]["ttc_violations"] for r in runs)
     assert (out / "seed-3" / "decisions.csv").is_file() and "over 2 seeds" in p.stdout
+
+
+def test_the_scenarios_soft_ttc_margin_scores_every_source(monkeypatch):
+    """``scoring.ttc_soft_s`` reaches the scores of the predicted and the true futures alike."""
+    from epgsim import loop
+    from epgsim.evaluate.scoring import plan_score
+    from epgsim.predict.base import ConstantVelocityPredictor
+
+    seen = []
+
+    def spy(safety, ref, ttc_soft_s=None):
+        seen.append(ttc_soft_s)
+        return plan_score(safety, ref, ttc_soft_s)
+
+    monkeypatch.setattr(loop, "plan_score", spy)
+    sc = parse_scenario({**TINY_RUN, "scoring": {"ttc_soft_s": 4.0}})
+    backend = loop.run_backend(sc)
+    try:
+        scenes = [backend.reset(2)]
+        for _ in range(15):
+            scenes.append(backend.step())
+        d = loop.counterfactual_step(backend, scenes, sc, load_planner(None, sc), "library",
+                                     {"cv": ConstantVelocityPredictor().predict})
+    finally:
+        backend.close()
+    assert seen == [4.0] * (2 * len(d.plan_names))  # every plan, on the predicted and the true futures

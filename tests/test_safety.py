@@ -293,6 +293,21 @@ def test_scoring():
     assert sub_scores(safe(progress=0.0), 0.0)["progress"] == 1.0  # nobody moves
 
 
+def test_scoring_soft_ttc_margin():
+    # off (the default): any TTC that holds the 0.95 s bound counts in full
+    assert plan_score(safe(min_ttc_s=1.0), 100.0) == pytest.approx(1.0)
+    # the ramp from 0.95 s (0) to 2.95 s (1): 1.45 s is a quarter of the way, C_ttc = 0.25
+    assert sub_scores(safe(min_ttc_s=1.45), 100.0, ttc_soft_s=2.95)["ttc"] == pytest.approx(0.25)
+    assert plan_score(safe(min_ttc_s=1.45), 100.0, ttc_soft_s=2.95) == pytest.approx((9 + 5 * 0.25) / 14)
+    assert plan_score(safe(min_ttc_s=float("inf")), 100.0, ttc_soft_s=2.95) == pytest.approx(1.0)
+    assert plan_score(safe(min_ttc_s=4.0), 100.0, ttc_soft_s=2.95) == pytest.approx(1.0)
+    # a violation is scored as before, margin or not
+    v = safe(min_ttc_s=0.5, ttc_violation=True)
+    assert plan_score(v, 100.0, ttc_soft_s=2.95) == plan_score(v, 100.0) == pytest.approx(0.5 * 9 / 14)
+    with pytest.raises(ValueError):
+        sub_scores(safe(min_ttc_s=2.0), 100.0, ttc_soft_s=0.9)
+
+
 def test_best_plan_tie_break():
     assert best_plan({"keep": 0.7, "left": 0.9, "right": 0.9}) == "left"
     assert best_plan({"right": 0.9, "left": 0.9}) == "right"

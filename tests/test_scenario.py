@@ -42,6 +42,7 @@ MALFORMED = [
     (with_("plans", [{"name": "a", "kind": "keep"}, {"name": "a", "kind": "accelerate"}]), "plans: duplicate plan names ['a']"),
     (with_("duration_s", -5), "duration_s: must be in [1, 3600]"),
     (with_("planner", "no_colon"), "planner: must be 'module:Class'"),
+    (with_("scoring.ttc_soft_s", 0.5), "scoring.ttc_soft_s: must be in [1, 10]"),
 ]
 
 
@@ -96,6 +97,9 @@ def test_defaults_and_hash():
     assert s.sampling.history_s == 3.0 and s.sampling.horizon_s == 5.0
     assert s.content_hash() == parse_scenario(dict(BASE)).content_hash()
     assert s.content_hash() != parse_scenario({**BASE, "seed": 1}).content_hash()
+    # the scoring section, added later, counts only when set (older datasets keep their hashes)
+    assert s.content_hash() == parse_scenario({**BASE, "scoring": {"ttc_soft_s": None}}).content_hash()
+    assert s.content_hash() != parse_scenario({**BASE, "scoring": {"ttc_soft_s": 3.0}}).content_hash()
 
 
 def test_cli_subprocess_no_traceback(tmp_path):

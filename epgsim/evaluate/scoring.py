@@ -14,7 +14,11 @@ multiplicative penalties M (their product):
 weighted sub-scores:
     P         = clip(progress_m / progress_ref_m, 0, 1); 1 when progress_ref_m <= 1 m (nobody
                 moves: progress cannot tell plans apart);
-    C_ttc     = 1 if the TTC bound holds, else 0 (so a violation costs x0.5 and 5/14);
+    C_ttc     = 1 if the TTC bound holds, else 0 (so a violation costs x0.5 and 5/14); with a
+                soft margin ``ttc_soft_s`` (the scenario's ``scoring.ttc_soft_s``; off by
+                default), a plan that holds the bound but comes close gets less: C_ttc rises
+                linearly from 0 at 0.95 s to 1 at ``ttc_soft_s`` (inf: 1). The TTC *violation*
+                (the multiplier and every reported count) stays nuPlan's 0.95 s;
     C_comfort = 1 if ``comfortable`` (all six nuPlan comfort bounds), else 0;
     C_follow  = 1 if max_follower_decel <= 2 m/s^2, 0 if >= 6, linear in between.
 """
@@ -22,6 +26,8 @@ weighted sub-scores:
 from __future__ import annotations
 
 import math
+
+from epgsim.evaluate.safety import TTC_THRESHOLD_S
 
 TTC_PENALTY = 0.5
 SMALL_GAP_M = 2.0
@@ -32,7 +38,20 @@ FOLLOW_BAD_MPS2 = 6.0
 WEIGHTS = {"progress": 5.0, "ttc": 5.0, "comfort": 2.0, "follower": 2.0}
 
 
-def sub_scores(safety: dict, progress_ref_m: float) -> dict:
+def ttc_subscore(safety: dict, ttc_soft_s: float | None = None) -> float:
+    """C_ttc (module docstring): 0 on a violation; else 1, or with the soft margin
+    ``ttc_soft_s`` [s] the linear ramp from the 0.95 s bound to it."""
+    if safety["ttc_violation"]:
+        return 0.0
+    if ttc_soft_s is None:
+        return 1.0
+    t = float(safety["min_ttc_s"])
+    if not ttc_soft_s > TTC_THRESHOLD_S:
+        raise ValueError(f"ttc_soft_s must be above {TTC_THRESHOLD_S} s, got {ttc_soft_s}")
+    return min(max((t - TTC_THRESHOLD_S) / (ttc_soft_s - TTC_THRESHOLD_S), 0.0), 1.0)
+
+
+def sub_scores(safety: dict, progress_ref_m: float, ttc_soft_s: float | None = None) -> dict:
     """The multiplier and the four weighted sub-scores (module docstring)."""
     mult = 0.0 if safety["at_fault_collision"] else 1.0
     if safety["ttc_violation"]:
@@ -49,15 +68,15 @@ def sub_scores(safety: dict, progress_ref_m: float) -> dict:
     return {
         "multiplier": mult,
         "progress": prog,
-        "ttc": 0.0 if safety["ttc_violation"] else 1.0,
+        "ttc": ttc_subscore(safety, ttc_soft_s),
         "comfort": 1.0 if safety["comfortable"] else 0.0,
         "follower": follow,
     }
 
 
-def plan_score(safety: dict, progress_ref_m: float) -> float:
+def plan_score(safety: dict, progress_ref_m: float, ttc_soft_s: float | None = None) -> float:
     """PDM-Closed-like score in [0, 1] (module docstring)."""
-    s = sub_scores(safety, progress_ref_m)
+    s = sub_scores(safety, progress_ref_m, ttc_soft_s)
     weighted = sum(WEIGHTS[k] * s[k] for k in WEIGHTS) / sum(WEIGHTS.values())
     return float(s["multiplier"] * weighted)
 
