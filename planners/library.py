@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from epgsim.sim.base import STEP_S, EgoCommand, Scene
-from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry, step_ego
+from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry, leader_gap_of, step_ego
 
 HORIZON_STEPS = 25  # 5 s at 5 Hz
 
@@ -100,10 +100,13 @@ def realise(plan: Plan, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
     xy = np.empty((n_steps, 2))
     speed = np.empty(n_steps)
     state = ego
+    if traffic is not None:
+        speed_x = traffic.velocity[:, 0]
     for k, c in enumerate(recipe):
-        if traffic is not None:
-            ahead = replace(traffic, xy=traffic.xy + traffic.velocity * (k * STEP_S), ego_id=-1)
-            a = state.acceleration_for(replace(c, follow_leader=True), limits, ahead)
+        if traffic is not None:  # the traffic k steps on at constant velocity; IDM as a KEEP ego's
+            gap, v_lead = leader_gap_of(traffic.xy + traffic.velocity * (k * STEP_S), traffic.size, speed_x,
+                                        state.x_m, state.y_m, state.length_m, state.width_m)
+            a = min(state.acceleration_for(c, limits, None), state.idm_cap(c, limits, gap, v_lead))
             c = replace(c, acceleration=a)
         cmds.append(c)
         state = step_ego(state, c, limits, road, None, substeps=1)[-1]

@@ -52,8 +52,7 @@ class Tracks:
     def from_scenes(cls, scenes: list[Scene], dt_s: float = 0.2) -> "Tracks":
         if not scenes:
             raise ValueError("no scenes to stack")
-        all_ids = np.unique(np.concatenate([s.ids for s in scenes]))
-        col = {int(v): i for i, v in enumerate(all_ids)}
+        all_ids = np.unique(np.concatenate([s.ids for s in scenes]))  # sorted: a Scene's columns by bisection
         T, V = len(scenes), len(all_ids)
         xy = np.zeros((T, V, 2))
         vel = np.zeros((T, V, 2))
@@ -63,7 +62,7 @@ class Tracks:
         category = np.zeros(V, np.int8)
         size = np.zeros((V, 2))
         for ti, s in enumerate(scenes):
-            cols = np.fromiter((col[int(v)] for v in s.ids), np.int64, len(s))
+            cols = np.searchsorted(all_ids, s.ids)
             xy[ti, cols] = s.xy
             vel[ti, cols] = s.velocity
             heading[ti, cols] = s.heading

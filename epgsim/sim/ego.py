@@ -106,12 +106,14 @@ class EgoState:
             a = (target - self.speed_mps) / limits.speed_gain_s
         a = min(max(a, -limits.decel_max_mps2), limits.accel_max_mps2)
         if command.follow_leader and scene is not None:
-            a = min(a, self._idm_cap(command, limits, scene))
+            gap, v_lead = leader_gap(scene, self.x_m, self.y_m, self.length_m, self.width_m, scene.ego_id)
+            a = min(a, self.idm_cap(command, limits, gap, v_lead))
         return a
 
-    def _idm_cap(self, command: EgoCommand, limits: EgoLimits, scene: Scene) -> float:
+    def idm_cap(self, command: EgoCommand, limits: EgoLimits, gap: float | None, v_lead: float) -> float:
+        """IDM's acceleration [m/s^2] towards a leader ``gap`` m ahead (bumper to bumper) at
+        ``v_lead`` m/s (None: nobody ahead, the free-road term only)."""
         v0 = command.target_speed if command.target_speed is not None else max(self.cruise_mps, 1.0)
-        gap, v_lead = leader_gap(scene, self.x_m, self.y_m, self.length_m, self.width_m, scene.ego_id)
         free = limits.accel_max_mps2 * (1.0 - (self.speed_mps / max(v0, 0.1)) ** 4)
         if gap is None:
             return max(free, -limits.decel_max_mps2)
@@ -166,16 +168,23 @@ def leader_gap(
 ) -> tuple[float | None, float]:
     """Bumper-to-bumper gap [m] and speed [m/s] of the nearest vehicle ahead that overlaps the
     lateral band of a vehicle at (x, y); (None, 0) when nobody is ahead."""
-    others = scene.ids != self_id
-    dx = scene.xy[:, 0] - x
-    overlap = np.abs(scene.xy[:, 1] - y) < (scene.size[:, 1] + width) / 2.0 + 0.3
-    ahead = others & overlap & (dx > 0)
+    return leader_gap_of(scene.xy, scene.size, scene.velocity[:, 0], x, y, length, width, scene.ids != self_id)
+
+
+def leader_gap_of(xy: np.ndarray, size: np.ndarray, speed_x: np.ndarray, x: float, y: float, length: float,
+                  width: float, others: np.ndarray | None = None) -> tuple[float | None, float]:
+    """`leader_gap` on arrays: centres (n, 2) [m], sizes (n, 2) [m], longitudinal speeds (n,)
+    [m/s]; ``others`` (n,) bool: which of them count (None: all)."""
+    dx = xy[:, 0] - x
+    ahead = (np.abs(xy[:, 1] - y) < (size[:, 1] + width) / 2.0 + 0.3) & (dx > 0)
+    if others is not None:
+        ahead &= others
     if not ahead.any():
         return None, 0.0
     idx = np.flatnonzero(ahead)
-    gaps = dx[idx] - (scene.size[idx, 0] + length) / 2.0
+    gaps = dx[idx] - (size[idx, 0] + length) / 2.0
     j = int(np.argmin(gaps))
-    return float(gaps[j]), float(scene.velocity[idx[j], 0])
+    return float(gaps[j]), float(speed_x[idx[j]])
 
 
 def step_ego(
