@@ -297,3 +297,80 @@ def bench_branch_tail(scenario: str | Path, seeds: tuple[int, ...] = (101, 102),
         "median_ratio_narrowed_over_full": round(statistics.median(n / f for n, f in zip(ms_narrow, ms_full)), 3),
         "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
     }
+
+
+def _lateral_stats(scenes) -> tuple[int, int, float]:
+    """(lane switches, steps with a lateral move over 0.3 m, the largest lateral move [m]) of
+    the vehicles other than the ego, over consecutive Scenes (0.2 s apart)."""
+    import numpy as np
+
+    ys: dict[int, list[float]] = {}
+    lanes: dict[int, list[int]] = {}
+    for s in scenes:
+        for vid, y, lane in zip(s.ids.tolist(), s.xy[:, 1].tolist(), s.lane.tolist()):
+            if vid != s.ego_id:
+                ys.setdefault(vid, []).append(y)
+                lanes.setdefault(vid, []).append(lane)
+    switches = sum(int(np.count_nonzero(np.diff(v))) for v in lanes.values())
+    moves = [np.abs(np.diff(v)) for v in ys.values() if len(v) > 1]
+    jumps = sum(int((m > 0.3).sum()) for m in moves)
+    return switches, jumps, round(max((float(m.max()) for m in moves), default=0.0), 3)
+
+
+def bench_reload(scenario: str | Path, seeds: tuple[int, ...] = (101, 102), seconds: float = 30.0,
+                 every_s: float = 1.0, log: Callable[[str], None] = print) -> dict:
+    """Why `epgsim run` branches by fork (`epgsim.nodes`): the run world's traffic, the ego
+    keeping, played without interruption in a node and, in this process, with a save and
+    reload (`SumoBackend.rebase`) every ``every_s``, as a closed loop on state files does at
+    every decision. SUMO restarts a lane change under way after a reload (eclipse-sumo/sumo
+    #2380): counted are the other vehicles' lane switches and lateral moves over 0.3 m in one
+    0.2 s step in the vehicles the Scenes hold (within 100 m of the ego)."""
+    from epgsim.loop import run_backend
+    from epgsim.nodes import NodeRunner
+
+    sc = load_scenario(scenario)
+    n = round(seconds / STEP_S)
+    every = round(every_s / STEP_S)
+    rows = []
+    for seed in seeds:
+        world = run_backend(sc)
+        try:
+            with NodeRunner(1) as runner:
+                first = runner.reset(world, seed)
+                live = [first.result()] + runner.advance(first.handle(), [KEEP] * n).result()
+        finally:
+            world.close()
+        b = run_backend(sc)
+        try:
+            reloaded = [b.reset(seed)]
+            for i in range(1, n + 1):
+                reloaded.append(b.step(KEEP))
+                if i % every == 0:
+                    b.rebase()
+        finally:
+            b.close()
+        row = {"seed": seed}
+        for name, scenes in (("uninterrupted", live), ("reloaded", reloaded)):
+            sw, jumps, largest = _lateral_stats(scenes)
+            row[name] = {"lane_switches": sw, "lateral_moves_over_0_3_m": jumps, "largest_lateral_move_m": largest}
+        rows.append(row)
+        log(f"seed {seed}: uninterrupted {row['uninterrupted']}, reloaded every {every_s} s {row['reloaded']}")
+    total = lambda kind, key: sum(r[kind][key] for r in rows)  # noqa: E731
+    return {
+        "what": f"other vehicles' lane changes in {seconds:.0f} s of the run world (ego keeping), played "
+                f"uninterrupted and with a state save and reload every {every_s} s",
+        "scenario": str(scenario), "seeds": list(seeds), "seconds": seconds, "reload_every_s": every_s,
+        "per_seed": rows,
+        "uninterrupted": {k: total("uninterrupted", k) for k in ("lane_switches", "lateral_moves_over_0_3_m")},
+        "reloaded": {k: total("reloaded", k) for k in ("lane_switches", "lateral_moves_over_0_3_m")},
+        "sumo": _sumo_version(),
+    }
+
+
+def _sumo_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("eclipse-sumo")
+    except Exception:  # noqa: BLE001 - informative only
+        return "unknown"

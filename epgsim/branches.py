@@ -46,9 +46,10 @@ class Pending(Protocol):
 
 
 def play(handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None,
-         narrow_at: int | None = None) -> tuple[list[Scene], object]:
+         narrow_at: int | None = None, take_snapshot=None) -> tuple[list[Scene], object]:
     """Step ``handle`` through ``commands`` and close it: its Scenes, and (``snapshot_at`` =
-    n) a handle of its state after n commands (`snapshot`), else None.
+    n) a handle of its state after n commands (``take_snapshot(handle)``, default `snapshot`),
+    else None.
 
     ``narrow_at`` = m: after m commands (and after the snapshot), the handle takes out the
     vehicles far ahead of where the ego was at the start (``drop_far_ahead``, SUMO; nothing on
@@ -60,7 +61,7 @@ def play(handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None,
         for i, c in enumerate(commands):
             scenes.append(handle.step(c))
             if snapshot_at == i + 1:
-                snap = snapshot(handle)
+                snap = (take_snapshot or snapshot)(handle)
             if x0 is not None and narrow_at == i + 1:
                 handle.drop_far_ahead(x0)
         return scenes, snap
@@ -185,10 +186,19 @@ class _Adopt:
             self._done, self._value = True, value
         return self._value
 
+    def handle(self):
+        """The handle that goes on (`reset`'s own)."""
+        self.result()
+        return self._handle
+
 
 class _Done:
-    def __init__(self, scenes: list[Scene], snap=None):
-        self._scenes, self._snap = scenes, snap
+    def __init__(self, scenes: list[Scene], snap=None, handle=None):
+        self._scenes, self._snap, self._handle = scenes, snap, handle
+
+    def handle(self):
+        """`reset`: the handle that goes on (the one reset)."""
+        return self._handle
 
     def result(self) -> list[Scene]:
         return self._scenes
@@ -243,7 +253,7 @@ class BranchRunner:
 
     def reset(self, handle, seed: int) -> Pending:
         """``handle.reset(seed)``; ``result()`` is its first Scene (the handle is then reset)."""
-        return _Done(handle.reset(seed))
+        return _Done(handle.reset(seed), handle=handle)
 
     def start(self) -> None:
         """Get ready (worker processes start in the background)."""
@@ -334,11 +344,17 @@ class ProcessBranchRunner(BranchRunner):
 
 
 def make_runner(workers: int | None, backend: str = "sumo") -> BranchRunner:
-    """``workers``: processes that play branches (None: one per CPU core, at most 4; 1: none,
-    everything in this process). Only SUMO needs them: other backends (highway-env's deep
-    copies) always play here."""
+    """The runner of the closed loop. SUMO: live simulations that branch by fork
+    (`epgsim.nodes.NodeRunner`, Linux), ``workers`` jobs at once (None: one per CPU core, at most
+    4); where that is not available, reloads of saved states (which restart the other vehicles'
+    lane changes under way, see `epgsim.nodes`) in ``workers`` processes (1: in this process).
+    Other backends (highway-env's deep copies) always play here."""
     if backend != "sumo":
         return BranchRunner()
     if workers is None:
         workers = min(4, os.cpu_count() or 1)
+    from epgsim import nodes
+
+    if nodes.supported():
+        return nodes.NodeRunner(workers)
     return ProcessBranchRunner(workers) if workers >= 2 else BranchRunner()

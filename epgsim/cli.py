@@ -202,10 +202,13 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
     backend = run_backend(sc)
     runner = make_runner(workers, sc.backend)
     try:
-        scenes = [backend.reset(seed)]
-        for _ in range(round(at_s / STEP_S)):
-            scenes.append(backend.step(KEEP))
-        d = counterfactual_step(backend, scenes, sc, planner, sc.planner or "library", predictors, runner=runner)
+        first = runner.reset(backend, seed)
+        scenes = [first.result()]
+        live = first.handle()  # SUMO: a live simulation in another process (`epgsim.nodes`)
+        n = round(at_s / STEP_S)
+        if n:
+            scenes.extend(runner.advance(live, [KEEP] * n).result())
+        d = counterfactual_step(live, scenes, sc, planner, sc.planner or "library", predictors, runner=runner)
     finally:
         runner.close()
         backend.close()
@@ -462,6 +465,26 @@ def bench_tail(file: str, seeds: str, every_s: float, json_out: str) -> int:
                f"{result['median_ms_full']:.0f} ms in full; neighbours moved {result['neighbour_deviation_after_narrowing_mean_m']} m "
                f"on average; plan effect {result['plan_effect_deviation_mean_m']} of {result['true_plan_effect_mean_m']} m; "
                f"oracle's choice the same at {100 * result['oracle_choice_same_fraction']:.0f}%")
+    write_json(json_out, result)
+    click.echo(f"wrote {json_out}")
+    return 0
+
+
+@bench.command("reload")
+@click.argument("file", type=click.Path(dir_okay=False), default="scenarios/us101_onramp.yaml")
+@click.option("--seeds", default="101,102", show_default=True, help="comma-separated")
+@click.option("--seconds", type=click.FloatRange(1, 600), default=30.0, show_default=True)
+@click.option("--json", "json_out", type=click.Path(dir_okay=False), default="results/bench/reload_lane_changes.json",
+              show_default=True)
+def bench_reload(file: str, seeds: str, seconds: float, json_out: str) -> int:
+    """Lane changes of the traffic played uninterrupted and with a state reload every second."""
+    from epgsim.bench import bench_reload as run
+
+    load_scenario(file)  # a bad file: one clear error before anything runs
+    result = run(file, _seed_list(seeds), seconds, log=click.echo)
+    click.echo(f"lane switches: {result['uninterrupted']['lane_switches']} uninterrupted, "
+               f"{result['reloaded']['lane_switches']} with reloads; lateral moves over 0.3 m per step: "
+               f"{result['uninterrupted']['lateral_moves_over_0_3_m']} and {result['reloaded']['lateral_moves_over_0_3_m']}")
     write_json(json_out, result)
     click.echo(f"wrote {json_out}")
     return 0

@@ -420,18 +420,22 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
         else:
             tails.append(g)
 
+    world = None
     try:
         runner.start()
-        root = run_backend(scenario)
-        g0 = _Group(root, [], tuple(selectors), 0)
-        alive.append(g0)
-        first = runner.reset(root, seed)  # the traffic warms up in a worker ...
+        world = run_backend(scenario)  # owns the work directory; its simulation runs elsewhere
+        first = runner.reset(world, seed)  # the traffic warms up in another process ...
         if callable(predictors):
             predictors = predictors()  # ... while the predictors load here
-        g0.scenes.append(first.result())
-        while g0.k < n_steps and not is_decision(g0.k):  # up to the first decision: here
-            g0.scenes.append(root.step(KEEP))
-            g0.k += 1
+        g0 = _Group(None, [first.result()], tuple(selectors), 0)
+        g0.backend = first.handle()
+        alive.append(g0)
+        k = 0
+        while k < n_steps and not is_decision(k):  # up to the first decision
+            k += 1
+        if k:
+            g0.scenes.extend(runner.advance(g0.backend, [KEEP] * k).result())
+            g0.k = k
         report(g0.k)
         go_on(g0)
         while in_flight:
@@ -459,9 +463,7 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
             for part in parts:
                 go_on(part)
             report(min(h.k for h in [*(h for h, _ in in_flight), *tails]))
-        # after the last decision: every group at once, one period at a time, rebased after each
-        # like the main line before (a reload, not an in-memory continuation: the two differ by
-        # ~1e-3 m after 3 s)
+        # after the last decision: every group at once, one period at a time
         while any(g.k < n_steps for g in tails):
             moving = [g for g in tails if g.k < n_steps]
             n = [min(period, n_steps - g.k) for g in moving]
@@ -478,5 +480,8 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
             for _, step in in_flight:
                 step.close()
             for g in alive:
-                g.backend.close()
+                if g.backend is not None:
+                    g.backend.close()
+            if world is not None:
+                world.close()
     return RunResult(decisions, finished, chosen)

@@ -1,0 +1,453 @@
+"""Live SUMO simulations that branch by ``fork``, never by saving and reloading a state.
+
+Why: SUMO's state files keep a vehicle's lateral position but not the progress of a lane
+change under way (SUMO's continuous lane changing, ``--lanechange.duration``; eclipse-sumo/sumo
+#2380). After a reload every vehicle in the middle of a change jumps back towards its lane's
+centre and starts the change again (measured in the default scenario: with a reload every
+second, 0 of 14 lane changes completed in 30 s and 90 lateral jumps of more than 0.3 m per
+step, against 14 and 0 without). A closed loop that reloads at every decision freezes its
+traffic's lane changes, and the jump at a branch's first step looks like a lateral speed of
+several m/s: a spurious small time to collision on every plan. A forked process is its
+parent's simulation bit for bit, lane changes under way included.
+
+A node is a process that holds one simulation in memory and serves jobs on a Unix socket in
+the world's work directory:
+
+- ``("advance", commands)``: step through the commands, answer the Scenes and the ego's state;
+  the node stays.
+- ``("branches", commands per plan, snapshot_at per plan, narrow_at)``: play each plan in a
+  forked child, one after the other (`epgsim.branches.play`); a child whose plan keeps a
+  snapshot forks, after ``snapshot_at`` steps, a new node of that state (the continuation the
+  main line may go on from) before it plays the rest. Answers, per plan, its Scenes and
+  (address, ego state) of its continuation node or None; then the node exits (its state lives
+  on in the branches' continuations).
+- ``("close",)``: exit.
+
+The first node is forked by a "root" process that `NodeRunner.reset` spawns: the root warms the
+traffic up, forks the node and then only reaps the processes of its tree (a child subreaper:
+the continuation nodes outlive the children that forked them). Nodes exit on their own when the
+process that started the run is gone. In this process a node is a `NodeHandle`; `NodeRunner`
+has the interface of `epgsim.branches.BranchRunner` and runs at most ``workers`` jobs at once.
+Linux only (``prctl``); elsewhere `epgsim.branches.make_runner` falls back to reloads.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import multiprocessing
+import os
+import pickle
+import signal
+import socket
+import sys
+import traceback
+import uuid
+from concurrent.futures import Future, ThreadPoolExecutor
+from multiprocessing.connection import Client, Connection
+from pathlib import Path
+from typing import Sequence
+
+from epgsim.branches import _ONE_THREAD, BranchRunner, play
+from epgsim.sim.base import EgoCommand, Scene
+
+#: how often [s] an idle node checks that the process which started the run is still there
+POLL_S = 2.0
+_PR_SET_CHILD_SUBREAPER = 36
+
+
+def supported() -> bool:
+    return sys.platform.startswith("linux") and hasattr(os, "fork")
+
+
+# -- in the node processes -----------------------------------------------------------------
+def _fork_node(handle, owner_pid: int, close_in_child: Sequence[int] = ()) -> str:
+    """Fork a node that serves ``handle``'s simulation (this process's, as it is now); its
+    socket address. The child first closes ``close_in_child`` (this process's descriptors it
+    must not hold: a pipe it would keep open, a connection, a listening socket)."""
+    address = str(Path(handle.workdir) / f"n-{uuid.uuid4().hex[:16]}.sock")
+    listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    listener.bind(address)
+    listener.listen(8)
+    pid = os.fork()
+    if pid == 0:
+        code = 0
+        try:
+            for fd in close_in_child:
+                _close_fd(fd)
+            _serve(handle, listener, address, owner_pid)
+        except BaseException:  # noqa: BLE001 - a node has nobody to raise to
+            code = 1
+        finally:
+            os._exit(code)
+    listener.close()  # the child's copy listens on
+    return address
+
+
+def _close_fd(fd: int) -> None:
+    try:
+        os.close(fd)
+    except OSError:
+        pass
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _serve(handle, listener: socket.socket, address: str, owner_pid: int) -> None:
+    listener.settimeout(POLL_S)
+    try:
+        while True:
+            try:
+                sock, _ = listener.accept()
+            except socket.timeout:
+                if not _alive(owner_pid):
+                    return
+                continue
+            sock.setblocking(True)
+            conn = Connection(sock.detach())
+            try:
+                job = conn.recv()
+                if job[0] == "advance":
+                    try:
+                        out = ("ok", ([handle.step(c) for c in job[1]], handle.ego_state))
+                    except BaseException:  # noqa: BLE001
+                        conn.send(("error", traceback.format_exc()))
+                        return  # its simulation may be half-stepped: nobody may go on from it
+                    conn.send(out)
+                elif job[0] == "branches":
+                    conn.send(_branches(handle, *job[1:], owner_pid=owner_pid,
+                                        close_in_child=(listener.fileno(), conn.fileno())))
+                    return
+                else:  # "close" (or anything unknown)
+                    conn.send(("ok", None))
+                    return
+            finally:
+                conn.close()
+    finally:
+        listener.close()
+        Path(address).unlink(missing_ok=True)
+
+
+def _branches(handle, commands: Sequence[Sequence[EgoCommand]], snapshot_at: Sequence[int | None],
+              narrow_at: int | None, owner_pid: int, close_in_child: Sequence[int]) -> tuple[str, object]:
+    """Play each branch in a forked child, one after the other: ("ok", [(Scenes, (address,
+    ego state) or None)]) or ("error", traceback), after closing every continuation made."""
+    results: list[tuple[list[Scene], tuple | None]] = []
+    try:
+        for cmds, at in zip(commands, snapshot_at):
+            results.append(_collect(*_fork_branch(handle, cmds, at, narrow_at, owner_pid, close_in_child)))
+        return "ok", results
+    except BaseException:  # noqa: BLE001 - reported to the caller
+        for _, snap in results:
+            if snap is not None:
+                _close_node(snap[0])
+        return "error", traceback.format_exc()
+
+
+def _fork_branch(handle, commands, snapshot_at, narrow_at, owner_pid, close_in_child) -> tuple[int, int]:
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the branch: play, send the result, leave without any cleanup
+        os.close(r)
+        for fd in close_in_child:
+            _close_fd(fd)
+        made: list[str] = []
+
+        def take_snapshot(h):
+            made.append(_fork_node(h, owner_pid, close_in_child=(w,)))
+            return made[-1], h.ego_state
+
+        code = 0
+        try:
+            out = ("ok", play(handle, commands, snapshot_at, narrow_at, take_snapshot=take_snapshot))
+        except BaseException:  # noqa: BLE001 - reported to the parent
+            for a in made:
+                _close_node(a)
+            out, code = ("error", traceback.format_exc()), 1
+        try:
+            with os.fdopen(w, "wb") as f:
+                pickle.dump(out, f, protocol=pickle.HIGHEST_PROTOCOL)
+        finally:
+            os._exit(code)
+    os.close(w)
+    return pid, r
+
+
+def _collect(pid: int, r: int):
+    try:
+        with os.fdopen(r, "rb") as f:
+            data = f.read()
+    finally:
+        os.waitpid(pid, 0)
+    if not data:
+        raise RuntimeError("a branch process died without a result")
+    status, value = pickle.loads(data)
+    if status != "ok":
+        raise RuntimeError(f"a branch process failed:\n{value}")
+    return value
+
+
+def _close_node(address: str) -> None:
+    """Ask a node to exit (nothing if it is gone already)."""
+    try:
+        _job(address, ("close",))
+    except (OSError, EOFError, RuntimeError):
+        pass
+
+
+def _root(handle_bytes: bytes, seed: int, conn, owner_pid: int) -> None:
+    """The spawned root of a run's process tree: warm the traffic up, fork the first node,
+    answer (first Scene, node address, ego state), then reap the tree until it is empty."""
+    os.setpgid(0, 0)  # the whole tree in one process group: `NodeRunner.close` can end it
+    ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0)
+    try:
+        from epgsim.sim.sumo import _Process
+
+        handle = pickle.loads(handle_bytes)
+        scene = handle.reset(seed)
+        _Process.active = handle  # go on in memory from the warm-up: no reload, ever
+        address = _fork_node(handle, owner_pid, close_in_child=(conn.fileno(),))
+        conn.send(("ok", (scene, address, handle.ego_state)))
+    except BaseException:  # noqa: BLE001
+        conn.send(("error", traceback.format_exc()))
+    conn.close()
+    while True:
+        try:
+            os.wait()
+        except ChildProcessError:
+            return
+        except InterruptedError:
+            continue
+
+
+# -- in this process -----------------------------------------------------------------------
+def _job(address: str, job: tuple):
+    try:
+        conn = Client(address, family="AF_UNIX")
+    except (FileNotFoundError, ConnectionRefusedError) as e:
+        raise RuntimeError(f"the simulation node at {address} is gone ({e.__class__.__name__})") from None
+    try:
+        conn.send(job)
+        status, value = conn.recv()
+    except EOFError:
+        raise RuntimeError(f"the simulation node at {address} died during a job") from None
+    finally:
+        conn.close()
+    if status != "ok":
+        raise RuntimeError(f"a simulation node failed:\n{value}")
+    return value
+
+
+class NodeHandle:
+    """A live simulation in a node process. It serves one `NodeRunner.advance` at a time, any
+    number of them, then at most one group of branches (`branch` + `NodeRunner.submit_group`),
+    after which it is consumed (the branches' continuations carry its state on)."""
+
+    name = "sumo"
+
+    def __init__(self, address: str, ego_state, world, runner: "NodeRunner"):
+        self.address, self._ego, self._world, self._runner = address, ego_state, world, runner
+        self.consumed = False
+
+    @property
+    def ego_state(self):
+        return self._ego
+
+    @property
+    def road_geometry(self):
+        return self._world.road
+
+    @property
+    def limits(self):
+        return self._world.limits
+
+    def branch(self) -> "_Ticket":
+        """A branch to be played by `NodeRunner.submit_group` with its siblings."""
+        if self.consumed:
+            raise RuntimeError("this simulation node has played its branches already")
+        return _Ticket(self)
+
+    def close(self) -> None:
+        if not self.consumed:
+            self.consumed = True
+            _close_node(self.address)
+        self._runner._open.discard(self.address)
+
+    discard = close
+
+
+class _Ticket:
+    """A branch of a `NodeHandle`, before it is played."""
+
+    def __init__(self, parent: NodeHandle):
+        self.parent = parent
+
+    def close(self) -> None:
+        pass
+
+
+class _Advance:
+    def __init__(self, handle: NodeHandle, future: Future):
+        self._handle, self._future, self._scenes = handle, future, None
+
+    def result(self) -> list[Scene]:
+        if self._scenes is None:
+            self._scenes, self._handle._ego = self._future.result()
+        return self._scenes
+
+
+class _Reset:
+    """The warm-up in the spawned root: ``result()`` the first Scene, ``handle()`` the node."""
+
+    def __init__(self, runner: "NodeRunner", world, conn, process):
+        self._runner, self._world, self._conn, self._process = runner, world, conn, process
+        self._value = None
+
+    def _get(self):
+        if self._value is None:
+            try:
+                status, value = self._conn.recv()
+            except EOFError:
+                raise RuntimeError("the simulation's root process died during the warm-up") from None
+            finally:
+                self._conn.close()
+            if status != "ok":
+                raise RuntimeError(f"the traffic warm-up failed:\n{value}")
+            scene, address, ego = value
+            self._value = (scene, self._runner._track(NodeHandle(address, ego, self._world, self._runner)))
+        return self._value
+
+    def result(self) -> Scene:
+        return self._get()[0]
+
+    def handle(self) -> NodeHandle:
+        return self._get()[1]
+
+
+class _Branch:
+    """One plan of a group of branches played by a node; its snapshot is a `NodeHandle`."""
+
+    def __init__(self, runner: "NodeRunner", world, future: Future, index: int):
+        self._runner, self._world, self._future, self._index = runner, world, future, index
+        self._out = None
+
+    def _get(self):
+        if self._out is None:
+            scenes, snap = self._future.result()[self._index]
+            handle = None if snap is None else self._runner._track(NodeHandle(snap[0], snap[1], self._world, self._runner))
+            self._out = (scenes, handle)
+        return self._out
+
+    def result(self) -> list[Scene]:
+        return self._get()[0]
+
+    def snapshot(self) -> NodeHandle | None:
+        return self._get()[1]
+
+
+class NodeRunner(BranchRunner):
+    """`epgsim.branches.BranchRunner`'s interface on live nodes (SUMO, Linux): ``reset`` starts a
+    run's process tree from a handle never reset (a `SumoBackend` of this process, which keeps
+    owning the work directory) and its pending's ``handle()`` is the run's first `NodeHandle`;
+    ``advance``, ``submit_group`` take `NodeHandle`s (and their `branch` tickets). At most
+    ``workers`` jobs run at once, whichever nodes they go to; results do not depend on it."""
+
+    def __init__(self, workers: int = 1):
+        self.workers = max(1, int(workers))
+        self._pool: ThreadPoolExecutor | None = None
+        self._roots: list = []
+        self._handles: list[NodeHandle] = []
+        #: addresses of nodes not closed yet (closed by `close` after an error, say)
+        self._open: set[str] = set()
+
+    def _executor(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="epgsim-node")
+        return self._pool
+
+    def _track(self, handle: NodeHandle) -> NodeHandle:
+        self._handles = [h for h in self._handles if not h.consumed]
+        self._handles.append(handle)
+        self._open.add(handle.address)
+        return handle
+
+    def reset(self, handle, seed: int) -> _Reset:
+        ctx = multiprocessing.get_context("spawn")
+        ours, theirs = ctx.Pipe(duplex=False)
+        saved = {k: os.environ.get(k) for k in _ONE_THREAD}
+        os.environ.update(_ONE_THREAD)
+        try:
+            process = ctx.Process(target=_root, args=(pickle.dumps(handle), int(seed), theirs, os.getpid()),
+                                  daemon=False, name="epgsim-sumo-root")
+            process.start()
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+        theirs.close()
+        self._roots.append(process)
+        return _Reset(self, handle, ours, process)
+
+    def advance(self, handle, commands: Sequence[EgoCommand]):
+        if not isinstance(handle, NodeHandle):
+            return super().advance(handle, commands)
+        if handle.consumed:
+            raise RuntimeError("this simulation node has played its branches already")
+        return _Advance(handle, self._executor().submit(_job, handle.address, ("advance", list(commands))))
+
+    def submit(self, handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None,
+               narrow_at: int | None = None):
+        if not isinstance(handle, _Ticket):
+            return super().submit(handle, commands, snapshot_at, narrow_at)
+        return self.submit_group([handle], [commands], [snapshot_at], narrow_at)[0]
+
+    def submit_group(self, handles: Sequence, commands: Sequence[Sequence[EgoCommand]],
+                     snapshot_at: Sequence[int | None], narrow_at: int | None = None) -> list:
+        if not handles or not isinstance(handles[0], _Ticket):
+            return super().submit_group(handles, commands, snapshot_at, narrow_at)
+        parents = {id(t.parent): t.parent for t in handles}
+        if len(parents) != 1 or not len(handles) == len(commands) == len(snapshot_at):
+            raise ValueError("submit_group: the branches of one node, one commands list and snapshot_at each")
+        parent = next(iter(parents.values()))
+        if parent.consumed:
+            raise RuntimeError("this simulation node has played its branches already")
+        parent.consumed = True
+        world = parent._world
+        future = self._executor().submit(_job, parent.address, ("branches", [list(c) for c in commands],
+                                                                list(snapshot_at), narrow_at))
+        future.add_done_callback(self._note_continuations)
+        return [_Branch(self, world, future, i) for i in range(len(handles))]
+
+    def _note_continuations(self, future: Future) -> None:
+        if not future.cancelled() and future.exception() is None:
+            self._open.update(snap[0] for _, snap in future.result() if snap is not None)
+
+    def close(self) -> None:
+        """Wait for the jobs under way, close every node still open, end the process trees."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        for h in self._handles:
+            h.close()
+        self._handles = []
+        for address in list(self._open):  # the continuations of branches nobody asked for
+            _close_node(address)
+        self._open.clear()
+        for p in self._roots:
+            p.join(timeout=3 * POLL_S)
+            if p.is_alive():  # a node that did not answer: end the whole tree
+                try:
+                    os.killpg(p.pid, signal.SIGKILL)
+                except (ProcessLookupError, PermissionError):
+                    pass
+                p.join()
+        self._roots = []

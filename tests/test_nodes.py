@@ -1,0 +1,109 @@
+"""Live simulation nodes (`epgsim.nodes`): branches by fork are exact, a main line that goes on
+through branch continuations is one uninterrupted simulation (lane changes under way and all),
+and a failing branch is reported with nothing left running."""
+
+import numpy as np
+import pytest
+
+from epgsim import nodes
+from epgsim.scenario import parse_scenario
+from epgsim.sim.base import EgoCommand, KEEP
+from epgsim.sim.sumo import SumoBackend
+from backend_checks import max_diff
+
+pytestmark = pytest.mark.skipif(not nodes.supported(), reason="nodes need Linux")
+
+SCENARIO = parse_scenario({
+    "name": "tiny_nodes", "backend": "sumo", "duration_s": 20,
+    "road": {"type": "onramp", "lanes": 3, "length_m": 1200,
+             "ramp": {"merge_x_m": 250, "accel_lane_length_m": 120, "demand_vph": 700},
+             "bottleneck": {"start_x_m": 1000, "length_m": 150, "speed_limit_mps": 9.0}},
+    "traffic": {"demand_vph_per_lane": [1900, 2000, 2100], "warmup_s": 60,
+                "mix": {"car": 0.7, "truck": 0.2, "motorcycle": 0.1}},
+    "ego": {"lane": 1, "start_x_m": 500},
+})
+BRAKE = EgoCommand(acceleration=-2.0)
+
+
+def lane_switches(scenes) -> int:
+    lanes: dict[int, list[int]] = {}
+    for s in scenes:
+        for vid, lane in zip(s.ids.tolist(), s.lane.tolist()):
+            if vid != s.ego_id:
+                lanes.setdefault(vid, []).append(lane)
+    return sum(int(np.count_nonzero(np.diff(v))) for v in lanes.values())
+
+
+def test_a_main_line_through_branch_continuations_is_one_uninterrupted_simulation():
+    world = SumoBackend(SCENARIO)
+    try:
+        with nodes.NodeRunner(2) as runner:
+            first = runner.reset(world, 5)
+            straight = [first.result()] + runner.advance(first.handle(), [KEEP] * 40).result()
+            again = runner.reset(world, 5)
+            chain, live = [again.result()], again.handle()
+            for _ in range(4):  # 4 decisions: keep (continued after 10 steps) and brake
+                tickets = [live.branch(), live.branch()]
+                keep, brake = runner.submit_group(tickets, [[KEEP] * 15, [BRAKE] * 15], [10, None])
+                assert brake.snapshot() is None and len(keep.result()) == 15
+                assert max_diff(keep.result(), brake.result()) > 0.0  # the plans differ
+                with pytest.raises(RuntimeError, match="played its branches"):
+                    live.branch()
+                chain += keep.result()[:10]
+                live = keep.snapshot()
+                s10 = keep.result()[9]
+                assert (live.ego_state.x_m, live.ego_state.y_m) == tuple(s10.xy[s10.ego_index].tolist())
+            assert len(chain) == len(straight) == 41
+            assert max_diff(chain, straight) == 0.0  # bit for bit
+            # and the traffic changed lanes meanwhile (a reload restarts a change under way:
+            # `epgsim bench reload` measures it)
+            assert lane_switches(straight) >= 2
+    finally:
+        world.close()
+
+
+def test_results_do_not_depend_on_the_number_of_workers_and_continuations_go_on_exactly():
+    world = SumoBackend(SCENARIO)
+    plans = [[KEEP] * 8, [BRAKE] * 8, [EgoCommand(acceleration=0.5, lane_change=1)] + [KEEP] * 7]
+    out = []
+    try:
+        for workers in (1, 2):
+            with nodes.NodeRunner(workers) as runner:
+                first = runner.reset(world, 9)
+                h = first.handle()
+                runner.advance(h, [KEEP] * 3).result()
+                played = runner.submit_group([h.branch() for _ in plans], plans, [4, 4, None])
+                cont = runner.advance(played[1].snapshot(), [KEEP] * 4).result()
+                out.append(([p.result() for p in played], cont))
+                played[0].snapshot().close()
+        (a, ca), (b, cb) = out
+        for x, y in zip(a, b):
+            assert max_diff(x, y) == 0.0
+        assert max_diff(ca, cb) == 0.0
+        assert max_diff(ca, a[1][4:]) > 0.0  # braking after 4 steps differs from keeping ...
+        # ... and keeping from the snapshot is the branch that kept all along
+        with nodes.NodeRunner(1) as runner:
+            first = runner.reset(world, 9)
+            h = first.handle()
+            runner.advance(h, [KEEP] * 3).result()
+            brake_then_keep = runner.submit_group([h.branch()], [[BRAKE] * 4 + [KEEP] * 4], [None])[0]
+            assert max_diff(brake_then_keep.result()[4:], ca) == 0.0
+    finally:
+        world.close()
+
+
+def test_a_failing_branch_is_reported_and_nothing_is_left_running():
+    world = SumoBackend(SCENARIO)
+    try:
+        runner = nodes.NodeRunner(2)
+        first = runner.reset(world, 3)
+        h = first.handle()
+        roots = list(runner._roots)
+        played = runner.submit_group([h.branch(), h.branch()], [[KEEP] * 3, [KEEP, "not a command"]], [2, None])
+        with pytest.raises(RuntimeError, match="a branch process failed"):
+            played[0].result()
+        runner.close()
+        assert not any(p.is_alive() for p in roots)
+        assert list(world.workdir.glob("n-*.sock")) == []  # every node exited
+    finally:
+        world.close()
