@@ -1,5 +1,10 @@
 """Playing counterfactual branches: in this process, or in worker processes.
 
+`epgsim run` and `epgsim compare` on SUMO use neither: their world lives in forked node processes
+(`epgsim.nodes.NodeRunner`, same interface), because a reload from a state file restarts the
+other vehicles' lane changes under way. The runners here remain for highway-env (deep copies),
+for the benchmarks and tests of the reload world, and where ``fork`` is not available.
+
 A branch is a fresh handle from ``backend.branch()`` and the commands of one plan; playing it
 gives its Scenes. `BranchRunner` plays branches where it is (highway-env's deep copies, or
 SUMO with ``workers <= 1``). `ProcessBranchRunner` sends SUMO branches to worker processes:

@@ -41,7 +41,7 @@ def validate(files: tuple[str, ...]) -> int:
 
 
 def _predictors(sc) -> dict:
-    """The closed loop's predictors. One torch thread: the branch workers take the cores, and
+    """The closed loop's predictors. One torch thread: the simulation processes take the cores, and
     the predictions are the same whatever ``--workers`` is."""
     import torch
 
@@ -100,7 +100,7 @@ def _closed_loop_to(out_dir: Path, file: str, sc, seed: int, planner, predictors
 @click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None)
 @click.option("--seconds", type=click.FloatRange(5, 3600), default=None, help="overrides the scenario's duration")
 @click.option("--workers", type=click.IntRange(1, 64), default=None,
-              help="processes that play the counterfactual branches (default: one per core, at most 4; "
+              help="simulation jobs (groups of branches) at once (default: one per core, at most 4; "
                    "the result does not depend on it)")
 def run(file: str, out: str | None, seed: int | None, seconds: float | None, workers: int | None) -> int:
     """The closed loop: at every decision, predict all candidate plans in one batch, branch the
@@ -148,7 +148,7 @@ def _seed_list(seeds: str) -> list[int]:
 @click.option("--out", type=click.Path(file_okay=False), required=True)
 @click.option("--seconds", type=click.FloatRange(5, 3600), default=None, help="overrides the scenario's duration")
 @click.option("--workers", type=click.IntRange(1, 64), default=None,
-              help="processes that play the counterfactual branches (default: one per core, at most 4)")
+              help="simulation jobs (groups of branches) at once (default: one per core, at most 4)")
 def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int | None) -> int:
     """The closed loop of `epgsim run` on several seeds: per seed summary.json and decisions.csv
     in OUT/seed-<n>/, and OUT/selectors.json with the selector outcomes over all of them."""
@@ -182,7 +182,7 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
 @click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None)
 @click.option("--out", type=click.Path(file_okay=False), default=None)
 @click.option("--workers", type=click.IntRange(1, 64), default=None,
-              help="processes that play the branches (default: one per core, at most 4)")
+              help="simulation jobs at once (default: one per core, at most 4)")
 def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: str | None,
             workers: int | None) -> int:
     """The what-if at one moment: drive with `keep` until --at, then predict and play every plan."""

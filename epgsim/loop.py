@@ -386,9 +386,9 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
     decision as soon as its own is scored, while the others' branches still play, which keeps
     the workers busy. Decisions come out in time order, the oracle's group first at each time.
 
-    predictors: by name, or a function that loads them (called while a worker warms the
-    traffic up). workers: processes that play the counterfactual branches
-    (`epgsim.branches.make_runner`; 1 = all in this process). The result does not depend on it.
+    predictors: by name, or a function that loads them (called while another process warms the
+    traffic up). workers: simulation jobs at once (`epgsim.branches.make_runner`; on SUMO the
+    world lives in forked node processes, `epgsim.nodes`). The result does not depend on it.
     The world is `run_backend`'s.
     """
     decisions: list[Decision] = []
