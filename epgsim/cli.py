@@ -474,14 +474,16 @@ def bench_tail(file: str, seeds: str, every_s: float, json_out: str) -> int:
 @click.argument("file", type=click.Path(dir_okay=False), default="scenarios/us101_onramp.yaml")
 @click.option("--seeds", default="101,102", show_default=True, help="comma-separated")
 @click.option("--seconds", type=click.FloatRange(1, 600), default=30.0, show_default=True)
+@click.option("--every", "every_s", type=click.FloatRange(0.2, 600), default=1.0, show_default=True,
+              help="seconds between two reloads (1: the closed loop's decisions; 5: the data generator's)")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), default="results/bench/reload_lane_changes.json",
               show_default=True)
-def bench_reload(file: str, seeds: str, seconds: float, json_out: str) -> int:
-    """Lane changes of the traffic played uninterrupted and with a state reload every second."""
+def bench_reload(file: str, seeds: str, seconds: float, every_s: float, json_out: str) -> int:
+    """Lane changes of the traffic played uninterrupted and with a state reload every --every s."""
     from epgsim.bench import bench_reload as run
 
     load_scenario(file)  # a bad file: one clear error before anything runs
-    result = run(file, _seed_list(seeds), seconds, log=click.echo)
+    result = run(file, _seed_list(seeds), seconds, every_s, log=click.echo)
     click.echo(f"lane switches: {result['uninterrupted']['lane_switches']} uninterrupted, "
                f"{result['reloaded']['lane_switches']} with reloads; lateral moves over 0.3 m per step: "
                f"{result['uninterrupted']['lateral_moves_over_0_3_m']} and {result['reloaded']['lateral_moves_over_0_3_m']}")

@@ -47,7 +47,7 @@ from multiprocessing.connection import Client, Connection
 from pathlib import Path
 from typing import Sequence
 
-from epgsim.branches import _ONE_THREAD, BranchRunner, play
+from epgsim.branches import _ONE_THREAD, BranchRunner, _collect, play
 from epgsim.sim.base import EgoCommand, Scene
 
 #: how often [s] an idle node checks that the process which started the run is still there
@@ -65,6 +65,8 @@ def _fork_node(handle, owner_pid: int, close_in_child: Sequence[int] = ()) -> st
     socket address. The child first closes ``close_in_child`` (this process's descriptors it
     must not hold: a pipe it would keep open, a connection, a listening socket)."""
     address = str(Path(handle.workdir) / f"n-{uuid.uuid4().hex[:16]}.sock")
+    if len(address.encode()) >= 100:  # beyond AF_UNIX's path limit: Linux's abstract namespace
+        address = f"\0epgsim-{uuid.uuid4().hex}"
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     listener.bind(address)
     listener.listen(8)
@@ -132,7 +134,8 @@ def _serve(handle, listener: socket.socket, address: str, owner_pid: int) -> Non
                 conn.close()
     finally:
         listener.close()
-        Path(address).unlink(missing_ok=True)
+        if not address.startswith("\0"):
+            Path(address).unlink(missing_ok=True)
 
 
 def _branches(handle, commands: Sequence[Sequence[EgoCommand]], snapshot_at: Sequence[int | None],
@@ -178,20 +181,6 @@ def _fork_branch(handle, commands, snapshot_at, narrow_at, owner_pid, close_in_c
             os._exit(code)
     os.close(w)
     return pid, r
-
-
-def _collect(pid: int, r: int):
-    try:
-        with os.fdopen(r, "rb") as f:
-            data = f.read()
-    finally:
-        os.waitpid(pid, 0)
-    if not data:
-        raise RuntimeError("a branch process died without a result")
-    status, value = pickle.loads(data)
-    if status != "ok":
-        raise RuntimeError(f"a branch process failed:\n{value}")
-    return value
 
 
 def _close_node(address: str) -> None:
@@ -425,6 +414,8 @@ class NodeRunner(BranchRunner):
         future = self._executor().submit(_job, parent.address, ("branches", [list(c) for c in commands],
                                                                 list(snapshot_at), narrow_at))
         future.add_done_callback(self._note_continuations)
+        # a job cancelled before it started (`close` after an error): its node still waits
+        future.add_done_callback(lambda f: _close_node(parent.address) if f.cancelled() else None)
         return [_Branch(self, world, future, i) for i in range(len(handles))]
 
     def _note_continuations(self, future: Future) -> None:

@@ -100,10 +100,69 @@ def test_a_failing_branch_is_reported_and_nothing_is_left_running():
         h = first.handle()
         roots = list(runner._roots)
         played = runner.submit_group([h.branch(), h.branch()], [[KEEP] * 3, [KEEP, "not a command"]], [2, None])
-        with pytest.raises(RuntimeError, match="a branch process failed"):
+        with pytest.raises(RuntimeError, match="branch process failed"):
             played[0].result()
         runner.close()
         assert not any(p.is_alive() for p in roots)
         assert list(world.workdir.glob("n-*.sock")) == []  # every node exited
     finally:
         world.close()
+
+
+def test_lateral_stats_of_bench_reload_on_a_hand_built_track():
+    from epgsim.bench import _lateral_stats
+    from epgsim.sim.base import Scene
+
+    def scene(t, y1, lane1):  # the ego (never counted) moves sideways too
+        return Scene(t=t, ids=np.array([0, 1]), category=np.zeros(2, np.int8),
+                     xy=np.array([[0.0, 5.0 * t], [10.0, y1]]), velocity=np.zeros((2, 2)), heading=np.zeros(2),
+                     size=np.ones((2, 2)), lane=np.array([0, lane1], np.int16))
+
+    scenes = [scene(0.0, 1.85, 0), scene(0.2, 2.05, 0), scene(0.4, 2.45, 1), scene(0.6, 1.85, 0)]
+    # vehicle 1: lanes 0 0 1 0 (2 switches), moves 0.2, 0.4, 0.6 m (2 over 0.3 m), largest 0.6
+    assert _lateral_stats(scenes) == (2, 2, 0.6)
+
+
+def test_a_work_directory_too_long_for_a_socket_path_still_works(tmp_path):
+    deep = tmp_path / ("d" * 60) / ("e" * 60)
+    deep.mkdir(parents=True)
+    world = SumoBackend(SCENARIO, workdir=deep)
+    try:
+        with nodes.NodeRunner(1) as runner:
+            first = runner.reset(world, 3)
+            h = first.handle()
+            assert h.address.startswith("\0")  # Linux's abstract socket namespace
+            assert len(runner.advance(h, [KEEP] * 2).result()) == 2
+            (b,) = runner.submit_group([h.branch()], [[KEEP] * 3], [2])
+            assert len(b.result()) == 3 and b.snapshot().address.startswith("\0")
+    finally:
+        world.close()
+
+
+def test_a_closed_loop_that_fails_midway_leaves_no_process_behind():
+    import multiprocessing
+
+    from epgsim.loop import closed_loop
+    from epgsim.predict.base import ConstantVelocityPredictor
+    from planners.base import load_planner
+
+    sc = parse_scenario({
+        "name": "tiny_fail", "backend": "sumo", "seed": 2, "duration_s": 10,
+        "road": {"type": "straight", "lanes": 3, "length_m": 800},
+        "traffic": {"demand_vph_per_lane": [1500, 1600, 1700], "warmup_s": 30},
+        "ego": {"lane": 1, "start_x_m": 350},
+        "plans": [{"name": "keep", "kind": "keep"}, {"name": "decelerate", "kind": "decelerate"}],
+    })
+    calls = []
+    cv = ConstantVelocityPredictor().predict
+
+    def flaky(window, plans):
+        calls.append(1)
+        if len(calls) == 3:
+            raise ValueError("predictor broke")
+        return cv(window, plans)
+
+    with pytest.raises(ValueError, match="predictor broke"):
+        closed_loop(sc, 2, load_planner(None, sc), "library", {"cv": flaky}, ("cv", "keep", "oracle"), workers=2)
+    assert len(calls) == 3
+    assert multiprocessing.active_children() == []  # the root (and with it its tree) is gone
