@@ -197,11 +197,9 @@ def _root(handle_bytes: bytes, seed: int, conn, owner_pid: int) -> None:
     os.setpgid(0, 0)  # the whole tree in one process group: `NodeRunner.close` can end it
     ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0)
     try:
-        from epgsim.sim.sumo import _Process
-
         handle = pickle.loads(handle_bytes)
         scene = handle.reset(seed)
-        _Process.active = handle  # go on in memory from the warm-up: no reload, ever
+        handle.go_on_in_memory()  # from the warm-up on: no reload, ever
         address = _fork_node(handle, owner_pid, close_in_child=(conn.fileno(),))
         conn.send(("ok", (scene, address, handle.ego_state)))
     except BaseException:  # noqa: BLE001

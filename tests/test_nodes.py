@@ -166,3 +166,35 @@ def test_a_closed_loop_that_fails_midway_leaves_no_process_behind():
         closed_loop(sc, 2, load_planner(None, sc), "library", {"cv": flaky}, ("cv", "keep", "oracle"), workers=2)
     assert len(calls) == 3
     assert multiprocessing.active_children() == []  # the root (and with it its tree) is gone
+
+
+def test_the_generators_forked_branch_is_the_uninterrupted_continuation():
+    from epgsim.data.episodes import play_branch
+    from epgsim.sim.sumo import SumoError
+
+    cmds = [BRAKE] * 4 + [KEEP] * 6
+    a, b = SumoBackend(SCENARIO), SumoBackend(SCENARIO)
+    try:
+        a.reset(5)
+        a.go_on_in_memory()
+        main = [a.step(KEEP) for _ in range(5)]
+        branch = play_branch(a, cmds)  # a forked child plays it; `a` is left as it was
+        after = [a.step(c) for c in cmds]
+        assert max_diff(branch, after) == 0.0
+        b.reset(5)
+        b.go_on_in_memory()
+        straight = [b.step(KEEP) for _ in range(5)] + [b.step(c) for c in cmds]
+        assert max_diff(main + after, straight) == 0.0  # the branch changed nothing of the main line
+        with pytest.raises(SumoError, match="right after reset"):
+            b.go_on_in_memory()
+        c = SumoBackend(SCENARIO)
+        try:
+            c.reset(5)
+            b.step(KEEP)  # reloads b: what is loaded is no longer c's warm-up
+            with pytest.raises(SumoError, match="right after reset"):
+                c.go_on_in_memory()
+        finally:
+            c.close()
+    finally:
+        a.close()
+        b.close()

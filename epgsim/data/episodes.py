@@ -14,7 +14,9 @@ An episode (deterministic in scenario and seed):
    drawn plan is played for 5 s: the same history with a different ego future, the
    counterfactual pairs a real log cannot have (``branch_plans: library``: instead, one branch
    per plan of the scenario's library, each realised as the closed loop realises its candidates,
-   `_library_windows`);
+   `_library_windows`). On SUMO a branch plays in a forked child of the live simulation
+   (`play_branch`), never from a saved state: a reload restarts the other vehicles' lane
+   changes under way (`epgsim.nodes`), in the branch and in the main line alike;
 4. windows (`epgsim.data.windows`): the ego's at every frame of the main line (``planned`` when
    its 5 s future contains a drawn plan, else ``natural``), one per branch (``planned``), and
    ``natural`` windows of the other vehicles near the ego (any vehicle with a full window can
@@ -23,7 +25,11 @@ An episode (deterministic in scenario and seed):
 
 from __future__ import annotations
 
+import os
+import pickle
+import traceback
 from dataclasses import replace
+from typing import Sequence
 
 import numpy as np
 
@@ -109,6 +115,8 @@ def run_episode(scenario: Scenario, seed: int) -> list[Window]:
     branch_windows: list[Window] = []
     try:
         scene = backend.reset(seed)
+        if _forks(backend):
+            backend.go_on_in_memory()  # the main line never reloads; branches fork
         scenes.append(scene)
         queue: list[EgoCommand] = []
         for k in range(n_steps):
@@ -139,14 +147,46 @@ def run_episode(scenario: Scenario, seed: int) -> list[Window]:
     return windows
 
 
+def _forks(backend) -> bool:
+    """Whether this backend's branches play in forked children (SUMO where ``fork`` exists)."""
+    return getattr(backend, "name", None) == "sumo" and hasattr(os, "fork")
+
+
+def play_branch(backend, commands: Sequence[EgoCommand]) -> list[Scene]:
+    """The Scenes of ``commands`` played on a branch of ``backend``, which is left as it was.
+    SUMO: in a forked child, which holds the live simulation bit for bit (the parent's
+    `SumoBackend` must be the one loaded: `SumoBackend.go_on_in_memory`); elsewhere on
+    ``backend.branch()`` (highway-env: a deep copy)."""
+    if not _forks(backend):
+        b = backend.branch()
+        try:
+            return [b.step(c) for c in commands]
+        finally:
+            b.close()
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: play on its copy, send the Scenes, leave without any cleanup
+        os.close(r)
+        code = 0
+        try:
+            out = ("ok", [backend.step(c) for c in commands])
+        except BaseException:  # noqa: BLE001 - reported to the parent
+            out, code = ("error", traceback.format_exc()), 1
+        try:
+            with os.fdopen(w, "wb") as f:
+                pickle.dump(out, f, protocol=pickle.HIGHEST_PROTOCOL)
+        finally:
+            os._exit(code)  # never close(): the work directory is the parent's
+    os.close(w)
+    from epgsim.branches import _collect
+
+    return _collect(pid, r)
+
+
 def _branch_window(backend, scenes: list[Scene], rng, n_lanes: int, scene_id: str) -> list[Window]:
     """Play a drawn plan on a branch for 5 s: one planned window with the main line's history."""
-    b = backend.branch()
-    try:
-        plan = _draw_plan(rng, scenes[-1], n_lanes)
-        future = [b.step(c) for c in _capped(plan.commands(N_FUTURE))]
-    finally:
-        b.close()
+    plan = _draw_plan(rng, scenes[-1], n_lanes)
+    future = play_branch(backend, _capped(plan.commands(N_FUTURE)))
     tracks = Tracks.from_scenes(scenes[-N_HISTORY:] + future, STEP_S)
     ws = cut_windows(tracks, ego_ids=[int(tracks.ego_id)], stride=1, kind="planned",
                      scene_id=scene_id, source="branch")
@@ -164,11 +204,7 @@ def _library_windows(backend, scenes: list[Scene], s: Scenario, scene_id: str) -
                                       traffic=perceived_traffic(scenes[-1]))
     out = []
     for p in plans:
-        b = backend.branch()
-        try:
-            future = [b.step(c) for c in p.commands]
-        finally:
-            b.close()
+        future = play_branch(backend, p.commands)
         tracks = Tracks.from_scenes(scenes[-N_HISTORY:] + future, STEP_S)
         out += cut_windows(tracks, ego_ids=[int(tracks.ego_id)], stride=1, kind="planned",
                            scene_id=scene_id, source="branch")[:1]
@@ -208,9 +244,22 @@ def bare_episode(scenario: Scenario, seed: int) -> None:
     period, n_steps = round_steps(g.decision_period_s), round_steps(scenario.duration_s)
     try:
         backend.reset(seed)
+        forks = _forks(backend)
+        if forks:
+            backend.go_on_in_memory()
         for k in range(n_steps):
             if k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps:
                 for _ in range(branches_per_decision(s)):
+                    if forks:  # as `play_branch` plays them
+                        pid = os.fork()
+                        if pid == 0:
+                            try:
+                                for _ in range(N_FUTURE):
+                                    backend.bare_step()
+                            finally:
+                                os._exit(0)
+                        os.waitpid(pid, 0)
+                        continue
                     b = backend.branch()
                     for _ in range(N_FUTURE):
                         b.bare_step()

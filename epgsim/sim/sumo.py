@@ -64,6 +64,8 @@ class _Process:
 
     active: "SumoBackend | None" = None
     started: bool = False
+    #: the handle whose `reset` loaded the simulation now loaded, until anything else loads
+    fresh: "SumoBackend | None" = None
 
 
 def ego_limits(s: Scenario) -> EgoLimits:
@@ -136,9 +138,19 @@ class SumoBackend:
         self._insert_ego()
         self._origin, self._log = self._save_state(), []
         _Process.active = None  # restart from the origin too, as every branch will
+        _Process.fresh = self  # what is loaded is this handle's warm-up (`go_on_in_memory`)
         self._t = 0.0
         self._scene = self._read_scene(np.zeros((0, 2), np.int64), np.zeros(0, np.int64))
         return self._scene
+
+    def go_on_in_memory(self) -> None:
+        """Right after `reset`: go on from the simulation loaded now instead of restarting from
+        the origin state file. A world that never reloads (forked branches, `epgsim.nodes`,
+        `epgsim.data.episodes`) keeps the other vehicles' lane changes under way, which a
+        reload restarts (SUMO saves no lane-change progress)."""
+        if _Process.fresh is not self or _Process.active is not None or self._log or self._closed:
+            raise SumoError("go_on_in_memory: only right after reset")
+        _Process.active = self
 
     def _insert_ego(self) -> None:
         s = self.scenario
@@ -182,6 +194,7 @@ class SumoBackend:
             raise SumoError("this SUMO backend was closed")
         if _Process.active is self:
             return
+        _Process.fresh = None
         if self._origin is None:
             raise SumoError("reset() first")
         if _Process.started:
