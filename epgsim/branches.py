@@ -51,10 +51,9 @@ class Pending(Protocol):
 
 
 def play(handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None,
-         narrow_at: int | None = None, take_snapshot=None) -> tuple[list[Scene], object]:
+         narrow_at: int | None = None) -> tuple[list[Scene], object]:
     """Step ``handle`` through ``commands`` and close it: its Scenes, and (``snapshot_at`` =
-    n) a handle of its state after n commands (``take_snapshot(handle)``, default `snapshot`),
-    else None.
+    n) a handle of its state after n commands (`snapshot`), else None.
 
     ``narrow_at`` = m: after m commands (and after the snapshot), the handle takes out the
     vehicles far ahead of where the ego was at the start (``drop_far_ahead``, SUMO; nothing on
@@ -66,7 +65,7 @@ def play(handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None,
         for i, c in enumerate(commands):
             scenes.append(handle.step(c))
             if snapshot_at == i + 1:
-                snap = (take_snapshot or snapshot)(handle)
+                snap = snapshot(handle)
             if x0 is not None and narrow_at == i + 1:
                 handle.drop_far_ahead(x0)
         return scenes, snap

@@ -3,9 +3,9 @@
 Why: SUMO's state files keep a vehicle's lateral position but not the progress of a lane
 change under way (SUMO's continuous lane changing, ``--lanechange.duration``; eclipse-sumo/sumo
 #2380). After a reload every vehicle in the middle of a change jumps back towards its lane's
-centre and starts the change again (measured in the default scenario: with a reload every
-second, 0 of 14 lane changes completed in 30 s and 90 lateral jumps of more than 0.3 m per
-step, against 14 and 0 without). A closed loop that reloads at every decision freezes its
+centre and starts the change again (`epgsim bench reload`, default scenario, seeds 101 and
+102, 30 s each: with a reload every second 0 of 24 lane switches happened and 189 lateral
+moves of more than 0.3 m in one 0.2 s step, against 24 and 0 uninterrupted). A closed loop that reloads at every decision freezes its
 traffic's lane changes, and the jump at a branch's first step looks like a lateral speed of
 several m/s: a spurious small time to collision on every plan. A forked process is its
 parent's simulation bit for bit, lane changes under way included.
@@ -16,7 +16,7 @@ the world's work directory:
 - ``("advance", commands)``: step through the commands, answer the Scenes and the ego's state;
   the node stays.
 - ``("branches", commands per plan, snapshot_at per plan, narrow_at)``: play each plan in a
-  forked child, one after the other (`epgsim.branches.play`); a child whose plan keeps a
+  forked child, one after the other (`_play_branch`, like `epgsim.branches.play`); a child whose plan keeps a
   snapshot forks, after ``snapshot_at`` steps, a new node of that state (the continuation the
   main line may go on from) before it plays the rest. Answers, per plan, its Scenes and
   (address, ego state) of its continuation node or None; then the node exits (its state lives
@@ -39,6 +39,7 @@ import os
 import pickle
 import signal
 import socket
+import struct
 import sys
 import traceback
 import uuid
@@ -47,11 +48,15 @@ from multiprocessing.connection import Client, Connection
 from pathlib import Path
 from typing import Sequence
 
-from epgsim.branches import _ONE_THREAD, BranchRunner, _collect, play
+from epgsim.branches import _ONE_THREAD, BranchRunner, _collect
 from epgsim.sim.base import EgoCommand, Scene
 
 #: how often [s] an idle node checks that the process which started the run is still there
 POLL_S = 2.0
+#: the longest wait [s] for a node's answer (a group of branches of the default scenario takes
+#: about half a second): a node that hangs, or dies while a descendant holds its connection,
+#: becomes an error instead of a run that never ends
+JOB_TIMEOUT_S = 300.0
 _PR_SET_CHILD_SUBREAPER = 36
 
 
@@ -60,36 +65,55 @@ def supported() -> bool:
 
 
 # -- in the node processes -----------------------------------------------------------------
-def _fork_node(handle, owner_pid: int, close_in_child: Sequence[int] = ()) -> str:
+class _Become(BaseException):
+    """Raised in a freshly forked node process: unwind to `_run_node`, which serves from there.
+    A continuation is forked deep inside its parent's job (a branch child's play); without the
+    unwinding every generation would serve on top of all its ancestors' frames (and their
+    Scenes) until Python's recursion limit ends the run."""
+
+    def __init__(self, handle, listener: socket.socket, address: str, owner_pid: int):
+        super().__init__()
+        self.handle, self.listener, self.address, self.owner_pid = handle, listener, address, owner_pid
+
+
+def _fork_node(handle, owner_pid: int, close_in_child: Sequence = ()) -> str:
     """Fork a node that serves ``handle``'s simulation (this process's, as it is now); its
-    socket address. The child first closes ``close_in_child`` (this process's descriptors it
-    must not hold: a pipe it would keep open, a connection, a listening socket)."""
+    socket address, in this process. In the child, ``close_in_child`` (what it must not hold:
+    a pipe end that would keep a reader from its end of file; objects with ``close`` or raw
+    descriptors) is closed and `_Become` raised."""
     address = str(Path(handle.workdir) / f"n-{uuid.uuid4().hex[:16]}.sock")
     if len(address.encode()) >= 100:  # beyond AF_UNIX's path limit: Linux's abstract namespace
-        address = f"\0epgsim-{uuid.uuid4().hex}"
+        address = f"\0epgsim-{uuid.uuid4().hex}"  # (open to every local user: `_serve` checks)
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     listener.bind(address)
     listener.listen(8)
-    pid = os.fork()
-    if pid == 0:
-        code = 0
-        try:
-            for fd in close_in_child:
-                _close_fd(fd)
-            _serve(handle, listener, address, owner_pid)
-        except BaseException:  # noqa: BLE001 - a node has nobody to raise to
-            code = 1
-        finally:
-            os._exit(code)
+    if os.fork() == 0:
+        for x in close_in_child:
+            try:
+                x.close() if hasattr(x, "close") else os.close(x)
+            except OSError:
+                pass
+        raise _Become(handle, listener, address, owner_pid)
     listener.close()  # the child's copy listens on
     return address
 
 
-def _close_fd(fd: int) -> None:
+def _run_node(become: _Become) -> None:
+    """A node process's top level: serve, and serve again as each continuation forked in a
+    job (which unwinds to here, `_Become`); never returns."""
+    code = 0
     try:
-        os.close(fd)
-    except OSError:
-        pass
+        while become is not None:
+            try:
+                _serve(become.handle, become.listener, become.address, become.owner_pid)
+                become = None
+            except _Become as b:
+                become = b
+    except BaseException:  # noqa: BLE001 - a node has nobody to raise to: say it, exit 1
+        traceback.print_exc()
+        code = 1
+    finally:
+        os._exit(code)
 
 
 def _alive(pid: int) -> bool:
@@ -102,7 +126,11 @@ def _alive(pid: int) -> bool:
     return True
 
 
+_PEERCRED = struct.Struct("3i")  # pid, uid, gid of the connecting process
+
+
 def _serve(handle, listener: socket.socket, address: str, owner_pid: int) -> None:
+    me = os.getpid()  # the unwinding of a continuation (another pid) must not unlink this socket
     listener.settimeout(POLL_S)
     try:
         while True:
@@ -112,6 +140,10 @@ def _serve(handle, listener: socket.socket, address: str, owner_pid: int) -> Non
                 if not _alive(owner_pid):
                     return
                 continue
+            _, uid, _ = _PEERCRED.unpack(sock.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, _PEERCRED.size))
+            if uid != os.getuid():  # jobs are pickles: only this user's processes may send them
+                sock.close()
+                continue
             sock.setblocking(True)
             conn = Connection(sock.detach())
             try:
@@ -119,13 +151,12 @@ def _serve(handle, listener: socket.socket, address: str, owner_pid: int) -> Non
                 if job[0] == "advance":
                     try:
                         out = ("ok", ([handle.step(c) for c in job[1]], handle.ego_state))
-                    except BaseException:  # noqa: BLE001
+                    except Exception:  # noqa: BLE001
                         conn.send(("error", traceback.format_exc()))
                         return  # its simulation may be half-stepped: nobody may go on from it
                     conn.send(out)
                 elif job[0] == "branches":
-                    conn.send(_branches(handle, *job[1:], owner_pid=owner_pid,
-                                        close_in_child=(listener.fileno(), conn.fileno())))
+                    conn.send(_branches(handle, *job[1:], owner_pid=owner_pid))
                     return
                 else:  # "close" (or anything unknown)
                     conn.send(("ok", None))
@@ -134,45 +165,59 @@ def _serve(handle, listener: socket.socket, address: str, owner_pid: int) -> Non
                 conn.close()
     finally:
         listener.close()
-        if not address.startswith("\0"):
+        if os.getpid() == me and not address.startswith("\0"):
             Path(address).unlink(missing_ok=True)
 
 
 def _branches(handle, commands: Sequence[Sequence[EgoCommand]], snapshot_at: Sequence[int | None],
-              narrow_at: int | None, owner_pid: int, close_in_child: Sequence[int]) -> tuple[str, object]:
+              narrow_at: int | None, owner_pid: int) -> tuple[str, object]:
     """Play each branch in a forked child, one after the other: ("ok", [(Scenes, (address,
     ego state) or None)]) or ("error", traceback), after closing every continuation made."""
     results: list[tuple[list[Scene], tuple | None]] = []
     try:
         for cmds, at in zip(commands, snapshot_at):
-            results.append(_collect(*_fork_branch(handle, cmds, at, narrow_at, owner_pid, close_in_child)))
+            results.append(_collect(*_fork_branch(handle, cmds, at, narrow_at, owner_pid)))
         return "ok", results
-    except BaseException:  # noqa: BLE001 - reported to the caller
+    except _Become:
+        raise
+    except Exception:  # noqa: BLE001 - reported to the caller
         for _, snap in results:
             if snap is not None:
                 _close_node(snap[0])
         return "error", traceback.format_exc()
 
 
-def _fork_branch(handle, commands, snapshot_at, narrow_at, owner_pid, close_in_child) -> tuple[int, int]:
+def _play_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None, narrow_at: int | None,
+                 owner_pid: int, w: int, made: list[str]) -> tuple[list[Scene], tuple | None]:
+    """In a branch child: `epgsim.branches.play` on the live simulation, except that the
+    snapshot is a forked node (address, ego state; its address also appended to ``made``), and
+    that the handle is never closed (this process leaves by ``os._exit``; its continuation goes
+    on with it)."""
+    scenes, snap = [], None
+    x0 = handle.ego_state.x_m
+    for i, c in enumerate(commands):
+        scenes.append(handle.step(c))
+        if snapshot_at == i + 1:
+            made.append(_fork_node(handle, owner_pid, close_in_child=(w,)))
+            snap = (made[-1], handle.ego_state)
+        if narrow_at == i + 1:  # after the snapshot: the continuation has the whole world
+            handle.drop_far_ahead(x0)
+    return scenes, snap
+
+
+def _fork_branch(handle, commands, snapshot_at, narrow_at, owner_pid) -> tuple[int, int]:
     r, w = os.pipe()
     pid = os.fork()
     if pid == 0:  # the branch: play, send the result, leave without any cleanup
         os.close(r)
-        for fd in close_in_child:
-            _close_fd(fd)
-        made: list[str] = []
-
-        def take_snapshot(h):
-            made.append(_fork_node(h, owner_pid, close_in_child=(w,)))
-            return made[-1], h.ego_state
-
-        code = 0
+        code, made = 0, []
         try:
-            out = ("ok", play(handle, commands, snapshot_at, narrow_at, take_snapshot=take_snapshot))
+            out = ("ok", _play_branch(handle, commands, snapshot_at, narrow_at, owner_pid, w, made))
+        except _Become:
+            raise  # the continuation node, forked on the way: not this branch any more
         except BaseException:  # noqa: BLE001 - reported to the parent
-            for a in made:
-                _close_node(a)
+            for address in made:
+                _close_node(address)
             out, code = ("error", traceback.format_exc()), 1
         try:
             with os.fdopen(w, "wb") as f:
@@ -186,7 +231,7 @@ def _fork_branch(handle, commands, snapshot_at, narrow_at, owner_pid, close_in_c
 def _close_node(address: str) -> None:
     """Ask a node to exit (nothing if it is gone already)."""
     try:
-        _job(address, ("close",))
+        _job(address, ("close",), timeout_s=4 * POLL_S)
     except (OSError, EOFError, RuntimeError):
         pass
 
@@ -197,13 +242,18 @@ def _root(handle_bytes: bytes, seed: int, conn, owner_pid: int) -> None:
     os.setpgid(0, 0)  # the whole tree in one process group: `NodeRunner.close` can end it
     ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0)
     try:
-        handle = pickle.loads(handle_bytes)
-        scene = handle.reset(seed)
-        handle.go_on_in_memory()  # from the warm-up on: no reload, ever
-        address = _fork_node(handle, owner_pid, close_in_child=(conn.fileno(),))
-        conn.send(("ok", (scene, address, handle.ego_state)))
-    except BaseException:  # noqa: BLE001
-        conn.send(("error", traceback.format_exc()))
+        try:
+            handle = pickle.loads(handle_bytes)
+            scene = handle.reset(seed)
+            handle.go_on_in_memory()  # from the warm-up on: no reload, ever
+            address = _fork_node(handle, owner_pid, close_in_child=(conn,))
+            conn.send(("ok", (scene, address, handle.ego_state)))
+        except _Become:
+            raise
+        except BaseException:  # noqa: BLE001
+            conn.send(("error", traceback.format_exc()))
+    except _Become as b:  # the first node
+        _run_node(b)
     conn.close()
     while True:
         try:
@@ -215,13 +265,16 @@ def _root(handle_bytes: bytes, seed: int, conn, owner_pid: int) -> None:
 
 
 # -- in this process -----------------------------------------------------------------------
-def _job(address: str, job: tuple):
+def _job(address: str, job: tuple, timeout_s: float | None = None):
+    timeout_s = JOB_TIMEOUT_S if timeout_s is None else timeout_s
     try:
         conn = Client(address, family="AF_UNIX")
     except (FileNotFoundError, ConnectionRefusedError) as e:
         raise RuntimeError(f"the simulation node at {address} is gone ({e.__class__.__name__})") from None
     try:
         conn.send(job)
+        if not conn.poll(timeout_s):
+            raise RuntimeError(f"the simulation node at {address} gave no answer within {timeout_s:.0f} s")
         status, value = conn.recv()
     except EOFError:
         raise RuntimeError(f"the simulation node at {address} died during a job") from None
@@ -242,6 +295,15 @@ class NodeHandle:
     def __init__(self, address: str, ego_state, world, runner: "NodeRunner"):
         self.address, self._ego, self._world, self._runner = address, ego_state, world, runner
         self.consumed = False
+        self._pending: "_Advance | None" = None  # an advance whose result was not taken yet
+
+    def _idle(self) -> None:
+        """Jobs of one node are served in the order they connect, so a second job may not
+        start before the first one's result is taken (the ego state would be stale)."""
+        if self.consumed:
+            raise RuntimeError("this simulation node has played its branches already")
+        if self._pending is not None:
+            raise RuntimeError("this simulation node has an advance under way: take its result() first")
 
     @property
     def ego_state(self):
@@ -257,8 +319,7 @@ class NodeHandle:
 
     def branch(self) -> "_Ticket":
         """A branch to be played by `NodeRunner.submit_group` with its siblings."""
-        if self.consumed:
-            raise RuntimeError("this simulation node has played its branches already")
+        self._idle()
         return _Ticket(self)
 
     def close(self) -> None:
@@ -286,7 +347,10 @@ class _Advance:
 
     def result(self) -> list[Scene]:
         if self._scenes is None:
-            self._scenes, self._handle._ego = self._future.result()
+            try:
+                self._scenes, self._handle._ego = self._future.result()
+            finally:
+                self._handle._pending = None
         return self._scenes
 
 
@@ -350,6 +414,7 @@ class NodeRunner(BranchRunner):
         self.workers = max(1, int(workers))
         self._pool: ThreadPoolExecutor | None = None
         self._roots: list = []
+        self._resets: list[_Reset] = []
         self._handles: list[NodeHandle] = []
         #: addresses of nodes not closed yet (closed by `close` after an error, say)
         self._open: set[str] = set()
@@ -382,14 +447,15 @@ class NodeRunner(BranchRunner):
                     os.environ[k] = v
         theirs.close()
         self._roots.append(process)
-        return _Reset(self, handle, ours, process)
+        self._resets.append(_Reset(self, handle, ours, process))
+        return self._resets[-1]
 
     def advance(self, handle, commands: Sequence[EgoCommand]):
         if not isinstance(handle, NodeHandle):
             return super().advance(handle, commands)
-        if handle.consumed:
-            raise RuntimeError("this simulation node has played its branches already")
-        return _Advance(handle, self._executor().submit(_job, handle.address, ("advance", list(commands))))
+        handle._idle()
+        handle._pending = _Advance(handle, self._executor().submit(_job, handle.address, ("advance", list(commands))))
+        return handle._pending
 
     def submit(self, handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None,
                narrow_at: int | None = None):
@@ -405,8 +471,7 @@ class NodeRunner(BranchRunner):
         if len(parents) != 1 or not len(handles) == len(commands) == len(snapshot_at):
             raise ValueError("submit_group: the branches of one node, one commands list and snapshot_at each")
         parent = next(iter(parents.values()))
-        if parent.consumed:
-            raise RuntimeError("this simulation node has played its branches already")
+        parent._idle()
         parent.consumed = True
         world = parent._world
         future = self._executor().submit(_job, parent.address, ("branches", [list(c) for c in commands],
@@ -425,6 +490,12 @@ class NodeRunner(BranchRunner):
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+        for r in self._resets:  # a warm-up nobody waited for (an error meanwhile): its first node
+            try:
+                r.handle()
+            except (RuntimeError, OSError):  # it failed (and said so) already
+                pass
+        self._resets = []
         for h in self._handles:
             h.close()
         self._handles = []

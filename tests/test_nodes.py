@@ -62,7 +62,7 @@ def test_a_main_line_through_branch_continuations_is_one_uninterrupted_simulatio
         world.close()
 
 
-def test_results_do_not_depend_on_the_number_of_workers_and_continuations_go_on_exactly():
+def test_branches_and_continuations_are_exact_with_1_and_2_workers():
     world = SumoBackend(SCENARIO)
     plans = [[KEEP] * 8, [BRAKE] * 8, [EgoCommand(acceleration=0.5, lane_change=1)] + [KEEP] * 7]
     out = []
@@ -92,19 +92,68 @@ def test_results_do_not_depend_on_the_number_of_workers_and_continuations_go_on_
         world.close()
 
 
-def test_a_failing_branch_is_reported_and_nothing_is_left_running():
+@pytest.fixture
+def no_kill(monkeypatch):
+    """Fails the test if `NodeRunner.close` had to kill a process tree (a node left running)."""
+    killed, kill = [], nodes.os.killpg
+    monkeypatch.setattr(nodes.os, "killpg", lambda *a: (killed.append(a), kill(*a)))
+    yield killed
+    assert killed == []
+
+
+def test_a_failing_branch_is_reported_and_nothing_is_left_running(no_kill):
     world = SumoBackend(SCENARIO)
     try:
         runner = nodes.NodeRunner(2)
         first = runner.reset(world, 3)
         h = first.handle()
-        roots = list(runner._roots)
-        played = runner.submit_group([h.branch(), h.branch()], [[KEEP] * 3, [KEEP, "not a command"]], [2, None])
+        # the second plan fails after its snapshot's node was forked, the third before
+        played = runner.submit_group([h.branch(), h.branch(), h.branch()],
+                                     [[KEEP] * 3, [KEEP, KEEP, "not a command"], [KEEP, "no"]], [2, 2, None])
         with pytest.raises(RuntimeError, match="branch process failed"):
             played[0].result()
+        roots = list(runner._roots)
         runner.close()
-        assert not any(p.is_alive() for p in roots)
+        assert [p.exitcode for p in roots] == [0]  # the root ended on its own: its tree was empty
         assert list(world.workdir.glob("n-*.sock")) == []  # every node exited
+    finally:
+        world.close()
+
+
+def test_a_long_chain_of_continuations_does_not_grow_the_stack(no_kill, monkeypatch):
+    """300 generations of nodes, each the continuation of a branch of the one before (a run of
+    300 decisions): each is served from the top of its process's stack, not from inside its
+    parent's job, or Python's recursion limit (1000 frames) would end the chain."""
+    import sys
+
+    monkeypatch.setattr(nodes, "JOB_TIMEOUT_S", 30.0)  # a node that hangs fails the test soon
+    world = SumoBackend(SCENARIO)
+    try:
+        with nodes.NodeRunner(1) as runner:
+            first = runner.reset(world, 3)
+            live = first.handle()
+            for _ in range(300):
+                (b,) = runner.submit_group([live.branch()], [[KEEP]], [1])
+                live = b.snapshot()
+            assert sys.getrecursionlimit() <= 1000 * 2
+            assert len(runner.advance(live, [KEEP]).result()) == 1
+            roots = list(runner._roots)
+        assert [p.exitcode for p in roots] == [0]
+    finally:
+        world.close()
+
+
+def test_jobs_of_one_node_go_one_at_a_time():
+    world = SumoBackend(SCENARIO)
+    try:
+        with nodes.NodeRunner(2) as runner:
+            h = runner.reset(world, 3).handle()
+            moving = runner.advance(h, [KEEP] * 3)
+            for start in (lambda: runner.advance(h, [KEEP]), h.branch):
+                with pytest.raises(RuntimeError, match="advance under way"):
+                    start()
+            assert len(moving.result()) == 3
+            assert len(runner.advance(h, [KEEP]).result()) == 1  # after the result: fine
     finally:
         world.close()
 
@@ -139,7 +188,7 @@ def test_a_work_directory_too_long_for_a_socket_path_still_works(tmp_path):
         world.close()
 
 
-def test_a_closed_loop_that_fails_midway_leaves_no_process_behind():
+def test_a_closed_loop_that_fails_midway_leaves_no_process_behind(no_kill):
     import multiprocessing
 
     from epgsim.loop import closed_loop
@@ -165,7 +214,14 @@ def test_a_closed_loop_that_fails_midway_leaves_no_process_behind():
     with pytest.raises(ValueError, match="predictor broke"):
         closed_loop(sc, 2, load_planner(None, sc), "library", {"cv": flaky}, ("cv", "keep", "oracle"), workers=2)
     assert len(calls) == 3
-    assert multiprocessing.active_children() == []  # the root (and with it its tree) is gone
+    assert multiprocessing.active_children() == []  # the root (and with it its tree) is gone ...
+    # ... on its own (`no_kill`), and so it is when the predictors fail to load during the warm-up
+
+    def broken_loader():
+        raise ValueError("no checkpoint")
+
+    with pytest.raises(ValueError, match="no checkpoint"):
+        closed_loop(sc, 2, load_planner(None, sc), "library", broken_loader, ("cv", "keep"), workers=2)
 
 
 def test_the_generators_forked_branch_is_the_uninterrupted_continuation():
