@@ -1,6 +1,11 @@
 #!/usr/bin/env bash
 # Reproduces every row of results/benchmarks/accuracy.md (run from the repository root with the
 # virtual environment of `make install` active). About 3.5 hours on a 2-core CPU machine.
+#
+# Session 7: the data generator now forks its branches instead of reloading saved states (README,
+# "Training data"), so the two `epgsim generate` commands below now make the v3 data, not the
+# data of accuracy.md's tables (made with the generator of commit 7518f53 and earlier). The
+# shipped default checkpoint is now the v3 model: see the block "v3" at the end.
 set -euo pipefail
 B=results/benchmarks
 M=data/models
@@ -63,3 +68,14 @@ epgsim eval --data data/test_us101 --checkpoint epg_mgcn=epgsim/checkpoints/defa
 epgsim eval --data data/ngsim_dev/test --checkpoint epg_mgcn=epgsim/checkpoints/default.pt \
   --checkpoint behind_ft=$M/epg_mgcn_behind_ft.pt --json $B/exp_behind_finetune_ngsim.json
 epgsim run $B/us101_onramp_behind_ft.yaml --out /tmp/run_behind && cp /tmp/run_behind/summary.json $B/exp_behind_finetune_run.json
+
+# v3 (session 7): data from the forking generator, the default checkpoint retrained on them
+# (adopted by the rule in $B/default_v3_adoption_rule.txt; epgsim/checkpoints/default.pt is a copy)
+epgsim generate scenarios/us101_onramp.yaml --out data/test_us101_v3 --episodes 12 --workers 2 --seed 5000
+epgsim generate scenarios/us101_onramp.yaml --out data/train_us101_v3 --episodes 200 --workers 2 --seed 1000
+epgsim train --data data/train_us101_v3 --config $B/train_default.yaml --model epg_mgcn --out $M/epg_mgcn_v3.pt
+git show 7518f53:epgsim/checkpoints/default.pt > $M/default_v2.pt  # the previous default (v2 data)
+epgsim eval --data data/test_us101_v3 --checkpoint epg_mgcn_v3=$M/epg_mgcn_v3.pt --checkpoint epg_mgcn_v2=$M/default_v2.pt \
+  --json $B/eval_synthetic_v3.json --plots $B/synthetic_v3
+epgsim eval --data data/ngsim_dev/test --checkpoint epg_mgcn_v3=$M/epg_mgcn_v3.pt --checkpoint epg_mgcn_v2=$M/default_v2.pt \
+  --json $B/eval_ngsim_v3.json
