@@ -34,6 +34,7 @@ branches are submitted one by one.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import pickle
@@ -81,6 +82,21 @@ def snapshot(handle):
 _ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
+@contextlib.contextmanager
+def one_thread_env():
+    """`_ONE_THREAD` in the environment meanwhile (for the processes started in it), then as before."""
+    saved = {k: os.environ.get(k) for k in _ONE_THREAD}
+    os.environ.update(_ONE_THREAD)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def _warm() -> None:
     import epgsim.sim.sumo  # noqa: F401  (libsumo's import is the slow part of a worker's start)
 
@@ -101,17 +117,22 @@ def _play_pickled(handle_bytes: bytes, commands: Sequence[EgoCommand], snapshot_
     return _play_packed(pickle.loads(handle_bytes), commands, snapshot_at, narrow_at)
 
 
-def _fork_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None,
-                 narrow_at: int | None = None) -> tuple[int, int]:
-    """Play a branch of ``handle``'s loaded simulation in a forked child: (its pid, the pipe
-    its result comes through)."""
+def fork_call(fn, passthrough: tuple[type[BaseException], ...] = ()) -> tuple[int, int]:
+    """Run ``fn(w)`` in a forked child of this process (its memory, a loaded simulation
+    included, bit for bit): (the child's pid, the pipe its result comes through, for `_collect`).
+    ``w`` is the pipe's write end: a process the child forks in turn must close it, or the
+    reader waits for that one too. The child sends ("ok", result) or ("error", traceback) and
+    leaves without any cleanup (``os._exit``: no handle of its copy is closed); exceptions of a
+    ``passthrough`` type propagate instead (`epgsim.nodes`: a continuation forked on the way)."""
     r, w = os.pipe()
     pid = os.fork()
-    if pid == 0:  # the child: play, send the result, leave without any cleanup
+    if pid == 0:
         os.close(r)
         code = 0
         try:
-            out = ("ok", _play_packed(handle, commands, snapshot_at, narrow_at))
+            out = ("ok", fn(w))
+        except passthrough:
+            raise
         except BaseException:  # noqa: BLE001 - reported to the parent
             out, code = ("error", traceback.format_exc()), 1
         try:
@@ -121,6 +142,12 @@ def _fork_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None
             os._exit(code)
     os.close(w)
     return pid, r
+
+
+def _fork_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None,
+                 narrow_at: int | None = None) -> tuple[int, int]:
+    """Play a branch of ``handle``'s loaded simulation in a forked child (`fork_call`)."""
+    return fork_call(lambda _w: _play_packed(handle, commands, snapshot_at, narrow_at))
 
 
 def _collect(pid: int, r: int) -> tuple[list[Scene], bytes | None]:
@@ -325,20 +352,12 @@ class ProcessBranchRunner(BranchRunner):
 
     def _executor(self) -> ProcessPoolExecutor:
         if self._pool is None:
-            saved = {k: os.environ.get(k) for k in _ONE_THREAD}
-            os.environ.update(_ONE_THREAD)
-            try:
+            with one_thread_env():
                 self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
                 # a spawning pool starts a process per submit while none is idle: all now,
                 # with the environment above
                 for _ in range(self.workers):
                     self._pool.submit(_warm)
-            finally:
-                for k, v in saved.items():
-                    if v is None:
-                        os.environ.pop(k, None)
-                    else:
-                        os.environ[k] = v
         return self._pool
 
     def close(self) -> None:

@@ -427,8 +427,7 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
         first = runner.reset(world, seed)  # the traffic warms up in another process ...
         if callable(predictors):
             predictors = predictors()  # ... while the predictors load here
-        g0 = _Group(None, [first.result()], tuple(selectors), 0)
-        g0.backend = first.handle()
+        g0 = _Group(first.handle(), [first.result()], tuple(selectors), 0)
         alive.append(g0)
         k = 0
         while k < n_steps and not is_decision(k):  # up to the first decision
@@ -480,8 +479,7 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
             for _, step in in_flight:
                 step.close()
             for g in alive:
-                if g.backend is not None:
-                    g.backend.close()
+                g.backend.close()
             if world is not None:
                 world.close()
     return RunResult(decisions, finished, chosen)

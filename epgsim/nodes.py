@@ -48,7 +48,7 @@ from multiprocessing.connection import Client, Connection
 from pathlib import Path
 from typing import Sequence
 
-from epgsim.branches import _ONE_THREAD, BranchRunner, _collect
+from epgsim.branches import BranchRunner, _collect, fork_call, one_thread_env
 from epgsim.sim.base import EgoCommand, Scene
 
 #: how often [s] an idle node checks that the process which started the run is still there
@@ -206,26 +206,21 @@ def _play_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None
 
 
 def _fork_branch(handle, commands, snapshot_at, narrow_at, owner_pid) -> tuple[int, int]:
-    r, w = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the branch: play, send the result, leave without any cleanup
-        os.close(r)
-        code, made = 0, []
+    """`_play_branch` in a forked child (`epgsim.branches.fork_call`); a continuation it forked
+    on the way is closed if the branch then fails, and unwinds past the child's reporting."""
+
+    def play_here(w: int):
+        made: list[str] = []
         try:
-            out = ("ok", _play_branch(handle, commands, snapshot_at, narrow_at, owner_pid, w, made))
+            return _play_branch(handle, commands, snapshot_at, narrow_at, owner_pid, w, made)
         except _Become:
-            raise  # the continuation node, forked on the way: not this branch any more
-        except BaseException:  # noqa: BLE001 - reported to the parent
+            raise
+        except BaseException:
             for address in made:
                 _close_node(address)
-            out, code = ("error", traceback.format_exc()), 1
-        try:
-            with os.fdopen(w, "wb") as f:
-                pickle.dump(out, f, protocol=pickle.HIGHEST_PROTOCOL)
-        finally:
-            os._exit(code)
-    os.close(w)
-    return pid, r
+            raise
+
+    return fork_call(play_here, passthrough=(_Become,))
 
 
 def _close_node(address: str) -> None:
@@ -242,18 +237,15 @@ def _root(handle_bytes: bytes, seed: int, conn, owner_pid: int) -> None:
     os.setpgid(0, 0)  # the whole tree in one process group: `NodeRunner.close` can end it
     ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0)
     try:
-        try:
-            handle = pickle.loads(handle_bytes)
-            scene = handle.reset(seed)
-            handle.go_on_in_memory()  # from the warm-up on: no reload, ever
-            address = _fork_node(handle, owner_pid, close_in_child=(conn,))
-            conn.send(("ok", (scene, address, handle.ego_state)))
-        except _Become:
-            raise
-        except BaseException:  # noqa: BLE001
-            conn.send(("error", traceback.format_exc()))
+        handle = pickle.loads(handle_bytes)
+        scene = handle.reset(seed)
+        handle.go_on_in_memory()  # from the warm-up on: no reload, ever
+        address = _fork_node(handle, owner_pid, close_in_child=(conn,))
+        conn.send(("ok", (scene, address, handle.ego_state)))
     except _Become as b:  # the first node
         _run_node(b)
+    except BaseException:  # noqa: BLE001
+        conn.send(("error", traceback.format_exc()))
     conn.close()
     while True:
         try:
@@ -357,8 +349,8 @@ class _Advance:
 class _Reset:
     """The warm-up in the spawned root: ``result()`` the first Scene, ``handle()`` the node."""
 
-    def __init__(self, runner: "NodeRunner", world, conn, process):
-        self._runner, self._world, self._conn, self._process = runner, world, conn, process
+    def __init__(self, runner: "NodeRunner", world, conn):
+        self._runner, self._world, self._conn = runner, world, conn
         self._value = None
 
     def _get(self):
@@ -433,21 +425,13 @@ class NodeRunner(BranchRunner):
     def reset(self, handle, seed: int) -> _Reset:
         ctx = multiprocessing.get_context("spawn")
         ours, theirs = ctx.Pipe(duplex=False)
-        saved = {k: os.environ.get(k) for k in _ONE_THREAD}
-        os.environ.update(_ONE_THREAD)
-        try:
+        with one_thread_env():
             process = ctx.Process(target=_root, args=(pickle.dumps(handle), int(seed), theirs, os.getpid()),
                                   daemon=False, name="epgsim-sumo-root")
             process.start()
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
         theirs.close()
         self._roots.append(process)
-        self._resets.append(_Reset(self, handle, ours, process))
+        self._resets.append(_Reset(self, handle, ours))
         return self._resets[-1]
 
     def advance(self, handle, commands: Sequence[EgoCommand]):

@@ -26,13 +26,12 @@ An episode (deterministic in scenario and seed):
 from __future__ import annotations
 
 import os
-import pickle
-import traceback
 from dataclasses import replace
 from typing import Sequence
 
 import numpy as np
 
+from epgsim.branches import _collect, fork_call
 from epgsim.data.tracks import Tracks
 from epgsim.data.windows import N_FUTURE, N_HISTORY, Window, cut_windows
 from epgsim.scenario import Scenario
@@ -163,24 +162,7 @@ def play_branch(backend, commands: Sequence[EgoCommand]) -> list[Scene]:
             return [b.step(c) for c in commands]
         finally:
             b.close()
-    r, w = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the child: play on its copy, send the Scenes, leave without any cleanup
-        os.close(r)
-        code = 0
-        try:
-            out = ("ok", [backend.step(c) for c in commands])
-        except BaseException:  # noqa: BLE001 - reported to the parent
-            out, code = ("error", traceback.format_exc()), 1
-        try:
-            with os.fdopen(w, "wb") as f:
-                pickle.dump(out, f, protocol=pickle.HIGHEST_PROTOCOL)
-        finally:
-            os._exit(code)  # never close(): the work directory is the parent's
-    os.close(w)
-    from epgsim.branches import _collect
-
-    return _collect(pid, r)
+    return _collect(*fork_call(lambda _w: [backend.step(c) for c in commands]))
 
 
 def _branch_window(backend, scenes: list[Scene], rng, n_lanes: int, scene_id: str) -> list[Window]:
@@ -251,14 +233,7 @@ def bare_episode(scenario: Scenario, seed: int) -> None:
             if k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps:
                 for _ in range(branches_per_decision(s)):
                     if forks:  # as `play_branch` plays them
-                        pid = os.fork()
-                        if pid == 0:
-                            try:
-                                for _ in range(N_FUTURE):
-                                    backend.bare_step()
-                            finally:
-                                os._exit(0)
-                        os.waitpid(pid, 0)
+                        _collect(*fork_call(lambda _w: [backend.bare_step() for _ in range(N_FUTURE)]))
                         continue
                     b = backend.branch()
                     for _ in range(N_FUTURE):
