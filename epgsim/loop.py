@@ -28,6 +28,7 @@ from epgsim.branches import BranchRunner, make_runner
 from epgsim.data.tracks import Tracks
 from epgsim.data.windows import N_FUTURE, N_HISTORY, Window, neighbours, to_local
 from epgsim.evaluate import safety as S
+from epgsim.evaluate.braking import hold_to_braking
 from epgsim.evaluate.scoring import best_plan, plan_score
 from epgsim.scenario import Scenario
 from epgsim.sim import KEEP, STEP_S, Scene, make_backend
@@ -245,7 +246,8 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
         submit(set(names) if snapshot_at is not None else set())
     predicted = {name: pred(window, plans_local) for name, pred in predictors.items()}
     comforts = S.plan_comfort(plans_local, np.zeros(2), STEP_S)  # the same on every future
-    predicted_safety = _predicted_safety(window, plans_local, predicted, OutsideWindow.of(window, traffic), comforts)
+    predicted_safety = _predicted_safety(window, plans_local, predicted, OutsideWindow.of(window, traffic), comforts,
+                                         scenario.scoring.braking_check)
     if not early:
         scores = _scores(predicted_safety, scenario.scoring.ttc_soft_s)
         submit({"keep" if sel == "keep" else best_plan(dict(zip(names, scores[sel].tolist())))
@@ -260,10 +262,12 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
 
 
 def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[str, np.ndarray],
-                      outside: OutsideWindow | None = None, comforts: list[dict] | None = None
-                      ) -> dict[str, list[dict]]:
+                      outside: OutsideWindow | None = None, comforts: list[dict] | None = None,
+                      braking_check: bool = False) -> dict[str, list[dict]]:
     """Per predictor, the safety of every plan on its predicted futures: the window's agents
-    as predicted, then the perceived vehicles ``outside`` the window at constant velocity."""
+    as predicted (with ``braking_check``, the braking agents ahead held to their constant-
+    deceleration bound, `epgsim.evaluate.braking`), then the perceived vehicles ``outside`` the
+    window at constant velocity."""
     now = window.history_valid[1:, -1]
     xy0 = np.where(now[:, None], window.history[1:, -1], np.nan)
     valid = np.repeat(now[:, None], N_FUTURE, axis=1)
@@ -275,6 +279,8 @@ def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[s
         sizes = np.concatenate([sizes, outside.size])
     out = {}
     for name, pred in predicted.items():
+        if braking_check:
+            pred = hold_to_braking(window.history, window.history_valid, pred, STEP_S)
         others = pred[:, 1:]
         if extra:
             others = np.concatenate([others, np.broadcast_to(outside.future, (len(pred),) + outside.future.shape)], 1)

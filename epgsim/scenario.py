@@ -166,6 +166,10 @@ class Scoring(_Model):
     #: from 0 at the bound to 1 at this TTC, so plans that come close lose score (the violation
     #: itself, and what is reported, stays nuPlan's 0.95 s)
     ttc_soft_s: Range(1.0, 10.0) | None = None
+    #: the braking-leader check (`epgsim.evaluate.braking`): on the predicted futures that the
+    #: selectors score, the agents ahead that are braking are held to no more than their
+    #: constant-deceleration extrapolation
+    braking_check: bool = False
 
 
 class Predictor(_Model):
