@@ -168,8 +168,9 @@ class Scoring(_Model):
     ttc_soft_s: Range(1.0, 10.0) | None = None
     #: the braking-leader check (`epgsim.evaluate.braking`): on the predicted futures that the
     #: selectors score, the agents ahead that are braking are held to no more than their
-    #: constant-deceleration extrapolation
-    braking_check: bool = False
+    #: constant-deceleration extrapolation. On by default since session 8 (adopted by a rule
+    #: fixed in advance, on held-out seeds: results/benchmarks/braking_check/)
+    braking_check: bool = True
 
 
 class Predictor(_Model):

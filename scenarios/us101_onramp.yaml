@@ -46,5 +46,6 @@ plans:
   - {name: change_left, kind: change_left}
   - {name: change_right, kind: change_right}
   - {name: decelerate_left, kind: decelerate_left, accel_mps2: -1.5}
+scoring: {braking_check: true}  # the braking-leader plan check (README, "The closed loop"); the default
 predictor: {checkpoint: default}
 output: {dir: results/runs}

@@ -86,10 +86,11 @@ def test_predicted_safety_with_the_braking_check_sees_the_rear_end():
     assert pred["cv"][0, 1, -1, 0] == pytest.approx(65.0)  # the forecast itself is unchanged
 
 
-def test_scenario_braking_check_defaults_off_and_is_validated():
+def test_scenario_braking_check_defaults_on_and_is_validated():
     from epgsim.scenario import ScenarioError
 
-    assert parse_scenario({"name": "t", "backend": "sumo"}).scoring.braking_check is False
-    assert parse_scenario({"name": "t", "backend": "sumo", "scoring": {"braking_check": True}}).scoring.braking_check is True
+    assert parse_scenario({"name": "t", "backend": "sumo"}).scoring.braking_check is True
+    off = parse_scenario({"name": "t", "backend": "sumo", "scoring": {"braking_check": False}})
+    assert off.scoring.braking_check is False
     with pytest.raises(ScenarioError, match="scoring.braking_check"):
         parse_scenario({"name": "t", "backend": "sumo", "scoring": {"braking_check": "sometimes"}})

@@ -50,4 +50,4 @@ plans:
   - {name: decelerate_left, kind: decelerate_left, accel_mps2: -1.5}
 predictor: {checkpoint: default}
 output: {dir: results/runs}
-scoring: {ttc_soft_s: 3.0}
+scoring: {ttc_soft_s: 3.0, braking_check: false}  # as run in session 7, before the braking check

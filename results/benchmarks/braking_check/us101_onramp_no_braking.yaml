@@ -1,4 +1,4 @@
-# The default scenario with the braking-leader plan check on (session 8 experiment; results/benchmarks/braking_check/reproduce.sh, adoption_rule.txt).
+# The default scenario with the braking-leader plan check OFF (session 8 experiment; the check is now on by default; reproduce.sh, adoption_rule.txt).
 # US-101-like freeway (Hollywood Freeway, Los Angeles, as in NGSIM): 5 lanes plus an on-ramp
 # merge with an acceleration lane, moderate congestion held by a downstream bottleneck,
 # mixed classes. The default scenario of `epgsim run` / `make run`.
@@ -47,6 +47,6 @@ plans:
   - {name: change_left, kind: change_left}
   - {name: change_right, kind: change_right}
   - {name: decelerate_left, kind: decelerate_left, accel_mps2: -1.5}
-scoring: {braking_check: true}
+scoring: {braking_check: false}
 predictor: {checkpoint: default}
 output: {dir: results/runs}
