@@ -2,7 +2,9 @@
 
 summary.json keys: ``selectors.<name>.{collisions, ttc_violations, ttc_violations_avoidable
 (at decisions where some plan's true branch was safe), min_gap_m, progress_m,
-comfort, regret, regret_score, decisions}``; ``counterfactual.<predictor>.{ade, fde,
+comfort, regret, regret_score, decisions}``; ``paired.<a>_vs_<b>.{decisions, <a>.{differs, regret,
+regret_score}, <b>...}`` (`paired_regret`: the two selectors at the states they shared);
+``counterfactual.<predictor>.{ade, fde,
 ade_by_category, plan_effect_error, plan_effect_error_behind, true_plan_effect,
 true_plan_effect_behind}``; ``ego_path_max_deviation_m``.
 """
@@ -46,9 +48,9 @@ def selector_outcomes(result: RunResult) -> dict:
             violated, could_avoid = chosen_violation(d.safety["true"], k)
             ttc_v += int(violated)
             avoidable += int(could_avoid)
-            best = choose(d, "oracle")
-            differs += int(best != d.chosen[sel])
-            lost.append(float(d.scores["true"][d.plan_names.index(best)] - d.scores["true"][k]))
+            other, loss = _lost(d, sel)
+            differs += int(other)
+            lost.append(loss)
         gap = S.min_gap(ego_xy, tk.size[e], np.swapaxes(tk.xy[:, others], 0, 1), tk.size[others], tk.valid[:, others].T)
         out[sel] = {
             "collisions": len(pairs),
@@ -108,6 +110,39 @@ def counterfactual_errors(decisions: list[Decision]) -> dict:
     return out
 
 
+#: the selectors compared pairwise at shared states (`paired_regret`)
+PAIRED = ("epg_mgcn", "cv", "keep")
+
+
+def _lost(d: Decision, sel: str) -> tuple[bool, float]:
+    """(whether ``sel``'s choice at ``d`` differs from the oracle's, the true score lost)."""
+    best = choose(d, "oracle")
+    k = d.plan_names.index(d.chosen[sel])
+    return best != d.chosen[sel], float(d.scores["true"][d.plan_names.index(best)] - d.scores["true"][k])
+
+
+def paired_regret(decisions: list[Decision], selectors: tuple[str, ...] = PAIRED) -> dict:
+    """Regret on shared states: for each pair of selectors, over the decisions at which both were
+    in the same state (the same group: same history, same candidate plans, same true branches),
+    how often each one's choice differs from the oracle's (``differs``, ``regret`` = differs /
+    decisions) and the true score it lost on average (``regret_score``). Unlike the per-selector
+    regret, which is over each selector's own states, this compares the selectors at identical
+    states. Keys ``"<a>_vs_<b>"``."""
+    present = [s for s in selectors if any(s in d.selectors for d in decisions)]
+    out = {}
+    for i, a in enumerate(present):
+        for b in present[i + 1:]:
+            shared = [d for d in decisions if a in d.selectors and b in d.selectors]
+            row: dict = {"decisions": len(shared)}
+            for sel in (a, b):
+                res = [_lost(d, sel) for d in shared]
+                differs = sum(x for x, _ in res)
+                row[sel] = {"differs": differs, "regret": differs / max(len(shared), 1),
+                            "regret_score": float(np.mean([y for _, y in res])) if res else 0.0}
+            out[f"{a}_vs_{b}"] = row
+    return out
+
+
 def typical_decision(decisions: list[Decision]) -> Decision:
     """The decision of the first group nearest the middle of the run with a neighbour behind."""
     first = [d for d in decisions if "epg_mgcn" in d.selectors or d.selectors == decisions[0].selectors]
@@ -121,6 +156,7 @@ def summary(result: RunResult, scenario_name: str, seed: int, wall_s: float) -> 
         "scenario": scenario_name, "seed": seed, "wall_s": round(wall_s, 2),
         "decisions": len(decisions),
         "selectors": selector_outcomes(result),
+        "paired": paired_regret(decisions),
         "counterfactual": counterfactual_errors(decisions),
         "ego_path_max_deviation_m": max((d.ego_path_deviation_m for d in decisions), default=0.0),
     }
@@ -130,6 +166,7 @@ def aggregate_summaries(summaries: list[dict]) -> dict:
     """Selector outcomes over several runs (`summary` dicts, e.g. one per seed): per selector the
     sums of collisions, TTC violations and decisions, regret and score lost averaged over all
     decisions (weighted by each run's decision count), mean progress per run, smallest gap;
+    `paired_regret` over all runs (counts summed, score lost weighted by shared decisions);
     and per run, each selector's TTC violations and collisions side by side (the paired view:
     the same seed is the same traffic)."""
     if not summaries:
@@ -148,6 +185,17 @@ def aggregate_summaries(summaries: list[dict]) -> dict:
             "progress_m": sum(r["progress_m"] for r in rows) / len(rows),
             "min_gap_m": min(r["min_gap_m"] for r in rows),
         }
+    out["paired"] = {}
+    pairs = dict.fromkeys(p for s in summaries for p in s.get("paired", {}))  # in order, once each
+    for pair in pairs:
+        rows = [s["paired"][pair] for s in summaries if pair in s.get("paired", {})]
+        n = sum(r["decisions"] for r in rows)
+        agg: dict = {"decisions": n}
+        for sel in (k for k in rows[0] if k != "decisions"):
+            differs = sum(r[sel]["differs"] for r in rows)
+            agg[sel] = {"differs": differs, "regret": differs / max(n, 1),
+                        "regret_score": sum(r[sel]["regret_score"] * r["decisions"] for r in rows) / max(n, 1)}
+        out["paired"][pair] = agg
     for s in summaries:
         out["per_run"].append({"seed": s["seed"], **{sel: {"ttc_violations": o["ttc_violations"],
                                                             "ttc_violations_avoidable": o["ttc_violations_avoidable"],
@@ -200,6 +248,16 @@ def plans_table(d: Decision) -> str:
         ttc = t["min_ttc_s"]
         lines.append(f"{name:<18}" + "".join(f"{d.scores[p][k]:>16.3f}" for p in preds) + f"{d.scores['true'][k]:>12.3f}"
                      f"{coll:>10}{ttc if np.isfinite(ttc) else float('inf'):>10.2f}{t['min_gap_m']:>10.2f}" + "".join(ades))
+    return "\n".join(lines)
+
+
+def paired_table(paired: dict) -> str:
+    """`paired_regret` (or its aggregate), one line per pair."""
+    lines = []
+    for pair, r in paired.items():
+        a, b = (k for k in r if k != "decisions")
+        lines.append(f"at {r['decisions']} shared states: {a} differs from the oracle {r[a]['differs']} times "
+                     f"(score lost {r[a]['regret_score']:.4f}), {b} {r[b]['differs']} times ({r[b]['regret_score']:.4f})")
     return "\n".join(lines)
 
 

@@ -296,6 +296,37 @@ def test_aggregate_summaries_over_seeds():
         aggregate_summaries([])
 
 
+def test_paired_regret_compares_selectors_only_at_shared_states():
+    """Three decisions: at the first two, epg_mgcn and cv share a state (one group); at the
+    third only epg_mgcn is there. True scores per plan (keep, accelerate, decelerate)."""
+    from types import SimpleNamespace
+
+    from epgsim.report import aggregate_summaries, paired_regret
+
+    def dec(sels, chosen, true):
+        return SimpleNamespace(selectors=sels, plan_names=("keep", "accelerate", "decelerate"),
+                               chosen=chosen, scores={"true": np.array(true)})
+
+    ds = [dec(("epg_mgcn", "cv", "oracle"), {"epg_mgcn": "keep", "cv": "accelerate", "oracle": "accelerate"},
+              [0.9, 1.0, 0.5]),
+          dec(("epg_mgcn", "cv"), {"epg_mgcn": "decelerate", "cv": "decelerate"}, [0.3, 0.2, 0.8]),
+          dec(("epg_mgcn",), {"epg_mgcn": "keep"}, [0.1, 0.9, 0.2]),  # not shared: left out
+          dec(("keep",), {"keep": "keep"}, [0.5, 0.5, 0.7])]
+    p = paired_regret(ds)
+    assert set(p) == {"epg_mgcn_vs_cv", "epg_mgcn_vs_keep", "cv_vs_keep"}
+    r = p["epg_mgcn_vs_cv"]
+    assert r["decisions"] == 2
+    assert r["epg_mgcn"] == {"differs": 1, "regret": 0.5, "regret_score": pytest.approx(0.05)}
+    assert r["cv"] == {"differs": 0, "regret": 0.0, "regret_score": 0.0}
+    assert p["epg_mgcn_vs_keep"]["decisions"] == 0 and p["epg_mgcn_vs_keep"]["keep"]["regret_score"] == 0.0
+    # over runs: counts add up, score lost weighted by each run's shared decisions
+    one = {"seed": 1, "selectors": {}, "paired": p}
+    two = {"seed": 2, "selectors": {}, "paired": paired_regret(ds[1:2])}
+    agg = aggregate_summaries([one, two])["paired"]["epg_mgcn_vs_cv"]
+    assert agg["decisions"] == 3 and agg["epg_mgcn"]["differs"] == 1
+    assert agg["epg_mgcn"]["regret_score"] == pytest.approx(0.1 / 3)
+
+
 def test_seeds_command(tmp_path):
     torch.manual_seed(0)
     cfg = ModelConfig(hidden=8)
