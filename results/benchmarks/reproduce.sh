@@ -70,12 +70,38 @@ epgsim eval --data data/ngsim_dev/test --checkpoint epg_mgcn=epgsim/checkpoints/
 epgsim run $B/us101_onramp_behind_ft.yaml --out /tmp/run_behind && cp /tmp/run_behind/summary.json $B/exp_behind_finetune_run.json
 
 # v3 (session 7): data from the forking generator, the default checkpoint retrained on them
-# (adopted by the rule in $B/default_v3_adoption_rule.txt; epgsim/checkpoints/default.pt is a copy)
+# (adopted by the rule in $B/default_v3_adoption_rule.txt)
 epgsim generate scenarios/us101_onramp.yaml --out data/test_us101_v3 --episodes 12 --workers 2 --seed 5000
 epgsim generate scenarios/us101_onramp.yaml --out data/train_us101_v3 --episodes 200 --workers 2 --seed 1000
 epgsim train --data data/train_us101_v3 --config $B/train_default.yaml --model epg_mgcn --out $M/epg_mgcn_v3.pt
 git show 7518f53:epgsim/checkpoints/default.pt > $M/default_v2.pt  # the previous default (v2 data)
 epgsim eval --data data/test_us101_v3 --checkpoint epg_mgcn_v3=$M/epg_mgcn_v3.pt --checkpoint epg_mgcn_v2=$M/default_v2.pt \
-  --json $B/eval_synthetic_v3.json --plots $B/synthetic_v3
+  --json $B/eval_synthetic_v3_session7.json --plots $B/synthetic_v3
 epgsim eval --data data/ngsim_dev/test --checkpoint epg_mgcn_v3=$M/epg_mgcn_v3.pt --checkpoint epg_mgcn_v2=$M/default_v2.pt \
-  --json $B/eval_ngsim_v3.json
+  --json $B/eval_ngsim_v3_session7.json
+
+# v3, session 8: the other rows on the v3 data (alone on the machine, both cores, the default's
+# settings), a fifth epoch of the default (rule: $B/default_v3e5_adoption_rule.txt), the ablation
+# rows (15,000 windows x 3 epochs, as for v2) and the fine-tuned row; then the tables
+epgsim train --data data/train_us101_v3 --config $B/train_default.yaml --model no_plan --out $M/no_plan_v3.pt
+epgsim train --data data/train_us101_v3 --config $B/train_default.yaml --model vlstm --out $M/vlstm_v3.pt
+cp $M/epg_mgcn_v3.pt $M/epg_mgcn_v3e5.pt; cp $M/epg_mgcn_v3.pt.state $M/epg_mgcn_v3e5.pt.state
+epgsim train --data data/train_us101_v3 --config $B/train_default.yaml --model epg_mgcn --out $M/epg_mgcn_v3e5.pt --resume --epochs 5
+for pair in "A1 A2" "A3 A4" "A5 A6"; do
+  set -- $pair
+  epgsim train --data data/train_us101_v3 --config $B/train.yaml --model $1 --max-windows 15000 --epochs 3 --out $M/${1}_v3.pt &
+  epgsim train --data data/train_us101_v3 --config $B/train.yaml --model $2 --max-windows 15000 --epochs 3 --out $M/${2}_v3.pt
+  wait
+done
+epgsim eval --data data/test_us101_v3 $(for a in A1 A2 A3 A4 A5 A6; do echo --checkpoint $a=$M/${a}_v3.pt; done) \
+  --json $B/eval_ablation_v3.json
+DEFAULT=$M/epg_mgcn_v3.pt  # the default: the fifth epoch was not adopted (validation ADE 0.816 against 0.815)
+epgsim train --data data/ngsim_dev/finetune --config $B/train.yaml --model epg_mgcn --init $DEFAULT --epochs 6 --out $M/epg_mgcn_v3_ft.pt
+epgsim eval --data data/test_us101_v3 --checkpoint vlstm=$M/vlstm_v3.pt --checkpoint no_plan=$M/no_plan_v3.pt \
+  --checkpoint epg_mgcn=$DEFAULT --checkpoint epg_mgcn_v2data=$M/default_v2.pt \
+  --json $B/eval_synthetic_v3.json --plots $B/synthetic_v3
+epgsim eval --data data/ngsim_dev/test --checkpoint vlstm=$M/vlstm_v3.pt --checkpoint no_plan=$M/no_plan_v3.pt \
+  --checkpoint epg_mgcn=$DEFAULT --checkpoint epg_mgcn_v2data=$M/default_v2.pt --checkpoint epg_mgcn_finetuned=$M/epg_mgcn_v3_ft.pt \
+  --json $B/eval_ngsim_v3.json --plots $B/ngsim_v3
+python -m epgsim.evaluate.accuracy plan-signal data/test_us101_v3 $B/plan_signal_v3.json
+python -m epgsim.evaluate.accuracy table $B
