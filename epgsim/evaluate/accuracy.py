@@ -3,7 +3,7 @@
 ``split-ngsim SRC DST``: the distinct NGSIM files of SRC (byte-identical copies dropped),
 sorted by name, alternately into DST/finetune and DST/test (and all of them into DST/all).
 ``table DIR``: reads the `SECTIONS`' eval files of DIR (eval_synthetic_v3.json, ...; written by
-`epgsim eval`), eval_ablation.json, DIR/plan_signal.json and the default checkpoint's training record, and writes
+`epgsim eval`), eval_ablation_v3.json, eval_ablation.json, DIR/plan_signal_v3.json, plan_signal.json and the default checkpoint's training record, and writes
 DIR/accuracy.md and DIR/accuracy.json.
 ``plan-signal DATA OUT``: how much the ego's plan moves its neighbours in a generated dataset
 (`plan_signal`), written to OUT (JSON).
@@ -125,13 +125,16 @@ def table(d: Path) -> None:
                f"neighbours' two futures differ by {ps['all_m']:.3f} m on average (ADE between them; "
                f"{ps['all_n']} neighbours), {ps['behind_m']:.3f} m behind the ego ({ps['behind_n']}), "
                f"{ps['behind_same_lane_m']:.3f} m behind it in its lane ({ps['behind_same_lane_n']}).", ""]
-    f = d / "eval_ablation.json"
-    if f.is_file():
+    for key, label in (("ablation_v3", "v3"), ("ablation", "v2")):
+        f = d / f"eval_{key}.json"
+        if not f.is_file():
+            continue
         rep = json.loads(f.read_text())
         rows = {a: _row(rep["models"][a]) for a in ABLATIONS if a in rep["models"]}
-        out["ablation"] = {"windows": rep["windows"], "models": rows}
-        md += ["## Ablation (v2 synthetic test set, v2 models)", "", "| row | components | ADE | FDE@5s | RMSE@5s | ADE planned, behind |",
-               "|---|---|---|---|---|---|"]
+        out[key] = {"windows": rep["windows"], "models": rows}
+        md += [f"## Ablation ({label} synthetic test set, {label} models: 15,000 windows x 3 epochs)", "",
+               f"`eval_{key}.json`.", "",
+               "| row | components | ADE | FDE@5s | RMSE@5s | ADE planned, behind |", "|---|---|---|---|---|---|"]
         md += [f"| {a} | {ABLATIONS[a]} | {r['ade']:.3f} | {r['fde5']:.3f} | {r['rmse_s']['5']:.3f} | {_f(r['planned_behind_ade'])} |"
                for a, r in rows.items()]
         md.append("")
@@ -161,7 +164,7 @@ def _training_section(out: dict) -> list[str]:
     out["training_default"] = {"epochs": len(hist), "threads": cfg.get("threads"), "wall_s": wall,
                                "train_windows": meta["data"]["train_windows"], "val_ade": meta["val"]["ade"],
                                "history": hist}
-    md = ["## Training the default checkpoint", "",
+    md = ["## Training the default checkpoint (v3 data)", "",
           f"{meta['model_name']}, {meta['data']['train_windows']} training windows, {len(hist)} epochs, "
           f"{cfg.get('threads')} threads: {wall / 60:.1f} min of training loop "
           f"(`epgsim train`'s own clock; best validation ADE {meta['val']['ade']:.3f} m).", "",
