@@ -121,7 +121,7 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
     click.echo(R.plans_table(typical))
     click.echo("")
     click.echo(R.selectors_table(summ["selectors"]))
-    click.echo(R.paired_table(summ["paired"]))
+    click.echo(R.regret_all_states_table(summ["regret_all_states"]))
     click.echo("")
     for name, c in summ["counterfactual"].items():
         click.echo(f"counterfactual {name:<9} ADE {c['ade']:.2f} m  FDE {c['fde']:.2f} m  plan-effect error "
@@ -172,7 +172,7 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
     click.echo("")
     click.echo(f"over {len(seed_list)} seeds ({', '.join(map(str, seed_list))}):")
     click.echo(R.selectors_table(agg["selectors"]))
-    click.echo(R.paired_table(agg["paired"]))
+    click.echo(R.regret_all_states_table(agg["regret_all_states"]))
     click.echo(f"wrote {out_dir / 'selectors.json'}")
     return 0
 

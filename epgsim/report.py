@@ -2,8 +2,8 @@
 
 summary.json keys: ``selectors.<name>.{collisions, ttc_violations, ttc_violations_avoidable
 (at decisions where some plan's true branch was safe), min_gap_m, progress_m,
-comfort, regret, regret_score, decisions}``; ``paired.<a>_vs_<b>.{decisions, <a>.{differs, regret,
-regret_score}, <b>...}`` (`paired_regret`: the two selectors at the states they shared);
+comfort, regret, regret_score, decisions}``; ``regret_all_states.{decisions, <selector>.{differs,
+regret, regret_score}}`` (`regret_all_states`: every selector judged at every recorded state);
 ``counterfactual.<predictor>.{ade, fde,
 ade_by_category, plan_effect_error, plan_effect_error_behind, true_plan_effect,
 true_plan_effect_behind}``; ``ego_path_max_deviation_m``.
@@ -110,36 +110,33 @@ def counterfactual_errors(decisions: list[Decision]) -> dict:
     return out
 
 
-#: the selectors compared pairwise at shared states (`paired_regret`)
-PAIRED = ("epg_mgcn", "cv", "keep")
+#: the selectors compared at every recorded state (`regret_all_states`)
+ALL_STATES = ("epg_mgcn", "cv", "keep")
 
 
 def _lost(d: Decision, sel: str) -> tuple[bool, float]:
-    """(whether ``sel``'s choice at ``d`` differs from the oracle's, the true score lost)."""
-    best = choose(d, "oracle")
-    k = d.plan_names.index(d.chosen[sel])
-    return best != d.chosen[sel], float(d.scores["true"][d.plan_names.index(best)] - d.scores["true"][k])
+    """(whether selector ``sel``'s choice at ``d`` differs from the oracle's, the true score
+    lost). The choice is `choose`'s, so it is defined at every decision, also at those of other
+    groups (every predictor scores every decision); where ``sel`` took part it is its own."""
+    best, mine = choose(d, "oracle"), choose(d, sel)
+    return best != mine, float(d.scores["true"][d.plan_names.index(best)] - d.scores["true"][d.plan_names.index(mine)])
 
 
-def paired_regret(decisions: list[Decision], selectors: tuple[str, ...] = PAIRED) -> dict:
-    """Regret on shared states: for each pair of selectors, over the decisions at which both were
-    in the same state (the same group: same history, same candidate plans, same true branches),
-    how often each one's choice differs from the oracle's (``differs``, ``regret`` = differs /
-    decisions) and the true score it lost on average (``regret_score``). Unlike the per-selector
-    regret, which is over each selector's own states, this compares the selectors at identical
-    states. Keys ``"<a>_vs_<b>"``."""
-    present = [s for s in selectors if any(s in d.selectors for d in decisions)]
-    out = {}
-    for i, a in enumerate(present):
-        for b in present[i + 1:]:
-            shared = [d for d in decisions if a in d.selectors and b in d.selectors]
-            row: dict = {"decisions": len(shared)}
-            for sel in (a, b):
-                res = [_lost(d, sel) for d in shared]
-                differs = sum(x for x, _ in res)
-                row[sel] = {"differs": differs, "regret": differs / max(len(shared), 1),
-                            "regret_score": float(np.mean([y for _, y in res])) if res else 0.0}
-            out[f"{a}_vs_{b}"] = row
+def regret_all_states(decisions: list[Decision], selectors: tuple[str, ...] = ALL_STATES) -> dict:
+    """Regret at the same states for every selector: over ALL decisions of the run (every
+    group's; a state any selector reached), how often each selector's choice there would differ
+    from the oracle's (``differs``; ``regret`` = differs / decisions) and the true score it would
+    lose on average (``regret_score``). The per-selector regret of `selector_outcomes` is over
+    each selector's own states, which differ once the selectors have chosen differently (their
+    groups split and never meet again); this one compares them state for state. Selectors
+    without their predictor's scores in the decisions are left out."""
+    usable = [s for s in selectors if s == "keep" or all(s in d.scores for d in decisions)]
+    out: dict = {"decisions": len(decisions)}
+    for sel in usable:
+        res = [_lost(d, sel) for d in decisions]
+        differs = sum(x for x, _ in res)
+        out[sel] = {"differs": differs, "regret": differs / max(len(res), 1),
+                    "regret_score": float(np.mean([y for _, y in res])) if res else 0.0}
     return out
 
 
@@ -156,7 +153,7 @@ def summary(result: RunResult, scenario_name: str, seed: int, wall_s: float) -> 
         "scenario": scenario_name, "seed": seed, "wall_s": round(wall_s, 2),
         "decisions": len(decisions),
         "selectors": selector_outcomes(result),
-        "paired": paired_regret(decisions),
+        "regret_all_states": regret_all_states(decisions),
         "counterfactual": counterfactual_errors(decisions),
         "ego_path_max_deviation_m": max((d.ego_path_deviation_m for d in decisions), default=0.0),
     }
@@ -166,7 +163,7 @@ def aggregate_summaries(summaries: list[dict]) -> dict:
     """Selector outcomes over several runs (`summary` dicts, e.g. one per seed): per selector the
     sums of collisions, TTC violations and decisions, regret and score lost averaged over all
     decisions (weighted by each run's decision count), mean progress per run, smallest gap;
-    `paired_regret` over all runs (counts summed, score lost weighted by shared decisions);
+    `regret_all_states` over all runs (counts summed, score lost weighted by decisions);
     and per run, each selector's TTC violations and collisions side by side (the paired view:
     the same seed is the same traffic)."""
     if not summaries:
@@ -185,17 +182,15 @@ def aggregate_summaries(summaries: list[dict]) -> dict:
             "progress_m": sum(r["progress_m"] for r in rows) / len(rows),
             "min_gap_m": min(r["min_gap_m"] for r in rows),
         }
-    out["paired"] = {}
-    pairs = dict.fromkeys(p for s in summaries for p in s.get("paired", {}))  # in order, once each
-    for pair in pairs:
-        rows = [s["paired"][pair] for s in summaries if pair in s.get("paired", {})]
-        n = sum(r["decisions"] for r in rows)
+    with_all = [s["regret_all_states"] for s in summaries if "regret_all_states" in s]
+    if with_all:
+        n = sum(r["decisions"] for r in with_all)
         agg: dict = {"decisions": n}
-        for sel in (k for k in rows[0] if k != "decisions"):
-            differs = sum(r[sel]["differs"] for r in rows)
+        for sel in (k for k in with_all[0] if k != "decisions"):
+            differs = sum(r[sel]["differs"] for r in with_all)
             agg[sel] = {"differs": differs, "regret": differs / max(n, 1),
-                        "regret_score": sum(r[sel]["regret_score"] * r["decisions"] for r in rows) / max(n, 1)}
-        out["paired"][pair] = agg
+                        "regret_score": sum(r[sel]["regret_score"] * r["decisions"] for r in with_all) / max(n, 1)}
+        out["regret_all_states"] = agg
     for s in summaries:
         out["per_run"].append({"seed": s["seed"], **{sel: {"ttc_violations": o["ttc_violations"],
                                                             "ttc_violations_avoidable": o["ttc_violations_avoidable"],
@@ -251,14 +246,11 @@ def plans_table(d: Decision) -> str:
     return "\n".join(lines)
 
 
-def paired_table(paired: dict) -> str:
-    """`paired_regret` (or its aggregate), one line per pair."""
-    lines = []
-    for pair, r in paired.items():
-        a, b = (k for k in r if k != "decisions")
-        lines.append(f"at {r['decisions']} shared states: {a} differs from the oracle {r[a]['differs']} times "
-                     f"(score lost {r[a]['regret_score']:.4f}), {b} {r[b]['differs']} times ({r[b]['regret_score']:.4f})")
-    return "\n".join(lines)
+def regret_all_states_table(r: dict) -> str:
+    """`regret_all_states` (or its aggregate) in one line."""
+    parts = [f"{sel} {v['differs']} ({v['regret']:.2f}, score lost {v['regret_score']:.4f})"
+             for sel, v in r.items() if sel != "decisions"]
+    return f"at all {r['decisions']} states, choices differing from the oracle's: " + ", ".join(parts)
 
 
 def selectors_table(outcomes: dict) -> str:

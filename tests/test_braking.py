@@ -62,6 +62,59 @@ def test_hold_to_braking_changes_only_braking_agents_ahead():
     assert out is not future and np.array_equal(future[:, 1, :, 0], cv[1, :, 0][None].repeat(2, 0))
 
 
+def test_hold_to_braking_threshold_and_deceleration_clip():
+    """Agents ahead braking at 0.4 m/s^2 (under the 0.5 m/s^2 threshold: unchanged), 0.6 m/s^2
+    (held) and 12 m/s^2 (held at the 9 m/s^2 clip)."""
+    hist = _history([lambda t: 10.0 * t,
+                     lambda t: 20.0 + 10.0 * t - 0.2 * t ** 2,
+                     lambda t: 30.0 + 10.0 * t - 0.3 * t ** 2,
+                     lambda t: 40.0 + 20.0 * t - 6.0 * t ** 2])
+    t = DT * np.arange(1, 26)
+    v0 = np.array([10.0, 10.0, 10.0, 20.0])
+    cv = hist[:, -1:, :] + np.stack([v0[:, None] * t, np.zeros((4, 25))], -1)
+    out = hold_to_braking(hist, np.ones(hist.shape[:2], bool), cv[None], DT)[0]
+    np.testing.assert_array_equal(out[1], cv[1])
+    np.testing.assert_allclose(out[2, :, 0], 30.0 + 10.0 * t - 0.3 * t ** 2)
+    t_stop = 20.0 / 9.0
+    tt = np.minimum(t, t_stop)
+    np.testing.assert_allclose(out[3, :, 0], 40.0 + 20.0 * tt - 4.5 * tt ** 2)
+
+
+def test_closed_loop_passes_the_scenario_braking_check(monkeypatch):
+    """`start_counterfactual_step` hands ``scoring.braking_check`` to the predicted safety."""
+    from epgsim import loop
+    from epgsim.predict.base import ConstantVelocityPredictor
+
+    small = {"name": "wiring", "backend": "sumo", "seed": 2, "duration_s": 9,
+             "road": {"type": "straight", "lanes": 2, "length_m": 600},
+             "traffic": {"demand_vph_per_lane": [1500, 1500], "warmup_s": 20},
+             "ego": {"lane": 1, "start_x_m": 200},
+             "plans": [{"name": "keep", "kind": "keep"}, {"name": "decelerate", "kind": "decelerate"}]}
+
+    seen = []
+    real = loop._predicted_safety
+
+    def spy(*args, **kwargs):
+        seen.append(args[5] if len(args) > 5 else kwargs.get("braking_check"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(loop, "_predicted_safety", spy)
+    from planners.base import load_planner
+
+    for flag in (False, True):
+        sc = parse_scenario({**small, "scoring": {"braking_check": flag}})
+        backend = loop.run_backend(sc)
+        try:
+            scenes = [backend.reset(2)]
+            for _ in range(15):
+                scenes.append(backend.step())
+            loop.counterfactual_step(backend, scenes, sc, load_planner(None, sc), "library",
+                                     {"cv": ConstantVelocityPredictor().predict})
+        finally:
+            backend.close()
+    assert seen == [False, True]
+
+
 def test_predicted_safety_with_the_braking_check_sees_the_rear_end():
     """Ego at 10 m/s keeping its speed; the leader 15 m ahead (centres; 4 m cars) at 10 m/s,
     braking at 2 m/s^2. A constant-velocity forecast keeps the 11 m bumper gap; held to its

@@ -296,35 +296,38 @@ def test_aggregate_summaries_over_seeds():
         aggregate_summaries([])
 
 
-def test_paired_regret_compares_selectors_only_at_shared_states():
-    """Three decisions: at the first two, epg_mgcn and cv share a state (one group); at the
-    third only epg_mgcn is there. True scores per plan (keep, accelerate, decelerate)."""
+def test_regret_all_states_judges_every_selector_at_every_state():
+    """Three decisions with predicted scores of both predictors and true scores per plan (keep,
+    accelerate, decelerate); each selector's choice is computed at every state, also where it
+    did not drive (the third decision is another group's)."""
     from types import SimpleNamespace
 
-    from epgsim.report import aggregate_summaries, paired_regret
+    from epgsim.report import aggregate_summaries, regret_all_states, regret_all_states_table
 
-    def dec(sels, chosen, true):
+    def dec(sels, epg, cv, true):
         return SimpleNamespace(selectors=sels, plan_names=("keep", "accelerate", "decelerate"),
-                               chosen=chosen, scores={"true": np.array(true)})
+                               scores={"epg_mgcn": np.array(epg), "cv": np.array(cv), "true": np.array(true)})
 
-    ds = [dec(("epg_mgcn", "cv", "oracle"), {"epg_mgcn": "keep", "cv": "accelerate", "oracle": "accelerate"},
-              [0.9, 1.0, 0.5]),
-          dec(("epg_mgcn", "cv"), {"epg_mgcn": "decelerate", "cv": "decelerate"}, [0.3, 0.2, 0.8]),
-          dec(("epg_mgcn",), {"epg_mgcn": "keep"}, [0.1, 0.9, 0.2]),  # not shared: left out
-          dec(("keep",), {"keep": "keep"}, [0.5, 0.5, 0.7])]
-    p = paired_regret(ds)
-    assert set(p) == {"epg_mgcn_vs_cv", "epg_mgcn_vs_keep", "cv_vs_keep"}
-    r = p["epg_mgcn_vs_cv"]
-    assert r["decisions"] == 2
-    assert r["epg_mgcn"] == {"differs": 1, "regret": 0.5, "regret_score": pytest.approx(0.05)}
-    assert r["cv"] == {"differs": 0, "regret": 0.0, "regret_score": 0.0}
-    assert p["epg_mgcn_vs_keep"]["decisions"] == 0 and p["epg_mgcn_vs_keep"]["keep"]["regret_score"] == 0.0
-    # over runs: counts add up, score lost weighted by each run's shared decisions
-    one = {"seed": 1, "selectors": {}, "paired": p}
-    two = {"seed": 2, "selectors": {}, "paired": paired_regret(ds[1:2])}
-    agg = aggregate_summaries([one, two])["paired"]["epg_mgcn_vs_cv"]
-    assert agg["decisions"] == 3 and agg["epg_mgcn"]["differs"] == 1
-    assert agg["epg_mgcn"]["regret_score"] == pytest.approx(0.1 / 3)
+    ds = [dec(("epg_mgcn", "cv", "oracle"), [0.9, 0.8, 0.1], [0.5, 0.9, 0.1], [0.9, 1.0, 0.5]),  # oracle: accelerate
+          dec(("epg_mgcn", "cv"), [0.1, 0.2, 0.9], [0.1, 0.2, 0.9], [0.3, 0.2, 0.8]),  # decelerate
+          dec(("keep",), [0.0, 0.9, 0.3], [0.0, 0.3, 0.9], [0.1, 0.9, 0.2])]  # accelerate
+    r = regret_all_states(ds)
+    assert r["decisions"] == 3
+    # epg_mgcn: keep (lost 0.1), decelerate (0), accelerate (0)
+    assert r["epg_mgcn"]["differs"] == 1 and r["epg_mgcn"]["regret"] == pytest.approx(1 / 3)
+    assert r["epg_mgcn"]["regret_score"] == pytest.approx(0.1 / 3)
+    # cv: accelerate (0), decelerate (0), decelerate (lost 0.7)
+    assert r["cv"]["differs"] == 1 and r["cv"]["regret_score"] == pytest.approx(0.7 / 3)
+    # keep: lost 0.1, 0.5, 0.8
+    assert r["keep"]["differs"] == 3 and r["keep"]["regret_score"] == pytest.approx(1.4 / 3)
+    assert "cv 1 (0.33, score lost 0.2333)" in regret_all_states_table(r)
+    # over runs: counts add up, score lost weighted by each run's decisions
+    two = regret_all_states(ds[2:])
+    agg = aggregate_summaries([{"seed": 1, "selectors": {}, "regret_all_states": r},
+                               {"seed": 2, "selectors": {}, "regret_all_states": two}])["regret_all_states"]
+    assert agg["decisions"] == 4 and agg["cv"]["differs"] == 2 and agg["epg_mgcn"]["differs"] == 1
+    assert agg["cv"]["regret_score"] == pytest.approx((0.7 + 0.7) / 4)
+    assert agg["keep"]["regret"] == pytest.approx(1.0)
 
 
 def test_seeds_command(tmp_path):

@@ -3,14 +3,16 @@
 A predictor that has learnt how traffic usually goes tends to forecast a braking vehicle easing
 off its braking, and constant velocity forecasts no braking at all. When the braking goes on,
 a plan that the forecast judged safe can run up on the vehicle (seed 103 of the default
-scenario, 49-55 s: the leader braked at about 1 m/s^2 for 6 s; both forecasts had it slower
-than that, and ``accelerate`` was chosen at every decision while its true TTC fell to 0.2 s).
+scenario, 49-55 s: the leader braked at about 1 m/s^2 for 6 s; both forecasts had it braking
+less, and ``accelerate`` was chosen at every decision while its true TTC fell to 0.2 s).
 
-The check: for the plan check only, every agent AHEAD of the ego (local x > 0 now) that is
-braking in its observed history (fitted longitudinal acceleration below
-``-BRAKING_MIN_MPS2``) is held to no more than its constant-deceleration extrapolation: its
-forecast x becomes min(forecast x, x0 + v0 t + a t^2 / 2 until it stops); y stays as
-forecast. The predictions themselves (and every prediction error) are unchanged.
+The check: for the plan check only, every agent of the predictors' window that is AHEAD of the
+ego (local x > 0 now) and braking in its observed history (fitted longitudinal acceleration
+below ``-BRAKING_MIN_MPS2``) is held to no more than its constant-deceleration extrapolation:
+its forecast x becomes min(forecast x, x0 + v0 t + a t^2 / 2 until it stops); y stays as
+forecast. The predictions themselves (and every prediction error) are unchanged. The perceived
+vehicles outside the window (`epgsim.loop.OutsideWindow`) have no history here and stay at
+constant velocity.
 
 Motion from the history: a least-squares quadratic in time through the agent's last
 ``FIT_STEPS`` observed x (all of them valid, else no estimate), its slope and curvature at the

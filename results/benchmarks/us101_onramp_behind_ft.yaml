@@ -47,5 +47,6 @@ plans:
   - {name: change_left, kind: change_left}
   - {name: change_right, kind: change_right}
   - {name: decelerate_left, kind: decelerate_left, accel_mps2: -1.5}
+scoring: {braking_check: false}  # as run (sessions 4-5), before the braking-leader check
 predictor: {checkpoint: data/models/epg_mgcn_behind_ft.pt}
 output: {dir: results/runs}
