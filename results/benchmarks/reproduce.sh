@@ -3,9 +3,10 @@
 # virtual environment of `make install` active). About 3.5 hours on a 2-core CPU machine.
 #
 # Session 7: the data generator now forks its branches instead of reloading saved states (README,
-# "Training data"), so the two `epgsim generate` commands below now make the v3 data, not the
-# data of accuracy.md's tables (made with the generator of commit 7518f53 and earlier). The
-# shipped default checkpoint is now the v3 model: see the block "v3" at the end.
+# "Training data"), so the two `epgsim generate` commands just below now make the v3 data, not
+# the v2 data of accuracy.md's v2 sections (made with the generator of commit 7518f53 and
+# earlier); the v2 blocks are kept as the record of how those rows were made. accuracy.md's v3
+# sections (first) and the shipped default come from the two "v3" blocks at the end.
 set -euo pipefail
 B=results/benchmarks
 M=data/models
