@@ -28,7 +28,7 @@ from epgsim.branches import BranchRunner, make_runner
 from epgsim.data.tracks import Tracks
 from epgsim.data.windows import N_FUTURE, N_HISTORY, Window, neighbours, to_local
 from epgsim.evaluate import safety as S
-from epgsim.evaluate.braking import hold_to_braking
+from epgsim.evaluate.braking import apply_bounds, braking_bounds
 from epgsim.evaluate.scoring import best_plan, plan_score
 from epgsim.scenario import Scenario
 from epgsim.sim import KEEP, STEP_S, Scene, make_backend
@@ -277,10 +277,11 @@ def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[s
         xy0 = np.concatenate([xy0, outside.xy0])
         valid = np.concatenate([valid, np.ones((len(outside.ids), N_FUTURE), bool)])
         sizes = np.concatenate([sizes, outside.size])
+    bounds = braking_bounds(window.history, window.history_valid, N_FUTURE, STEP_S) if braking_check else None
     out = {}
     for name, pred in predicted.items():
-        if braking_check:
-            pred = hold_to_braking(window.history, window.history_valid, pred, STEP_S)
+        if bounds is not None:
+            pred = apply_bounds(pred, *bounds)
         others = pred[:, 1:]
         if extra:
             others = np.concatenate([others, np.broadcast_to(outside.future, (len(pred),) + outside.future.shape)], 1)

@@ -5,6 +5,7 @@ sorted by name, alternately into DST/finetune and DST/test (and all of them into
 ``table DIR``: reads the `SECTIONS`' eval files of DIR (eval_synthetic_v3.json, ...; written by
 `epgsim eval`), eval_ablation_v3.json, eval_ablation.json, DIR/plan_signal_v3.json, plan_signal.json and the default checkpoint's training record, and writes
 DIR/accuracy.md and DIR/accuracy.json.
+``history CKPT``: a checkpoint's training record (epochs, validation ADE, wall time).
 ``plan-signal DATA OUT``: how much the ego's plan moves its neighbours in a generated dataset
 (`plan_signal`), written to OUT (JSON).
 """
@@ -151,26 +152,32 @@ def training_wall_s(history: list[dict]) -> float:
     return sum(a["wall_s"] for a, b in zip(history, history[1:]) if b["wall_s"] < a["wall_s"]) + history[-1]["wall_s"]
 
 
+def training_record(meta: dict) -> list[str]:
+    """A checkpoint's training record (`epgsim train`'s metadata: the training loop's wall time
+    per epoch, data loading not included) as a line and a markdown table; [] without one."""
+    hist, cfg = meta.get("history", []), meta.get("train_config", {})
+    if not hist:
+        return []
+    md = [f"{meta['model_name']}, {meta['data']['train_windows']} training windows, {len(hist)} epochs, "
+          f"{cfg.get('threads')} threads: {training_wall_s(hist) / 60:.1f} min of training loop "
+          f"(`epgsim train`'s own clock, over every resumed run; best validation ADE {meta['val']['ade']:.4f} m).", "",
+          "| epoch | train loss | validation ADE | lr after | wall s (cumulative per run) |", "|---|---|---|---|---|"]
+    return md + [f"| {h['epoch']} | {h['train_loss']:.3f} | {h['val_ade']:.4f} | {h['lr']:g} | {h['wall_s']:.0f} |"
+                 for h in hist]
+
+
 def _training_section(out: dict) -> list[str]:
-    """What training the shipped default checkpoint took, from its own metadata (the training
-    loop's wall time per epoch, as `epgsim train` recorded it; data loading not included)."""
+    """What training the shipped default checkpoint took, from its own metadata."""
     from epgsim.predict.checkpoint import DEFAULT_CHECKPOINT, load
 
     _, _, meta = load(DEFAULT_CHECKPOINT)
     hist, cfg = meta.get("history", []), meta.get("train_config", {})
     if not hist:
         return []
-    wall = training_wall_s(hist)
-    out["training_default"] = {"epochs": len(hist), "threads": cfg.get("threads"), "wall_s": wall,
+    out["training_default"] = {"epochs": len(hist), "threads": cfg.get("threads"), "wall_s": training_wall_s(hist),
                                "train_windows": meta["data"]["train_windows"], "val_ade": meta["val"]["ade"],
                                "history": hist}
-    md = ["## Training the default checkpoint (v3 data)", "",
-          f"{meta['model_name']}, {meta['data']['train_windows']} training windows, {len(hist)} epochs, "
-          f"{cfg.get('threads')} threads: {wall / 60:.1f} min of training loop "
-          f"(`epgsim train`'s own clock; best validation ADE {meta['val']['ade']:.3f} m).", "",
-          "| epoch | train loss | validation ADE | lr after | wall s (cumulative per run) |", "|---|---|---|---|---|"]
-    md += [f"| {h['epoch']} | {h['train_loss']:.3f} | {h['val_ade']:.3f} | {h['lr']:g} | {h['wall_s']:.0f} |" for h in hist]
-    return md + [""]
+    return ["## Training the default checkpoint (v3 data)", "", *training_record(meta), ""]
 
 
 def _f(v: float) -> str:
@@ -183,6 +190,10 @@ if __name__ == "__main__":
         split_ngsim(Path(args[0]), Path(args[1]))
     elif cmd == "table":
         table(Path(args[0]))
+    elif cmd == "history":
+        from epgsim.predict.checkpoint import load
+
+        print("\n".join(training_record(load(args[0])[2])))
     elif cmd == "plan-signal":
         from epgsim.data.dataset import open_windows
 

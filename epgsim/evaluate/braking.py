@@ -56,19 +56,31 @@ def braking_bound(x0: np.ndarray, v0: np.ndarray, a: np.ndarray, n_future: int, 
     return np.asarray(x0, float)[:, None] + v0 * tt + 0.5 * a * tt ** 2
 
 
-def hold_to_braking(history: np.ndarray, history_valid: np.ndarray, future: np.ndarray,
-                    dt_s: float) -> np.ndarray:
-    """The forecasts ``future`` (K, N, F, 2) [m] of the agents in ``history`` (N, T, 2),
-    ``history_valid`` (N, T), with the braking agents ahead held to their constant-deceleration
-    bound (module docstring). Agent 0, the ego, is never changed. A new array."""
+def braking_bounds(history: np.ndarray, history_valid: np.ndarray, n_future: int,
+                   dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The braking agents ahead of the window in ``history`` (N, T, 2), ``history_valid``
+    (N, T) (module docstring; agent 0, the ego, never) and their constant-deceleration bounds:
+    (indices (M,), x bounds (M, n_future) [m]). Depends on the window only: one per decision."""
     v0, a, ok = observed_motion(history, history_valid, dt_s)
     x0 = np.asarray(history, float)[:, -1, 0]
     braking = ok & (x0 > 0.0) & (a < -BRAKING_MIN_MPS2)
     braking[0] = False
-    out = np.array(future, float, copy=True)
     idx = np.flatnonzero(braking)
+    return idx, braking_bound(x0[idx], v0[idx], np.maximum(a[idx], -MAX_DECEL_MPS2), n_future, dt_s)
+
+
+def apply_bounds(future: np.ndarray, idx: np.ndarray, bound: np.ndarray) -> np.ndarray:
+    """``future`` (K, N, F, 2) [m] with agents ``idx`` held to x <= ``bound`` (M, F); a new array."""
+    out = np.array(future, float, copy=True)
     if idx.size:
-        bound = braking_bound(x0[idx], v0[idx], np.maximum(a[idx], -MAX_DECEL_MPS2), out.shape[2], dt_s)
         x = out[..., 0]  # a view: (K, N, F)
         x[:, idx] = np.minimum(x[:, idx], bound[None])
     return out
+
+
+def hold_to_braking(history: np.ndarray, history_valid: np.ndarray, future: np.ndarray,
+                    dt_s: float) -> np.ndarray:
+    """The forecasts ``future`` (K, N, F, 2) [m] of the agents in ``history`` (N, T, 2),
+    ``history_valid`` (N, T), with the braking agents ahead held to their constant-deceleration
+    bound (module docstring): `braking_bounds` then `apply_bounds`. A new array."""
+    return apply_bounds(future, *braking_bounds(history, history_valid, np.shape(future)[2], dt_s))

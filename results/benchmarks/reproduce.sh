@@ -88,6 +88,7 @@ epgsim train --data data/train_us101_v3 --config $B/train_default.yaml --model n
 epgsim train --data data/train_us101_v3 --config $B/train_default.yaml --model vlstm --out $M/vlstm_v3.pt
 cp $M/epg_mgcn_v3.pt $M/epg_mgcn_v3e5.pt; cp $M/epg_mgcn_v3.pt.state $M/epg_mgcn_v3e5.pt.state
 epgsim train --data data/train_us101_v3 --config $B/train_default.yaml --model epg_mgcn --out $M/epg_mgcn_v3e5.pt --resume --epochs 5
+python -m epgsim.evaluate.accuracy history $M/epg_mgcn_v3e5.pt  # the record in $B/default_v3e5_outcome.txt
 for pair in "A1 A2" "A3 A4" "A5 A6"; do
   set -- $pair
   epgsim train --data data/train_us101_v3 --config $B/train.yaml --model $1 --max-windows 15000 --epochs 3 --out $M/${1}_v3.pt &

@@ -13,3 +13,4 @@ $E seeds $D/us101_onramp_no_braking.yaml --seeds 111,112,113,114,115,116,117,118
 $E seeds scenarios/us101_onramp.yaml --seeds 111,112,113,114,115,116,117,118,119,120 --out $T/on_111 && cp $T/on_111/selectors.json $D/on_seeds111-120.json
 .venv/bin/python $D/compare.py $D/off_seeds101-105.json $D/on_seeds101-105.json > $D/development.txt
 .venv/bin/python $D/compare.py $D/off_seeds111-120.json $D/on_seeds111-120.json > $D/heldout.txt
+.venv/bin/python $D/diagnose_seed103.py > /dev/null  # the seed-103 diagnosis: $D/diagnose_seed103.json
