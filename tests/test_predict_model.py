@@ -183,6 +183,33 @@ def test_ego_plan_changes_predictions_only_when_the_plan_is_used():
     assert not ModelConfig.no_plan(hidden=16, use_plan_decoder=True).use_plan_decoder
 
 
+def test_plan_kind_is_read_only_by_a_model_that_uses_it():
+    """`ModelConfig.use_plan_kind`: the plan's kind (1 counterfactual, 0 the ego's recorded
+    future) changes the neighbours' predictions, not the ego row; None means 1, per window of a
+    batch; a model without the flag ignores the keyword's absence and needs no kind."""
+    batch = collate([scene(6, 6), scene(4, 7)])
+    t = to_torch({k: batch[k] for k in ("history", "history_valid", "category", "agent_mask")})
+    args = (t["history"], t["history_valid"], t["category"], t["agent_mask"],
+            torch.tensor(np.stack([PLANS, PLANS]), dtype=torch.float32))
+    m = model_for(ModelConfig(hidden=16, use_plan_kind=True))
+    assert m.plan_encoder.conv.in_channels == 3
+    with torch.no_grad():
+        cf, rec, default = m(*args, plan_kind=torch.ones(2)), m(*args, plan_kind=torch.zeros(2)), m(*args)
+        mixed = m(*args, plan_kind=torch.tensor([0.0, 1.0]))
+    assert torch.equal(default, cf)
+    assert (cf[:, :, 1:] - rec[:, :, 1:]).abs().max().item() > 1e-3
+    assert torch.equal(cf[:, :, 0], rec[:, :, 0])  # the ego row is the plan either way
+    np.testing.assert_allclose(mixed[0].numpy(), rec[0].numpy(), **F32)
+    np.testing.assert_allclose(mixed[1].numpy(), cf[1].numpy(), **F32)
+    with pytest.raises(ValueError, match="plan_kind must be"):
+        m(*args, plan_kind=torch.ones(3))
+    plain = model_for(ModelConfig(hidden=16))
+    assert plain.plan_encoder.conv.in_channels == 2
+    with pytest.raises(ValueError, match="use_plan_kind needs use_plan_guidance"):
+        ModelConfig(hidden=16, use_plan_guidance=False, use_plan_kind=True)
+    assert not ModelConfig.no_plan(hidden=16, use_plan_kind=True).use_plan_kind
+
+
 def test_planning_graph_branch_sees_only_the_final_point_direction():
     # two plans with the same final point but different speed profiles: with G^P as the only
     # plan input the predictions are identical (the graph depends on the final point only)

@@ -204,3 +204,39 @@ def test_planned_behind_weight_weights_the_followers_of_planned_windows():
 
     with pytest.raises(ValidationError):
         TrainConfig(planned_behind_weight=0.5)
+
+
+def test_plan_kind_model_trains_and_evaluates_with_each_windows_kind(tmp_path):
+    """epg_mgcn_plan_kind: training and `epgsim eval` hand each window's kind to the model
+    (0 natural, 1 planned); the closed loop's `TorchPredictor.predict` gives 1."""
+    from epgsim.predict.base import TorchPredictor, plan_kind_kwargs
+    from epgsim.predict.model import EPGMGCN, ModelConfig
+
+    torch.manual_seed(0)
+    m = EPGMGCN(ModelConfig(hidden=8, use_plan_kind=True)).eval()
+    with torch.no_grad():
+        for dec in m.decoders.members:
+            dec.head.weight.normal_(0, 0.5)
+    nat = straight_window([20.0, 25.0, 18.0], kind="natural")
+    pla = straight_window([20.0, 25.0, 18.0], kind="planned")
+    r_nat = evaluate({"m": torch_predictor(m)}, [nat])["models"]["m"]["ade"]
+    r_pla = evaluate({"m": torch_predictor(m)}, [pla])["models"]["m"]["ade"]
+    assert r_nat != r_pla  # the same window, read as recorded and as counterfactual
+    p = TorchPredictor(m)
+    one = p.predict(pla, pla.ego_plan[None])
+    from epgsim.predict.base import collate
+
+    b = collate([pla])
+    np.testing.assert_allclose(one, p.predict_batch(b, pla.ego_plan[None, None], np.array([1]))[0], atol=1e-6)
+    assert plan_kind_kwargs(m, None) == {} and plan_kind_kwargs(torch.nn.Linear(1, 1), np.array([1])) == {}
+
+    rng = np.random.default_rng(1)
+    ws = [straight_window(list(rng.uniform(8, 25, 3)), kind=("planned" if i % 2 else "natural"), scene=f"s{i % 4}")
+          for i in range(48)]
+    write_shard(tmp_path / "pk.npz", ws, {"test": True})
+    cfg = TrainConfig(model="epg_mgcn_plan_kind", hidden=8, epochs=3, batch_size=16, lr=3e-3,
+                      lr_milestones=(10,), val_fraction=0.25, patience=5, threads=1)
+    meta = train(cfg, str(tmp_path / "pk.npz"), str(tmp_path / "m.pt"), progress=False, log=lambda _: None)
+    assert meta["history"][-1]["train_loss"] < meta["history"][0]["train_loss"]
+    loaded, _, _ = ck.load(tmp_path / "m.pt")
+    assert loaded.config.use_plan_kind

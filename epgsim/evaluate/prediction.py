@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from epgsim.data.windows import Window, stack_windows
+from epgsim.data.windows import WINDOW_KINDS, Window, stack_windows
 from epgsim.evaluate import metrics as M
 from epgsim.sim.base import CATEGORY_NAMES
 
@@ -31,11 +31,12 @@ def cv_predictor() -> BatchPredictor:
 
 
 def torch_predictor(model) -> BatchPredictor:
-    """Each window's own ego future as its one plan (`TorchPredictor.predict_batch`)."""
+    """Each window's own ego future as its one plan (`TorchPredictor.predict_batch`), with the
+    window's kind (``b["kind"]``: 1 planned, 0 natural) for a model that reads it."""
     from epgsim.predict.base import TorchPredictor
 
     p = TorchPredictor(model)
-    return lambda b: p.predict_batch(b, b["ego_plan"][:, None])[:, 0]
+    return lambda b: p.predict_batch(b, b["ego_plan"][:, None], b.get("kind"))[:, 0]
 
 
 def predict_all(predictors: dict[str, BatchPredictor], windows: list[Window], batch_size: int = 512):
@@ -46,6 +47,7 @@ def predict_all(predictors: dict[str, BatchPredictor], windows: list[Window], ba
     for i in range(0, len(windows), batch_size):
         chunk = windows[i:i + batch_size]
         b = stack_windows(chunk, n_max=n_max)
+        b["kind"] = np.array([WINDOW_KINDS.index(w.kind) for w in chunk])  # (B,) 0 natural, 1 planned
         v = b["future_valid"] & b["agent_mask"][..., None]
         v[:, 0] = False
         for name, p in predictors.items():

@@ -108,11 +108,21 @@ def to_torch(batch: Mapping[str, np.ndarray], device: str | torch.device = "cpu"
     return out
 
 
+def plan_kind_kwargs(model, kind) -> dict:
+    """``{"plan_kind": kind}`` for a model that reads the plan's kind (`ModelConfig.use_plan_kind`),
+    else ``{}``: the keyword to add to its forward call. ``kind`` (B,): 1 counterfactual plan, 0
+    the ego's recorded future (`WINDOW_KINDS` indices); None leaves the model's default (1)."""
+    if kind is None or not getattr(getattr(model, "config", None), "use_plan_kind", False):
+        return {}
+    return {"plan_kind": torch.as_tensor(np.asarray(kind), dtype=torch.float32)}
+
+
 class TorchPredictor:
     """A `Predictor` around a torch model with EPG-MGCN's forward signature
     ``model(history, history_valid, category, agent_mask, plans (B, K, F, 2)) -> (B, K, N, F, 2)``
     (`EPGMGCN`, `VLSTM`). Runs in eval mode under ``torch.no_grad()``; all K plans of a window
-    go through the model in one call."""
+    go through the model in one call. Every plan given to `predict` is a candidate, so a model
+    that reads the plan's kind reads "counterfactual" (`ModelConfig.use_plan_kind`)."""
 
     def __init__(self, model: torch.nn.Module, device: str | torch.device = "cpu"):
         self.model = model.to(device).eval()
@@ -128,13 +138,16 @@ class TorchPredictor:
             out = self.model(t["history"], t["history_valid"], t["category"], t["agent_mask"], p)
         return out[0].cpu().numpy().astype(np.float64)
 
-    def predict_batch(self, batch: Mapping[str, np.ndarray], plans: np.ndarray) -> np.ndarray:
-        """Padded batch (`collate`) and plans (B, K, F, 2) -> (B, K, N, F, 2) float64."""
+    def predict_batch(self, batch: Mapping[str, np.ndarray], plans: np.ndarray,
+                      plan_kind: np.ndarray | None = None) -> np.ndarray:
+        """Padded batch (`collate`) and plans (B, K, F, 2) -> (B, K, N, F, 2) float64.
+        ``plan_kind`` (B,): 1 counterfactual, 0 each window's recorded ego future (None: 1)."""
         t = to_torch({k: batch[k] for k in ("history", "history_valid", "category", "agent_mask")},
                      self.device)
         p = torch.as_tensor(np.asarray(plans, float), dtype=torch.float32, device=self.device)
         with torch.no_grad():
-            out = self.model(t["history"], t["history_valid"], t["category"], t["agent_mask"], p)
+            out = self.model(t["history"], t["history_valid"], t["category"], t["agent_mask"], p,
+                             **plan_kind_kwargs(self.model, plan_kind))
         return out.cpu().numpy().astype(np.float64)
 
 

@@ -57,15 +57,25 @@ class PlanEncoder(nn.Module):
     """Planning-guided prediction, first half: ego plan (2 x F) -> 1-D conv (kernel 3) -> ReLU
     -> GRU -> last hidden state (C).
 
-    Shapes: plans (M, F, 2) [m] local frame -> (M, C)."""
+    With ``with_kind`` (`ModelConfig.use_plan_kind`, an epgsim extension) the conv reads a third
+    input channel, constant along the plan: 1 where the ego future is a counterfactual plan, 0
+    where it is the ego's own recorded future.
 
-    def __init__(self, hidden: int):
+    Shapes: plans (M, F, 2) [m] local frame, kind (M,) in {0, 1} (``with_kind`` only) -> (M, C)."""
+
+    def __init__(self, hidden: int, with_kind: bool = False):
         super().__init__()
-        self.conv = nn.Conv1d(2, hidden, kernel_size=3, padding=1)
+        self.with_kind = with_kind
+        self.conv = nn.Conv1d(3 if with_kind else 2, hidden, kernel_size=3, padding=1)
         self.gru = nn.GRU(hidden, hidden, batch_first=True)
 
-    def forward(self, plans: torch.Tensor) -> torch.Tensor:
-        x = torch.relu(self.conv((plans / POS_SCALE_M).transpose(1, 2)))
+    def forward(self, plans: torch.Tensor, kind: torch.Tensor | None = None) -> torch.Tensor:
+        x = plans / POS_SCALE_M
+        if self.with_kind:
+            if kind is None or kind.shape != plans.shape[:1]:
+                raise ValueError(f"PlanEncoder with_kind needs kind ({plans.shape[0]},)")
+            x = torch.cat([x, kind.to(x.dtype)[:, None, None].expand(-1, x.shape[1], 1)], -1)
+        x = torch.relu(self.conv(x.transpose(1, 2)))
         _, h = self.gru(x.transpose(1, 2))
         return h[0]
 

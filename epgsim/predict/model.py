@@ -92,6 +92,13 @@ class ModelConfig:
     #: epgsim extension (not in the paper; off in every paper row): the decoders read the ego's
     #: planned position at each future step (`epgsim.predict.layers.TrajectoryDecoder`)
     use_plan_decoder: bool = False
+    #: epgsim extension (not in the paper; off in every paper row): the plan encoder also reads
+    #: the plan's kind, 1 for a counterfactual plan (planned windows, every candidate of the
+    #: closed loop) and 0 for the ego's own recorded future (natural windows, NGSIM). A recorded
+    #: future is the ego's reaction to the traffic (it brakes because its leader brakes), so it
+    #: says more about the neighbours' futures than a plan chosen without knowing them can; the
+    #: flag lets one model learn both without mixing the two (`EPGMGCN.forward`'s ``plan_kind``)
+    use_plan_kind: bool = False
 
     def __post_init__(self) -> None:
         for name in ("hidden", "n_blocks", "n_hops", "history_steps", "future_steps", "n_categories"):
@@ -107,6 +114,8 @@ class ModelConfig:
             raise ValueError("ModelConfig.plan_beta_deg must be in [0, 180]")
         if not self.graphs:
             raise ValueError("ModelConfig: at least one graph must be on")
+        if self.use_plan_kind and not self.use_plan_guidance:
+            raise ValueError("ModelConfig.use_plan_kind needs use_plan_guidance (the plan encoder reads it)")
 
     @property
     def graphs(self) -> tuple[str, ...]:
@@ -134,7 +143,8 @@ class ModelConfig:
     @classmethod
     def no_plan(cls, **overrides) -> "ModelConfig":
         """The full model without any use of the ego plan (no G^P, no planning guidance)."""
-        return cls(**{**overrides, "use_planning": False, "use_plan_guidance": False, "use_plan_decoder": False})
+        return cls(**{**overrides, "use_planning": False, "use_plan_guidance": False, "use_plan_decoder": False,
+                      "use_plan_kind": False})
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -179,6 +189,7 @@ class EPGMGCN(nn.Module):
         category (B, N) int (0 car, 1 truck, 2 motorcycle), agent_mask (B, N) bool (False =
         padding), ego_plan (B, F, 2) -> predictions (B, N, F, 2) [m];
         or ego_plan (B, K, F, 2), K candidate plans per window -> (B, K, N, F, 2).
+        ``plan_kind`` (B,), optional: see `decode_plans` (only `ModelConfig.use_plan_kind` reads it).
 
     Counterfactual batching: with K plans, `encode_scene` runs ONCE per window and
     `decode_plans` once for all K plans together (a K axis, not a loop). Shared (computed once):
@@ -211,7 +222,7 @@ class EPGMGCN(nn.Module):
             for name in config.graphs
         })
         self.fusion = nn.Linear(len(config.graphs) * c, c)
-        self.plan_encoder = PlanEncoder(c) if config.use_plan_guidance else None
+        self.plan_encoder = PlanEncoder(c, config.use_plan_kind) if config.use_plan_guidance else None
         self.plan_fusion = nn.Linear(2 * c, c) if config.use_plan_guidance else None
         n_dec = config.n_categories if config.use_category_decoders else 1
         self.decoders = GroupedDecoders(
@@ -290,8 +301,11 @@ class EPGMGCN(nn.Module):
             fused = fused.expand(features.shape[:-1] + (cfg.hidden,))
         return SceneContext(valid, agent_mask, category, pos, dirs, features, pos0, vel0, fused)
 
-    def decode_plans(self, ctx: SceneContext, plans: torch.Tensor) -> torch.Tensor:
-        """Plan-dependent half: plans (B, K, F, 2) -> predictions (B, K, N, F, 2)."""
+    def decode_plans(self, ctx: SceneContext, plans: torch.Tensor,
+                     plan_kind: torch.Tensor | None = None) -> torch.Tensor:
+        """Plan-dependent half: plans (B, K, F, 2) -> predictions (B, K, N, F, 2). ``plan_kind``
+        (B,), read only with `ModelConfig.use_plan_kind`: 1 counterfactual plans, 0 the ego's
+        recorded future; None = 1 (candidate plans, what a planner asks about)."""
         cfg = self.config
         b, k = plans.shape[:2]
         n = ctx.valid.shape[1]
@@ -304,7 +318,12 @@ class EPGMGCN(nn.Module):
             fused = fused + f @ self._fusion_weight("planning").T
         fused = torch.relu(fused)
         if cfg.use_plan_guidance:
-            code = self.plan_encoder(plans.reshape(b * k, cfg.future_steps, 2)).view(b, k, 1, 1, -1)
+            kind = None
+            if cfg.use_plan_kind:
+                kind = (torch.ones(b, device=plans.device) if plan_kind is None
+                        else plan_kind.to(plans.device).float().reshape(b))
+                kind = kind[:, None].expand(b, k).reshape(b * k)
+            code = self.plan_encoder(plans.reshape(b * k, cfg.future_steps, 2), kind).view(b, k, 1, 1, -1)
             w = self.plan_fusion.weight
             c = cfg.hidden
             fused = torch.relu(fused @ w[:, :c].T + code @ w[:, c:].T + self.plan_fusion.bias)
@@ -334,9 +353,13 @@ class EPGMGCN(nn.Module):
         return torch.cat([plans[:, :, None].to(pred.dtype), pred[:, :, 1:]], dim=2)
 
     def forward(self, history: torch.Tensor, history_valid: torch.Tensor, category: torch.Tensor,
-                agent_mask: torch.Tensor, ego_plan: torch.Tensor) -> torch.Tensor:
+                agent_mask: torch.Tensor, ego_plan: torch.Tensor,
+                plan_kind: torch.Tensor | None = None) -> torch.Tensor:
         single = ego_plan.dim() == 3
         plans = ego_plan[:, None] if single else ego_plan
         self._check_inputs(history, history_valid, category, agent_mask, plans)
-        pred = self.decode_plans(self.encode_scene(history, history_valid, category, agent_mask), plans)
+        if plan_kind is not None and plan_kind.shape != history.shape[:1]:
+            raise ValueError(f"plan_kind must be ({history.shape[0]},), got {tuple(plan_kind.shape)}")
+        pred = self.decode_plans(self.encode_scene(history, history_valid, category, agent_mask), plans,
+                                 plan_kind)
         return pred[:, 0] if single else pred

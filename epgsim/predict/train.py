@@ -23,7 +23,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from epgsim.errors import UserError
 
 #: epg_mgcn_plan_decoder: EPG-MGCN plus epgsim's plan-reading decoders (`ModelConfig.use_plan_decoder`)
-MODEL_NAMES = ("epg_mgcn", "epg_mgcn_plan_decoder", "no_plan", "vlstm", "A1", "A2", "A3", "A4", "A5", "A6")
+#: epg_mgcn_plan_kind: EPG-MGCN whose plan encoder reads the plan's kind (`ModelConfig.use_plan_kind`)
+MODEL_NAMES = ("epg_mgcn", "epg_mgcn_plan_decoder", "epg_mgcn_plan_kind", "no_plan", "vlstm", "A1", "A2", "A3", "A4", "A5", "A6")
 
 
 class TrainConfig(BaseModel):
@@ -81,6 +82,8 @@ def build_model(cfg: TrainConfig):
         mc = ModelConfig(hidden=cfg.hidden)
     elif cfg.model == "epg_mgcn_plan_decoder":
         mc = ModelConfig(hidden=cfg.hidden, use_plan_decoder=True)
+    elif cfg.model == "epg_mgcn_plan_kind":
+        mc = ModelConfig(hidden=cfg.hidden, use_plan_kind=True)
     elif cfg.model == "no_plan":
         mc = ModelConfig.no_plan(hidden=cfg.hidden)
     else:
@@ -111,11 +114,20 @@ def subsample(windows: list, n: int | None, seed: int) -> list:
     return [windows[i] for i in idx]
 
 
+def _forward(model, b: dict) -> torch.Tensor:
+    """The model on a training batch (`collate_windows`), each window's own ego future as its
+    plan, and its kind for a model that reads it."""
+    from epgsim.predict.base import plan_kind_kwargs
+
+    return model(b["history"], b["history_valid"], b["category"], b["agent_mask"], b["ego_plan"],
+                 **plan_kind_kwargs(model, b["kind"]))
+
+
 def batch_loss(model, b: dict, planned_behind_weight: float = 1.0) -> torch.Tensor:
     from epgsim.data.windows import WINDOW_KINDS
     from epgsim.predict.base import displacement_loss
 
-    pred = model(b["history"], b["history_valid"], b["category"], b["agent_mask"], b["ego_plan"])
+    pred = _forward(model, b)
     weight = None
     if planned_behind_weight != 1.0:
         planned = b["kind"] == WINDOW_KINDS.index("planned")  # (B,)
@@ -133,7 +145,7 @@ def validation_ade(model, windows: list, batch_size: int) -> float:
     total, count = 0.0, 0
     for i in range(0, len(windows), batch_size):
         b = collate_windows(windows[i:i + batch_size])
-        pred = model(b["history"], b["history_valid"], b["category"], b["agent_mask"], b["ego_plan"])
+        pred = _forward(model, b)
         m = b["future_valid"] & b["agent_mask"][..., None]
         m[:, 0] = False
         err = torch.linalg.vector_norm(pred - b["future"], dim=-1)
