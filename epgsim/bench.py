@@ -299,6 +299,91 @@ def bench_branch_tail(scenario: str | Path, seeds: tuple[int, ...] = (101, 102),
     }
 
 
+def bench_noise(scenario: str | Path, seeds: tuple[int, ...] = (101, 102, 103), every_s: float = 5.0,
+                other_seed_offset: int = 10007, log: Callable[[str], None] = print) -> dict:
+    """How much of the true plan effect is the traffic's own randomness: along a main line that
+    keeps its lane, every ``every_s`` from the first decision, the counterfactual step (every
+    plan of the scenario played for 5 s, branches in full) is taken twice from the same state:
+    as `epgsim run` takes it, and with the simulation reloaded under another RNG seed
+    (`SumoBackend.reseeded`): the same vehicles, positions and speeds, other driver noise.
+
+    Measured, with the averages of `epgsim.report.counterfactual_errors` (mean over the valid
+    points of the window's neighbours, each plan against `keep`; "behind": neighbours behind
+    the ego at the decision): the true plan effect |A_k - A_keep|; how far the other noise
+    moves the `keep` future, |B_keep - A_keep|; and how far it moves the plan effect itself,
+    |(B_k - B_keep) - (A_k - A_keep)|. A predictor of the plan effect that were exact under one
+    draw of the noise would have that last error under the other; one that predicted the
+    expected effect, about 1/sqrt(2) of it (for Gaussian noise exactly)."""
+    import numpy as np
+
+    from epgsim.branches import BranchRunner
+    from epgsim.data.windows import N_FUTURE, N_HISTORY
+    from epgsim.loop import run_backend, start_counterfactual_step
+    from planners.base import load_planner
+
+    sc = load_scenario(scenario)
+    planner = load_planner(sc.planner, sc)
+    every = round(every_s / STEP_S)
+    n_steps = round(sc.duration_s / STEP_S)
+    parts: dict[str, list] = {k: [] for k in ("effect", "effect_behind", "keep_moved", "keep_moved_behind",
+                                              "effect_moved", "effect_moved_behind")}
+    decisions = 0
+    runner = BranchRunner()
+    for seed in seeds:
+        root = run_backend(sc)
+        try:
+            scenes = [root.reset(seed)]
+            k = 0
+            while k + N_FUTURE <= n_steps:
+                if k >= N_HISTORY - 1 and (k - (N_HISTORY - 1)) % every == 0:
+                    a = start_counterfactual_step(root, scenes, sc, planner, "library", {}, (), runner).finish()
+                    other = root.reseeded(seed + other_seed_offset)
+                    try:
+                        b = start_counterfactual_step(other, scenes, sc, planner, "library", {}, (), runner).finish()
+                    finally:
+                        other.close()
+                    v = a.true_valid & b.true_valid
+                    v[:, 0] = False  # the ego: its path is the plan in both
+                    behind = (a.window.history[:, -1, 0] < 0)[:, None]
+                    kk = a.plan_names.index("keep")
+                    moved = np.linalg.norm(b.true[kk] - a.true[kk], axis=-1)
+                    parts["keep_moved"].append(moved[v[kk]])
+                    parts["keep_moved_behind"].append(moved[v[kk] & behind])
+                    for j in range(len(a.plan_names)):
+                        if j == kk:
+                            continue
+                        both = v[j] & v[kk]
+                        ea, eb = a.true[j] - a.true[kk], b.true[j] - b.true[kk]
+                        m, d = np.linalg.norm(ea, axis=-1), np.linalg.norm(eb - ea, axis=-1)
+                        parts["effect"].append(m[both])
+                        parts["effect_behind"].append(m[both & behind])
+                        parts["effect_moved"].append(d[both])
+                        parts["effect_moved_behind"].append(d[both & behind])
+                    decisions += 1
+                    log(f"seed {seed} t = {a.t_s:.1f} s: keep moved {moved[v[kk]].mean() if v[kk].any() else 0:.2f} m")
+                scenes.append(root.step(KEEP))
+                k += 1
+        finally:
+            root.close()
+    mean = {k: round(float(np.concatenate(p).mean()), 4) if p and np.concatenate(p).size else None
+            for k, p in parts.items()}
+    ratio = lambda a, b: round(a / b, 4) if a is not None and b else None  # noqa: E731
+    return {
+        "what": "the true futures of every plan from the same states, played as `epgsim run` plays them and "
+                "reloaded under another RNG seed (other driver noise), main line keeping its lane",
+        "scenario": str(scenario), "seeds": list(seeds), "other_seed_offset": other_seed_offset,
+        "every_s": every_s, "decisions": decisions,
+        "true_plan_effect_mean_m": mean["effect"], "true_plan_effect_behind_mean_m": mean["effect_behind"],
+        "keep_moved_by_noise_mean_m": mean["keep_moved"], "keep_moved_by_noise_behind_mean_m": mean["keep_moved_behind"],
+        "plan_effect_moved_by_noise_mean_m": mean["effect_moved"],
+        "plan_effect_moved_by_noise_behind_mean_m": mean["effect_moved_behind"],
+        "plan_effect_moved_by_noise_behind_share": ratio(mean["effect_moved_behind"], mean["effect_behind"]),
+        "expected_effect_predictor_error_behind_share": ratio(
+            None if mean["effect_moved_behind"] is None else mean["effect_moved_behind"] / 2 ** 0.5, mean["effect_behind"]),
+        "sumo": _sumo_version(),
+    }
+
+
 def _lateral_stats(scenes) -> tuple[int, int, float]:
     """(lane switches, steps with a lateral move over 0.3 m, the largest lateral move [m]) of
     the vehicles other than the ego, over consecutive Scenes (0.2 s apart)."""

@@ -472,6 +472,28 @@ def bench_tail(file: str, seeds: str, every_s: float, json_out: str) -> int:
     return 0
 
 
+@bench.command("noise")
+@click.argument("file", type=click.Path(dir_okay=False), default="scenarios/us101_onramp.yaml")
+@click.option("--seeds", default="101,102,103", show_default=True, help="comma-separated")
+@click.option("--every", "every_s", type=click.FloatRange(0.2, 60), default=5.0, show_default=True,
+              help="seconds between the compared decisions")
+@click.option("--json", "json_out", type=click.Path(dir_okay=False), default="results/bench/plan_effect_noise.json",
+              show_default=True)
+def bench_noise(file: str, seeds: str, every_s: float, json_out: str) -> int:
+    """How much of the true plan effect another draw of the drivers' noise moves."""
+    from epgsim.bench import bench_noise as run
+
+    load_scenario(file)  # a bad file: one clear error before anything runs
+    result = run(file, _seed_list(seeds), every_s, log=click.echo)
+    click.echo(f"{result['decisions']} decisions: true plan effect behind the ego {result['true_plan_effect_behind_mean_m']} m; "
+               f"another noise draw moves it by {result['plan_effect_moved_by_noise_behind_mean_m']} m "
+               f"({result['plan_effect_moved_by_noise_behind_share']} of it) and the keep future by "
+               f"{result['keep_moved_by_noise_behind_mean_m']} m")
+    write_json(json_out, result)
+    click.echo(f"wrote {json_out}")
+    return 0
+
+
 @bench.command("reload")
 @click.argument("file", type=click.Path(dir_okay=False), default="scenarios/us101_onramp.yaml")
 @click.option("--seeds", default="101,102", show_default=True, help="comma-separated")

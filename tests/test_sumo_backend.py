@@ -188,6 +188,29 @@ def test_rebase_then_branch_is_exact(env):
         x.close()
 
 
+def test_reseeded_branch_starts_from_the_same_state_with_other_noise(env):
+    """`SumoBackend.reseeded`: the same vehicles where they were, other driver noise from then
+    on; its own branches are exact among themselves; the parent's future is untouched."""
+    plain, other = env.branch(), env.reseeded(12345)
+    assert other._args[other._args.index("--seed") + 1] == "12345"
+    assert env._args[env._args.index("--seed") + 1] == "3"  # the parent keeps its seed
+    a, b = play(plain, [KEEP] * 25), play(other, [KEEP] * 25)
+
+    def apart(sa, sb):  # largest position difference of the vehicles in both scenes [m]
+        common, ia, ib = np.intersect1d(sa.ids, sb.ids, return_indices=True)
+        assert len(common) > 20
+        return float(np.abs(sa.xy[ia] - sb.xy[ib]).max())
+
+    assert apart(a[0], b[0]) < 0.5  # one step on, nearly the same place
+    assert apart(a[-1], b[-1]) > 0.0  # but other futures
+    c1, c2 = other.branch(), other.branch()
+    assert max_diff(play(c1, [KEEP] * 5), play(c2, [KEEP] * 5)) == 0.0
+    again = env.branch()
+    assert max_diff(play(again, [KEEP] * 25), a) == 0.0
+    for h in (plain, other, c1, c2, again):
+        h.close()
+
+
 def test_worker_processes_play_branches_exactly(env):
     import pickle
 

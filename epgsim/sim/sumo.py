@@ -416,6 +416,18 @@ class SumoBackend:
             _Process.active = None  # both restart from the origin: identical futures
         return child
 
+    def reseeded(self, seed: int) -> "SumoBackend":
+        """A branch of the present state whose simulation reloads it under another RNG seed:
+        the same vehicles, positions and speeds, other driver noise from now on (SUMO restores
+        a saved generator by replaying its draw count from ``--seed``). Not an exact branch, on
+        purpose: it measures how far the traffic's own randomness alone moves the futures
+        (`epgsim bench noise`)."""
+        child = self.branch()
+        args = list(child._args)
+        args[args.index("--seed") + 1] = str(int(seed))
+        child._args = args
+        return child
+
     def rebase(self) -> None:
         """Make the present state this handle's origin (saved now), so that switching it in
         later reloads it without replaying any moves. The state it describes is unchanged, but
