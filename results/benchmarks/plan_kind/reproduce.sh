@@ -14,4 +14,4 @@ $E eval --data data/ngsim_dev/test --checkpoint epg_mgcn_plan_kind=$M/epg_mgcn_p
 .venv/bin/python $D/read_as.py $M/epg_mgcn_plan_kind.pt data/test_us101_v3 $D/read_as.json
 # (d): the closed loop on seeds 101-105 with the new checkpoint (the default's: results/seeds_default)
 $E seeds $D/us101_onramp_plan_kind.yaml --seeds 101,102,103,104,105 --out $D/seeds && rm $D/seeds/seed-*/decisions.csv
-.venv/bin/python $D/judge.py > $D/outcome.txt
+.venv/bin/python results/benchmarks/judge_checkpoint.py $D epg_mgcn_plan_kind $M/epg_mgcn_plan_kind.pt > $D/outcome.txt

@@ -1,15 +1,18 @@
-"""The plan-kind experiment judged by its pre-registered rule (adoption_rule.txt beside this
-file), from the files reproduce.sh writes; prints every condition with its numbers.
+"""A candidate checkpoint judged by the session-9 adoption rule (results/benchmarks/plan_kind/
+adoption_rule.txt; results/benchmarks/branches5/ has the same conditions), from the files its
+experiment's reproduce.sh writes into DIR: eval_synthetic.json and eval_ngsim.json (the
+candidate as NAME beside the default as epg_mgcn) and seeds/ (`epgsim seeds` on 101-105 with the
+candidate); the default's closed loop is results/seeds_default. Prints every condition.
 
-    .venv/bin/python results/benchmarks/plan_kind/judge.py > results/benchmarks/plan_kind/outcome.txt
+    .venv/bin/python results/benchmarks/judge_checkpoint.py DIR NAME CKPT > DIR/outcome.txt
 """
 
 import json
+import sys
 from pathlib import Path
 
-D = Path(__file__).parent
 SEEDS = (101, 102, 103, 104, 105)
-NEW, OLD = "epg_mgcn_plan_kind", "epg_mgcn"
+OLD = "epg_mgcn"
 
 
 def load(p):
@@ -29,14 +32,15 @@ def closed_loop(root: Path) -> dict:
     return {"share": err / true, "err": err, "true": true, "ttc": ttc, "collisions": coll}
 
 
-def main() -> None:
+def main(d: str, new: str, ckpt: str) -> None:
     from epgsim.evaluate.accuracy import training_wall_s
     from epgsim.predict.checkpoint import load as load_checkpoint
 
+    D, NEW = Path(d), new
     syn = load(D / "eval_synthetic.json")["models"]
     ngs = load(D / "eval_ngsim.json")["models"]
-    new_cl, old_cl = closed_loop(D / "seeds"), closed_loop(D.parent.parent / "seeds_default")
-    _, _, meta = load_checkpoint("data/models/epg_mgcn_plan_kind.pt")
+    new_cl, old_cl = closed_loop(D / "seeds"), closed_loop(Path(__file__).parent.parent / "seeds_default")
+    _, _, meta = load_checkpoint(ckpt)
     minutes = training_wall_s(meta["history"]) / 60
     rows = [
         ("a", "ADE planned, behind the ego [m]", syn[NEW]["planned_behind"]["ade"], syn[OLD]["planned_behind"]["ade"],
@@ -54,8 +58,8 @@ def main() -> None:
          "not more than the default's"),
         ("e", "training loop [min]", minutes, 60.0, minutes <= 60.0, "at most 60"),
     ]
-    print("The plan-kind experiment against adoption_rule.txt (written by judge.py).")
-    print("condition | quantity | epg_mgcn_plan_kind | default (or bound) | rule | holds")
+    print(f"{NEW} against {D}/adoption_rule.txt (written by results/benchmarks/judge_checkpoint.py).")
+    print(f"condition | quantity | {NEW} | default (or bound) | rule | holds")
     for cond, what, new, old, ok, rule in rows:
         print(f"({cond}) | {what} | {new:.4f} | {old:.4f} | {rule} | {'yes' if ok else 'NO'}")
     adopt = all(r[4] for r in rows)
@@ -65,4 +69,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(*sys.argv[1:4])
