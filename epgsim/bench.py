@@ -189,6 +189,29 @@ def bench_run(scenario: str | Path, repeats: int = 3, workers: int | None = None
     }
 
 
+def _keeping_decisions(sc, seeds: tuple[int, ...], every_s: float):
+    """Along `epgsim run`'s world with the ego keeping its lane, every ``every_s`` from the
+    first decision (3 s of history) while 5 s of future fit: (seed, the main line's backend,
+    its scenes so far). The backend is closed after each seed."""
+    from epgsim.data.windows import N_FUTURE, N_HISTORY
+    from epgsim.loop import run_backend
+
+    every = round(every_s / STEP_S)
+    n_steps = round(sc.duration_s / STEP_S)
+    for seed in seeds:
+        root = run_backend(sc)
+        try:
+            scenes = [root.reset(seed)]
+            k = 0
+            while k + N_FUTURE <= n_steps:
+                if k >= N_HISTORY - 1 and (k - (N_HISTORY - 1)) % every == 0:
+                    yield seed, root, scenes
+                scenes.append(root.step(KEEP))
+                k += 1
+        finally:
+            root.close()
+
+
 def bench_branch_tail(scenario: str | Path, seeds: tuple[int, ...] = (101, 102), every_s: float = 2.0,
                       log: Callable[[str], None] = print) -> dict:
     """What the run world's narrowed branch tails (`epgsim.loop.FAR_AHEAD_M`) change, and save.
@@ -204,75 +227,62 @@ def bench_branch_tail(scenario: str | Path, seeds: tuple[int, ...] = (101, 102),
     import numpy as np
 
     from epgsim.branches import BranchRunner
-    from epgsim.loop import FAR_AHEAD_M, run_backend, start_counterfactual_step
+    from epgsim.loop import FAR_AHEAD_M, start_counterfactual_step
     from epgsim.evaluate.scoring import best_plan
-    from epgsim.data.windows import N_FUTURE, N_HISTORY
     from planners.base import load_planner
 
     sc = load_scenario(scenario)
     planner = load_planner(sc.planner, sc)
     period = round(1.0 / STEP_S)
-    every = round(every_s / STEP_S)
-    n_steps = round(sc.duration_s / STEP_S)
     dev_before, dev_after, dev_control, eff_dev, eff_true, beh_dev, beh_true = [], [], [], [], [], [], []
     score_diff, oracle_same, ttc_flips, col_flips, plans_n, ms_full, ms_narrow = [], [], 0, 0, 0, [], []
     runner = BranchRunner()
-    for seed in seeds:
-        root = run_backend(sc)
+    for seed, root, scenes in _keeping_decisions(sc, seeds, every_s):
+        t0 = time.perf_counter()
+        full = start_counterfactual_step(root, scenes, sc, planner, "library", {}, (), runner).finish()
+        t1 = time.perf_counter()
+        narrow = start_counterfactual_step(root, scenes, sc, planner, "library", {}, (), runner,
+                                           snapshot_at=period).finish()
+        t2 = time.perf_counter()
+        ms_full.append(1000 * (t1 - t0))
+        ms_narrow.append(1000 * (t2 - t1))
+        # the control: twice as far ahead, where the traffic cannot matter at all
+        root.far_ahead_m = 2 * FAR_AHEAD_M
         try:
-            scenes = [root.reset(seed)]
-            k = 0
-            while k + N_FUTURE <= n_steps:
-                if k >= N_HISTORY - 1 and (k - (N_HISTORY - 1)) % every == 0:
-                    t0 = time.perf_counter()
-                    full = start_counterfactual_step(root, scenes, sc, planner, "library", {}, (), runner).finish()
-                    t1 = time.perf_counter()
-                    narrow = start_counterfactual_step(root, scenes, sc, planner, "library", {}, (), runner,
-                                                       snapshot_at=period).finish()
-                    t2 = time.perf_counter()
-                    ms_full.append(1000 * (t1 - t0))
-                    ms_narrow.append(1000 * (t2 - t1))
-                    # the control: twice as far ahead, where the traffic cannot matter at all
-                    root.far_ahead_m = 2 * FAR_AHEAD_M
-                    try:
-                        far = start_counterfactual_step(root, scenes, sc, planner, "library", {}, (), runner,
-                                                        snapshot_at=period).finish()
-                    finally:
-                        root.far_ahead_m = FAR_AHEAD_M
-                    vc = full.true_valid & far.true_valid
-                    vc[:, 0] = False
-                    dev_control.append(np.linalg.norm(full.true - far.true, axis=-1)[:, :, period:][vc[:, :, period:]])
-                    v = full.true_valid & narrow.true_valid
-                    v[:, 0] = False  # the ego: its path is the plan in both
-                    d = np.linalg.norm(full.true - narrow.true, axis=-1)
-                    dev_before.append(d[:, :, :period][v[:, :, :period]])
-                    dev_after.append(d[:, :, period:][v[:, :, period:]])
-                    kk = full.plan_names.index("keep")
-                    behind = full.window.history[:, -1, 0] < 0
-                    for j in range(len(full.plan_names)):
-                        if j == kk:
-                            continue
-                        both = v[j] & v[kk]
-                        ef, en = full.true[j] - full.true[kk], narrow.true[j] - narrow.true[kk]
-                        e, m = np.linalg.norm(en - ef, axis=-1), np.linalg.norm(ef, axis=-1)
-                        eff_dev.append(e[both])
-                        eff_true.append(m[both])
-                        beh_dev.append(e[both & behind[:, None]])
-                        beh_true.append(m[both & behind[:, None]])
-                    sf, sn = full.scores["true"], narrow.scores["true"]
-                    score_diff.append(np.abs(sf - sn))
-                    names = list(full.plan_names)
-                    oracle_same.append(best_plan(dict(zip(names, sf.tolist())))
-                                       == best_plan(dict(zip(names, sn.tolist()))))
-                    for a, b in zip(full.safety["true"], narrow.safety["true"]):
-                        ttc_flips += a["ttc_violation"] != b["ttc_violation"]
-                        col_flips += a["collided"] != b["collided"]
-                    plans_n += len(names)
-                    log(f"seed {seed} t = {full.t_s:.1f} s: {ms_full[-1]:.0f} ms in full, {ms_narrow[-1]:.0f} ms narrowed")
-                scenes.append(root.step(KEEP))
-                k += 1
+            far = start_counterfactual_step(root, scenes, sc, planner, "library", {}, (), runner,
+                                            snapshot_at=period).finish()
         finally:
-            root.close()
+            root.far_ahead_m = FAR_AHEAD_M
+        vc = full.true_valid & far.true_valid
+        vc[:, 0] = False
+        dev_control.append(np.linalg.norm(full.true - far.true, axis=-1)[:, :, period:][vc[:, :, period:]])
+        v = full.true_valid & narrow.true_valid
+        v[:, 0] = False  # the ego: its path is the plan in both
+        d = np.linalg.norm(full.true - narrow.true, axis=-1)
+        dev_before.append(d[:, :, :period][v[:, :, :period]])
+        dev_after.append(d[:, :, period:][v[:, :, period:]])
+        kk = full.plan_names.index("keep")
+        behind = full.window.history[:, -1, 0] < 0
+        for j in range(len(full.plan_names)):
+            if j == kk:
+                continue
+            both = v[j] & v[kk]
+            ef, en = full.true[j] - full.true[kk], narrow.true[j] - narrow.true[kk]
+            e, m = np.linalg.norm(en - ef, axis=-1), np.linalg.norm(ef, axis=-1)
+            eff_dev.append(e[both])
+            eff_true.append(m[both])
+            beh_dev.append(e[both & behind[:, None]])
+            beh_true.append(m[both & behind[:, None]])
+        sf, sn = full.scores["true"], narrow.scores["true"]
+        score_diff.append(np.abs(sf - sn))
+        names = list(full.plan_names)
+        oracle_same.append(best_plan(dict(zip(names, sf.tolist())))
+                           == best_plan(dict(zip(names, sn.tolist()))))
+        for a, b in zip(full.safety["true"], narrow.safety["true"]):
+            ttc_flips += a["ttc_violation"] != b["ttc_violation"]
+            col_flips += a["collided"] != b["collided"]
+        plans_n += len(names)
+        log(f"seed {seed} t = {full.t_s:.1f} s: {ms_full[-1]:.0f} ms in full, {ms_narrow[-1]:.0f} ms narrowed")
     cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0)  # noqa: E731
     mean = lambda parts: round(float(cat(parts).mean()), 4) if cat(parts).size else None  # noqa: E731
     return {
@@ -317,54 +327,41 @@ def bench_noise(scenario: str | Path, seeds: tuple[int, ...] = (101, 102, 103), 
     import numpy as np
 
     from epgsim.branches import BranchRunner
-    from epgsim.data.windows import N_FUTURE, N_HISTORY
-    from epgsim.loop import run_backend, start_counterfactual_step
+    from epgsim.loop import start_counterfactual_step
     from planners.base import load_planner
 
     sc = load_scenario(scenario)
     planner = load_planner(sc.planner, sc)
-    every = round(every_s / STEP_S)
-    n_steps = round(sc.duration_s / STEP_S)
     parts: dict[str, list] = {k: [] for k in ("effect", "effect_behind", "keep_moved", "keep_moved_behind",
                                               "effect_moved", "effect_moved_behind")}
     decisions = 0
     runner = BranchRunner()
-    for seed in seeds:
-        root = run_backend(sc)
+    for seed, root, scenes in _keeping_decisions(sc, seeds, every_s):
+        a = start_counterfactual_step(root, scenes, sc, planner, "library", {}, (), runner).finish()
+        other = root.reseeded(seed + other_seed_offset)
         try:
-            scenes = [root.reset(seed)]
-            k = 0
-            while k + N_FUTURE <= n_steps:
-                if k >= N_HISTORY - 1 and (k - (N_HISTORY - 1)) % every == 0:
-                    a = start_counterfactual_step(root, scenes, sc, planner, "library", {}, (), runner).finish()
-                    other = root.reseeded(seed + other_seed_offset)
-                    try:
-                        b = start_counterfactual_step(other, scenes, sc, planner, "library", {}, (), runner).finish()
-                    finally:
-                        other.close()
-                    v = a.true_valid & b.true_valid
-                    v[:, 0] = False  # the ego: its path is the plan in both
-                    behind = (a.window.history[:, -1, 0] < 0)[:, None]
-                    kk = a.plan_names.index("keep")
-                    moved = np.linalg.norm(b.true[kk] - a.true[kk], axis=-1)
-                    parts["keep_moved"].append(moved[v[kk]])
-                    parts["keep_moved_behind"].append(moved[v[kk] & behind])
-                    for j in range(len(a.plan_names)):
-                        if j == kk:
-                            continue
-                        both = v[j] & v[kk]
-                        ea, eb = a.true[j] - a.true[kk], b.true[j] - b.true[kk]
-                        m, d = np.linalg.norm(ea, axis=-1), np.linalg.norm(eb - ea, axis=-1)
-                        parts["effect"].append(m[both])
-                        parts["effect_behind"].append(m[both & behind])
-                        parts["effect_moved"].append(d[both])
-                        parts["effect_moved_behind"].append(d[both & behind])
-                    decisions += 1
-                    log(f"seed {seed} t = {a.t_s:.1f} s: keep moved {moved[v[kk]].mean() if v[kk].any() else 0:.2f} m")
-                scenes.append(root.step(KEEP))
-                k += 1
+            b = start_counterfactual_step(other, scenes, sc, planner, "library", {}, (), runner).finish()
         finally:
-            root.close()
+            other.close()
+        v = a.true_valid & b.true_valid
+        v[:, 0] = False  # the ego: its path is the plan in both
+        behind = (a.window.history[:, -1, 0] < 0)[:, None]
+        kk = a.plan_names.index("keep")
+        moved = np.linalg.norm(b.true[kk] - a.true[kk], axis=-1)
+        parts["keep_moved"].append(moved[v[kk]])
+        parts["keep_moved_behind"].append(moved[v[kk] & behind])
+        for j in range(len(a.plan_names)):
+            if j == kk:
+                continue
+            both = v[j] & v[kk]
+            ea, eb = a.true[j] - a.true[kk], b.true[j] - b.true[kk]
+            m, d = np.linalg.norm(ea, axis=-1), np.linalg.norm(eb - ea, axis=-1)
+            parts["effect"].append(m[both])
+            parts["effect_behind"].append(m[both & behind])
+            parts["effect_moved"].append(d[both])
+            parts["effect_moved_behind"].append(d[both & behind])
+        decisions += 1
+        log(f"seed {seed} t = {a.t_s:.1f} s: keep moved {moved[v[kk]].mean() if v[kk].any() else 0:.2f} m")
     mean = {k: round(float(np.concatenate(p).mean()), 4) if p and np.concatenate(p).size else None
             for k, p in parts.items()}
     ratio = lambda a, b: round(a / b, 4) if a is not None and b else None  # noqa: E731

@@ -2,6 +2,18 @@
 
 import numpy as np
 
+#: a small SUMO on-ramp world (3 lanes, 1.2 km) as a scenario mapping: the SUMO backend tests
+#: (`parse_scenario(TINY_ONRAMP)`) and the benchmark tests (written to a YAML file)
+TINY_ONRAMP = {
+    "name": "tiny", "backend": "sumo", "duration_s": 20,
+    "road": {"type": "onramp", "lanes": 3, "length_m": 1200,
+             "ramp": {"merge_x_m": 250, "accel_lane_length_m": 120, "demand_vph": 500},
+             "bottleneck": {"start_x_m": 1000, "length_m": 150, "speed_limit_mps": 9.0}},
+    "traffic": {"demand_vph_per_lane": [1900, 2000, 2100], "warmup_s": 70,
+                "mix": {"car": 0.7, "truck": 0.2, "motorcycle": 0.1}},
+    "ego": {"lane": 1, "start_x_m": 500},
+}
+
 
 def play(backend, commands):
     """The scenes after each command."""

@@ -3,17 +3,10 @@ moves the futures."""
 
 import yaml
 
+from backend_checks import TINY_ONRAMP
 from epgsim.bench import bench_noise
 
-TINY = {
-    "name": "tiny_noise", "backend": "sumo", "duration_s": 8,
-    "road": {"type": "onramp", "lanes": 3, "length_m": 1200,
-             "ramp": {"merge_x_m": 250, "accel_lane_length_m": 120, "demand_vph": 500},
-             "bottleneck": {"start_x_m": 1000, "length_m": 150, "speed_limit_mps": 9.0}},
-    "traffic": {"demand_vph_per_lane": [1900, 2000, 2100], "warmup_s": 70,
-                "mix": {"car": 0.7, "truck": 0.2, "motorcycle": 0.1}},
-    "ego": {"lane": 1, "start_x_m": 500},
-}
+TINY = {**TINY_ONRAMP, "name": "tiny_noise", "duration_s": 8}
 
 
 def test_bench_noise_same_seed_is_exact_and_another_seed_is_not(tmp_path):

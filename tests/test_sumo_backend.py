@@ -6,17 +6,9 @@ import pytest
 from epgsim.scenario import parse_scenario
 from epgsim.sim.base import Category, EgoCommand, KEEP
 from epgsim.sim.sumo import PRUNE_EVERY, SumoBackend
-from backend_checks import follower_of_ego, max_diff, play
+from backend_checks import TINY_ONRAMP, follower_of_ego, max_diff, play
 
-SCENARIO = parse_scenario({
-    "name": "tiny", "backend": "sumo", "duration_s": 20,
-    "road": {"type": "onramp", "lanes": 3, "length_m": 1200,
-             "ramp": {"merge_x_m": 250, "accel_lane_length_m": 120, "demand_vph": 500},
-             "bottleneck": {"start_x_m": 1000, "length_m": 150, "speed_limit_mps": 9.0}},
-    "traffic": {"demand_vph_per_lane": [1900, 2000, 2100], "warmup_s": 70,
-                "mix": {"car": 0.7, "truck": 0.2, "motorcycle": 0.1}},
-    "ego": {"lane": 1, "start_x_m": 500},
-})
+SCENARIO = parse_scenario(TINY_ONRAMP)
 
 
 @pytest.fixture(scope="module")
