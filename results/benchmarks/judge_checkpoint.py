@@ -29,7 +29,10 @@ def closed_loop(root: Path) -> dict:
         true += cf["true_plan_effect_behind"]
         ttc += d["selectors"]["epg_mgcn"]["ttc_violations"]
         coll += d["selectors"]["epg_mgcn"]["collisions"]
-    return {"share": err / true, "err": err, "true": true, "ttc": ttc, "collisions": coll}
+    regret = load(root / "selectors.json")["selectors"]["epg_mgcn"]["regret"]
+    ade = sum(load(root / f"seed-{s}" / "summary.json")["counterfactual"]["epg_mgcn"]["ade"] for s in SEEDS) / len(SEEDS)
+    return {"share": err / true, "err": err, "true": true, "ttc": ttc, "collisions": coll,
+            "regret": regret, "ade": ade}
 
 
 def main(d: str, new: str, ckpt: str) -> None:
@@ -66,6 +69,13 @@ def main(d: str, new: str, ckpt: str) -> None:
     print(f"adopt: {'yes' if adopt else 'no'}")
     print(f"closed loop, new: plan-effect error behind {new_cl['err']:.3f} of {new_cl['true']:.3f} m (sum over seeds); "
           f"default: {old_cl['err']:.3f} of {old_cl['true']:.3f} m")
+    print(f"closed loop, mean counterfactual ADE over the seeds: new {new_cl['ade']:.3f} m, default {old_cl['ade']:.3f} m; "
+          f"epg_mgcn selector's regret: new {new_cl['regret']:.3f}, default {old_cl['regret']:.3f}")
+    no_plan = load(Path(__file__).parent / "eval_synthetic_v3.json")["models"]["no_plan"]
+    for name, m in ((NEW, syn[NEW]), ("default", syn[OLD])):
+        print(f"{name}: ADE / CV {m['ade'] / syn['cv']['ade']:.3f}, RMSE@5s / CV {m['rmse_s']['5'] / syn['cv']['rmse_s']['5']:.3f}; "
+              f"below no-plan: planned windows {100 * (1 - m['planned']['ade'] / no_plan['planned']['ade']):.1f}%, "
+              f"behind the ego {100 * (1 - m['planned_behind']['ade'] / no_plan['planned_behind']['ade']):.1f}%")
 
 
 if __name__ == "__main__":
