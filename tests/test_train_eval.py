@@ -209,7 +209,7 @@ def test_planned_behind_weight_weights_the_followers_of_planned_windows():
 def test_plan_kind_model_trains_and_evaluates_with_each_windows_kind(tmp_path):
     """epg_mgcn_plan_kind: training and `epgsim eval` hand each window's kind to the model
     (0 natural, 1 planned); the closed loop's `TorchPredictor.predict` gives 1."""
-    from epgsim.predict.base import TorchPredictor, plan_kind_kwargs
+    from epgsim.predict.base import TorchPredictor, collate, plan_kind_kwargs
     from epgsim.predict.model import EPGMGCN, ModelConfig
 
     torch.manual_seed(0)
@@ -224,10 +224,9 @@ def test_plan_kind_model_trains_and_evaluates_with_each_windows_kind(tmp_path):
     assert r_nat != r_pla  # the same window, read as recorded and as counterfactual
     p = TorchPredictor(m)
     one = p.predict(pla, pla.ego_plan[None])
-    from epgsim.predict.base import collate
-
     b = collate([pla])
     np.testing.assert_allclose(one, p.predict_batch(b, pla.ego_plan[None, None], np.array([1]))[0], atol=1e-6)
+    assert np.abs(one - p.predict_batch(b, pla.ego_plan[None, None], np.array([0]))[0]).max() > 1e-4
     assert plan_kind_kwargs(m, None) == {} and plan_kind_kwargs(torch.nn.Linear(1, 1), np.array([1])) == {}
 
     rng = np.random.default_rng(1)
