@@ -192,3 +192,42 @@ def split_by_episode(windows: Sequence[Window], val_fraction: float, seed: int =
     train = [w for w in windows if w.scene_id not in val_scenes]
     val = [w for w in windows if w.scene_id in val_scenes]
     return train, val
+
+
+def decision_groups(windows: Sequence[Window]) -> list[list[int]]:
+    """Indices of the windows that share one decision: the same scene, ego and current time,
+    the same agents in the same order and the same history -- the main line's window and the
+    counterfactual branches played from it (`epgsim.data.episodes`), which differ only in the
+    ego's future and the futures it caused. Each group has 2+ members, the first in window
+    order first (the reference a plan effect is measured against); a window whose agents or
+    history differ from its group's first is left out of the group. Groups in the order of
+    their first member."""
+    by_key: dict[tuple, list[int]] = {}
+    for i, w in enumerate(windows):
+        by_key.setdefault((w.scene_id, w.ego_id, round(float(w.t_s), 6)), []).append(i)
+    groups = []
+    for members in by_key.values():
+        if len(members) < 2:
+            continue
+        r = windows[members[0]]
+        same = [members[0]] + [i for i in members[1:]
+                               if np.array_equal(windows[i].ids, r.ids)
+                               and np.array_equal(windows[i].history_valid, r.history_valid)
+                               and np.array_equal(windows[i].history, r.history)]
+        if len(same) >= 2:
+            groups.append(same)
+    return groups
+
+
+def collate_groups(windows: Sequence[Window], groups: Sequence[Sequence[int]]) -> dict:
+    """`collate_windows` of the members of ``groups`` (one after the other) plus ``ref`` (B,)
+    long: each window's group reference in the batch (the reference points at itself)."""
+    torch = _torch()
+    members, ref = [], []
+    for g in groups:
+        start = len(members)
+        members += [windows[i] for i in g]
+        ref += [start] * len(g)
+    b = collate_windows(members)
+    b["ref"] = torch.tensor(ref, dtype=torch.long)
+    return b

@@ -54,3 +54,20 @@ def error_by_step(err: np.ndarray, valid: np.ndarray) -> np.ndarray:
     n = valid.sum(axis=tuple(range(valid.ndim - 1)))
     s = np.where(valid, err, 0.0).sum(axis=tuple(range(valid.ndim - 1)))
     return np.where(n > 0, s / np.maximum(n, 1), np.nan)
+
+
+def plan_effect_mask(future_valid: np.ndarray, agent_mask: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """(B, N, F) bool: the points a plan effect is measured on in a batch of decision groups
+    (``ref`` (B,): each window's group reference; the windows of a group share their agents in
+    one order): valid in window i and in ref[i], real agents, not the ego (row 0), not a
+    reference window itself. numpy twin of `epgsim.predict.base.plan_effect_mask`."""
+    m = future_valid & future_valid[ref] & (agent_mask & agent_mask[ref])[..., None]
+    m[:, 0] = False
+    return m & (ref != np.arange(ref.shape[0]))[:, None, None]
+
+
+def plan_effect_error(pred: np.ndarray, future: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(error, true effect), each (B, N, F) [m]: ``|(pred - pred[ref]) - (future - future[ref])|``
+    and ``|future - future[ref]|`` (mask them with `plan_effect_mask`)."""
+    true = future - future[ref]
+    return np.linalg.norm((pred - pred[ref]) - true, axis=-1), np.linalg.norm(true, axis=-1)

@@ -7,7 +7,14 @@ an input). Subsets reported for each model:
   (the mean of the per-category ADEs of the categories present);
 - ``planned``: windows whose ego follows a planned (not natural) future;
 - ``planned_behind``: in those, the neighbours behind the ego (local x < 0 at the current
-  frame; every neighbour is in the ego's or an adjacent lane by construction).
+  frame; every neighbour is in the ego's or an adjacent lane by construction);
+- ``plan_effect`` (when the windows hold decision groups, `epgsim.data.dataset.decision_groups`:
+  a generated set's main-line window and its counterfactual branches): the offline plan-effect
+  error, as the closed loop's (`epgsim.report`) but against each group's first window instead
+  of `keep` -- the predicted displacement of every neighbour between a branch and the
+  reference, against the true one; ``error_m`` and ``true_m`` are means over the points, and
+  ``share`` = error / true effect (1 for a predictor that ignores the plan, such as CV); for
+  ``all`` neighbours and those ``behind`` the ego.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from typing import Callable
 
 import numpy as np
 
+from epgsim.data.dataset import decision_groups
 from epgsim.data.windows import WINDOW_KINDS, Window, stack_windows
 from epgsim.evaluate import metrics as M
 from epgsim.sim.base import CATEGORY_NAMES
@@ -81,7 +89,40 @@ def evaluate(predictors: dict[str, BatchPredictor], windows: list[Window], batch
         r["planned_behind"] = M.summary(err, vp & behind[..., None])
         r["error_by_step"] = M.error_by_step(err, valid).tolist()
         report["models"][name] = r
+    groups = decision_groups(windows)
+    if groups:
+        effect = plan_effect(predictors, windows, groups)
+        report["decision_groups"] = len(groups)
+        for name, r in effect.items():
+            report["models"][name]["plan_effect"] = r
     return report
+
+
+def plan_effect(predictors: dict[str, BatchPredictor], windows: list[Window], groups: list[list[int]],
+                groups_per_batch: int = 64) -> dict:
+    """{name: {"all": {...}, "behind": {...}}} with ``error_m``, ``true_m``, ``share`` and
+    ``points`` each: the plan-effect error over ``groups`` (module docstring)."""
+    sums = {k: {"all": np.zeros(3), "behind": np.zeros(3)} for k in predictors}  # error, true, points
+    for g0 in range(0, len(groups), groups_per_batch):
+        members, ref = [], []
+        for g in groups[g0:g0 + groups_per_batch]:
+            ref += [len(members)] * len(g)
+            members += [windows[i] for i in g]
+        ref = np.asarray(ref)
+        b = stack_windows(members)
+        b["kind"] = np.array([WINDOW_KINDS.index(w.kind) for w in members])
+        m = M.plan_effect_mask(b["future_valid"], b["agent_mask"], ref)
+        behind = m & (b["history"][:, :, -1, 0] < 0)[..., None]
+        for name, p in predictors.items():
+            err, true = M.plan_effect_error(p(b), b["future"], ref)
+            for part, mm in (("all", m), ("behind", behind)):
+                sums[name][part] += (err[mm].sum(), true[mm].sum(), mm.sum())
+    out = {}
+    for name, parts in sums.items():
+        out[name] = {part: {"error_m": float(e / max(n, 1)), "true_m": float(t / max(n, 1)),
+                            "share": float(e / t) if t > 0 else float("nan"), "points": int(n)}
+                     for part, (e, t, n) in parts.items()}
+    return out
 
 
 def plot_error_vs_horizon(report: dict, path, title: str = "") -> None:
@@ -113,4 +154,11 @@ def format_table(report: dict) -> str:
                      + "".join(f"{r['rmse_s'][k]:>9.3f}" for k in "15")
                      + f"{r['category_weighted_ade']:>8.3f}{r['planned']['ade']:>10.3f}{r['planned_behind']['ade']:>8.3f}")
     lines.append(f"{report['windows']} windows ({report['windows_planned']} planned)")
+    if "decision_groups" in report:
+        lines.append(f"plan-effect error / true effect over {report['decision_groups']} decisions "
+                     f"(branch against main line), all neighbours | behind the ego:")
+        for name, r in report["models"].items():
+            pe = r["plan_effect"]
+            lines.append(f"  {name:<12}{pe['all']['share']:>7.3f} ({pe['all']['error_m']:.3f} of {pe['all']['true_m']:.3f} m)"
+                         f"{pe['behind']['share']:>9.3f} ({pe['behind']['error_m']:.3f} of {pe['behind']['true_m']:.3f} m)")
     return "\n".join(lines)

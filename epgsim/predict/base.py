@@ -208,6 +208,36 @@ def displacement_loss(pred: torch.Tensor, future: torch.Tensor, future_valid: to
     return (d * w).sum() / w.sum().clamp_min(1.0)
 
 
+def plan_effect_mask(future_valid: torch.Tensor, agent_mask: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+    """(B, N, F) bool: the points `plan_effect_loss` averages over -- valid in window i and in
+    its reference ref[i], real agents, not the ego, and not a reference window itself."""
+    m = _point_mask(future_valid, agent_mask, True, torch) & _point_mask(future_valid[ref], agent_mask[ref], True, torch)
+    return m & (ref != torch.arange(ref.shape[0], device=ref.device))[:, None, None]
+
+
+def plan_effect_loss(pred: torch.Tensor, future: torch.Tensor, future_valid: torch.Tensor,
+                     agent_mask: torch.Tensor, ref: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
+    """Masked mean plan-effect error [m]: for each window i of a batch of decision groups
+    (`epgsim.data.dataset.collate_groups`; the windows of a group share their agents, in one
+    order, and their history), the predicted displacement of every neighbour from its own
+    group reference's prediction, ``pred[i] - pred[ref[i]]``, against the true one,
+    ``future[i] - future[ref[i]]``; the norm of the difference, averaged over the points valid
+    in both windows (ego row 0 and the references themselves excluded). 0 if nothing is valid.
+
+    Shapes: pred, future (B, N, F, 2), future_valid (B, N, F), agent_mask (B, N), ref (B,) long.
+    Why: the ADE loss asks for each future on its own; the error common to a group's windows
+    (what the history leaves open) dominates it, and the plan effect, the part that differs
+    between plans, is a small share of it. This loss is the plan-effect error of the closed
+    loop (`epgsim.report.counterfactual_errors`) made differentiable, with any group member,
+    not only `keep`, as the reference.
+    """
+    m = plan_effect_mask(future_valid, agent_mask, ref)
+    d = (pred - pred[ref]) - (future - future[ref])
+    err = torch.sqrt((d ** 2).sum(-1) + eps)
+    w = m.to(err.dtype)
+    return (err * w).sum() / w.sum().clamp_min(1.0)
+
+
 def masked_ade(pred: np.ndarray, future: np.ndarray, future_valid: np.ndarray,
                agent_mask: np.ndarray | None = None, exclude_ego: bool = True) -> float:
     """Mean displacement [m] over every valid (agent, step); nan if none. Shapes as

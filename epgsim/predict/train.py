@@ -50,6 +50,11 @@ class TrainConfig(BaseModel):
     #: windows, against 1 for every other agent: the plan effect lives in the followers' futures,
     #: a small share of all agents' points, so the plain ADE loss hardly asks for it (1: the ADE)
     planned_behind_weight: float = Field(1.0, ge=1.0, le=100.0)
+    #: weight of the plan-effect loss (`base.plan_effect_loss`) added to the ADE loss: at every
+    #: step ``pair_groups`` decision groups (`dataset.decision_groups`: the main line's window
+    #: and its counterfactual branches) drawn at random; 0: the ADE loss alone
+    pair_loss_weight: float = Field(0.0, ge=0.0, le=100.0)
+    pair_groups: int = Field(8, ge=1, le=1024)
 
 
 def load_train_config(path: str | None, **overrides) -> TrainConfig:
@@ -136,6 +141,38 @@ def batch_loss(model, b: dict, planned_behind_weight: float = 1.0) -> torch.Tens
     return displacement_loss(pred, b["future"], b["future_valid"], b["agent_mask"], agent_weight=weight)
 
 
+def pair_loss(model, windows: list, groups: list, gen: torch.Generator, n: int) -> torch.Tensor:
+    """`base.plan_effect_loss` on ``n`` of ``groups`` drawn with ``gen`` (with replacement)."""
+    from epgsim.data.dataset import collate_groups
+    from epgsim.predict.base import plan_effect_loss
+
+    pick = torch.randint(len(groups), (n,), generator=gen).tolist()
+    b = collate_groups(windows, [groups[k] for k in pick])
+    return plan_effect_loss(_forward(model, b), b["future"], b["future_valid"], b["agent_mask"], b["ref"])
+
+
+@torch.no_grad()
+def validation_plan_effect(model, windows: list, groups: list, n_per_batch: int = 64) -> tuple[float, float]:
+    """(mean plan-effect error, mean true plan effect) [m] over the neighbours of every
+    non-reference window of ``groups`` (`base.plan_effect_loss` without its eps; the true
+    effect is ``|future[i] - future[ref[i]]|`` on the same points)."""
+    from epgsim.data.dataset import collate_groups
+    from epgsim.predict.base import plan_effect_loss, plan_effect_mask
+
+    model.eval()
+    err = true = count = 0.0
+    for k in range(0, len(groups), n_per_batch):
+        b = collate_groups(windows, groups[k:k + n_per_batch])
+        pred = _forward(model, b)
+        m = plan_effect_mask(b["future_valid"], b["agent_mask"], b["ref"])
+        c = float(m.sum())
+        err += float(plan_effect_loss(pred, b["future"], b["future_valid"], b["agent_mask"], b["ref"], eps=0.0)) * c
+        true += float(torch.linalg.vector_norm(b["future"] - b["future"][b["ref"]], dim=-1)[m].sum())
+        count += c
+    model.train()
+    return err / max(count, 1.0), true / max(count, 1.0)
+
+
 @torch.no_grad()
 def validation_ade(model, windows: list, batch_size: int) -> float:
     """ADE [m] of the non-ego agents over ``windows`` (mean over valid points)."""
@@ -213,6 +250,13 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         best_state = st["best_model"]
         log(f"resuming after epoch {start_epoch} (best validation ADE {best:.3f} m)")
     loader = DataLoader(train_w, batch_size=cfg.batch_size, shuffle=True, generator=gen, collate_fn=collate_windows)
+    from epgsim.data.dataset import decision_groups
+
+    train_groups = decision_groups(train_w) if cfg.pair_loss_weight > 0 else []
+    if cfg.pair_loss_weight > 0 and not train_groups:
+        raise UserError(f"{data}: pair_loss_weight > 0 needs decision groups (counterfactual branches "
+                        f"of one decision, generation.branches_per_decision >= 1); the training split has none")
+    val_groups = decision_groups(val_w)
     bad = 0
     t0 = time.perf_counter()
     model.train()
@@ -223,6 +267,8 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         run_loss, n = 0.0, 0
         for b in bar:
             loss = batch_loss(model, b, cfg.planned_behind_weight)
+            if train_groups:
+                loss = loss + cfg.pair_loss_weight * pair_loss(model, train_w, train_groups, gen, cfg.pair_groups)
             if not torch.isfinite(loss):
                 bad += 1
                 if bad > cfg.max_bad_batches:
@@ -238,9 +284,15 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
             bar.set_postfix(loss=f"{run_loss / n:.3f}")
         sched.step()
         val = validation_ade(model, val_w, 512)
-        history.append({"epoch": epoch + 1, "train_loss": run_loss / max(n, 1), "val_ade": val,
-                        "lr": opt.param_groups[0]["lr"], "wall_s": round(time.perf_counter() - t0, 1)})
-        log(f"epoch {epoch + 1}: train loss {run_loss / max(n, 1):.3f} m, validation ADE {val:.3f} m")
+        entry = {"epoch": epoch + 1, "train_loss": run_loss / max(n, 1), "val_ade": val,
+                 "lr": opt.param_groups[0]["lr"], "wall_s": round(time.perf_counter() - t0, 1)}
+        effect = ""
+        if val_groups:
+            entry["val_plan_effect_error"], entry["val_true_plan_effect"] = validation_plan_effect(model, val_w, val_groups)
+            effect = (f", validation plan-effect error {entry['val_plan_effect_error']:.3f} m "
+                      f"of {entry['val_true_plan_effect']:.3f} m")
+        history.append(entry)
+        log(f"epoch {epoch + 1}: train loss {run_loss / max(n, 1):.3f} m, validation ADE {val:.3f} m{effect}")
         if val < best - 1e-6:
             best, stale = val, 0
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
