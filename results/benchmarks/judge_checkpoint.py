@@ -2,7 +2,10 @@
 adoption_rule.txt; results/benchmarks/branches5/ has the same conditions), from the files its
 experiment's reproduce.sh writes into DIR: eval_synthetic.json and eval_ngsim.json (the
 candidate as NAME beside the default as epg_mgcn) and seeds/ (`epgsim seeds` on 101-105 with the
-candidate); the default's closed loop is results/seeds_default. Prints every condition.
+candidate); the default's closed loop is results/seeds_default. Prints every condition, and
+beside them (not judged) the other checkpoints of the experiment found in those files (DIR/
+seeds_* closed loops, other models of the eval JSON) and the offline plan-effect error where
+`epgsim eval` gave it. A fine-tune's training time includes its starting checkpoint's.
 
     .venv/bin/python results/benchmarks/judge_checkpoint.py DIR NAME CKPT > DIR/outcome.txt
 """
@@ -45,6 +48,9 @@ def main(d: str, new: str, ckpt: str) -> None:
     new_cl, old_cl = closed_loop(D / "seeds"), closed_loop(Path(__file__).parent.parent / "seeds_default")
     _, _, meta = load_checkpoint(ckpt)
     minutes = training_wall_s(meta["history"]) / 60
+    while meta.get("init"):  # a fine-tune: its starting checkpoint's training counts too
+        _, _, meta = load_checkpoint(meta["init"])
+        minutes += training_wall_s(meta["history"]) / 60
     rows = [
         ("a", "ADE planned, behind the ego [m]", syn[NEW]["planned_behind"]["ade"], syn[OLD]["planned_behind"]["ade"],
          syn[NEW]["planned_behind"]["ade"] < syn[OLD]["planned_behind"]["ade"], "lower than the default's"),
@@ -59,7 +65,7 @@ def main(d: str, new: str, ckpt: str) -> None:
         ("d", "epg_mgcn TTC violations + collisions, seeds 101-105", new_cl["ttc"] + new_cl["collisions"],
          old_cl["ttc"] + old_cl["collisions"], new_cl["ttc"] + new_cl["collisions"] <= old_cl["ttc"] + old_cl["collisions"],
          "not more than the default's"),
-        ("e", "training loop [min]", minutes, 60.0, minutes <= 60.0, "at most 60"),
+        ("e", "training loop [min] (with the checkpoints it was fine-tuned from)", minutes, 60.0, minutes <= 60.0, "at most 60"),
     ]
     print(f"{NEW} against {D}/adoption_rule.txt (written by results/benchmarks/judge_checkpoint.py).")
     print(f"condition | quantity | {NEW} | default (or bound) | rule | holds")
@@ -71,8 +77,13 @@ def main(d: str, new: str, ckpt: str) -> None:
           f"default: {old_cl['err']:.3f} of {old_cl['true']:.3f} m")
     print(f"closed loop, mean counterfactual ADE over the seeds: new {new_cl['ade']:.3f} m, default {old_cl['ade']:.3f} m; "
           f"epg_mgcn selector's regret: new {new_cl['regret']:.3f}, default {old_cl['regret']:.3f}")
+    for other in sorted(D.glob("seeds_*")):  # other checkpoints of the experiment (not judged), e.g. a control
+        o = closed_loop(other)
+        print(f"closed loop, {other.name}: plan-effect error behind {o['err']:.3f} of {o['true']:.3f} m, share {o['share']:.4f}; "
+              f"TTC violations + collisions {o['ttc'] + o['collisions']}; mean counterfactual ADE {o['ade']:.3f} m; "
+              f"regret {o['regret']:.3f}")
     no_plan = load(Path(__file__).parent / "eval_synthetic_v3.json")["models"]["no_plan"]
-    for name, m in ((NEW, syn[NEW]), ("default", syn[OLD])):
+    for name, m in [(NEW, syn[NEW])] + [(k, v) for k, v in syn.items() if k not in (NEW, OLD, "cv")] + [("default", syn[OLD])]:
         print(f"{name}: ADE / CV {m['ade'] / syn['cv']['ade']:.3f}, RMSE@5s / CV {m['rmse_s']['5'] / syn['cv']['rmse_s']['5']:.3f}; "
               f"below no-plan: planned windows {100 * (1 - m['planned']['ade'] / no_plan['planned']['ade']):.1f}%, "
               f"behind the ego {100 * (1 - m['planned_behind']['ade'] / no_plan['planned_behind']['ade']):.1f}%")
@@ -80,3 +91,8 @@ def main(d: str, new: str, ckpt: str) -> None:
 
 if __name__ == "__main__":
     main(*sys.argv[1:4])
+    for name, m in load(Path(sys.argv[1]) / "eval_synthetic.json")["models"].items():
+        if "plan_effect" in m:  # `epgsim eval`'s offline plan-effect error (session 10 on)
+            pe = m["plan_effect"]
+            print(f"offline plan-effect error / true effect on the test set's decisions, {name}: all {pe['all']['share']:.3f}, "
+                  f"behind the ego {pe['behind']['share']:.3f} ({pe['behind']['error_m']:.3f} of {pe['behind']['true_m']:.3f} m)")
