@@ -96,7 +96,7 @@ def test_run_and_compare_smoke(tmp_path):
     assert bad.returncode == 2 and "unknown plan" in bad.stderr and "Traceback" not in bad.stderr
 
 
-def test_closed_loop_same_result_with_worker_processes():
+def test_closed_loop_same_result_with_worker_processes(tmp_path, monkeypatch):
     from epgsim.loop import SELECTORS, closed_loop
     from epgsim.predict.base import ConstantVelocityPredictor
 
@@ -104,18 +104,22 @@ def test_closed_loop_same_result_with_worker_processes():
     planner = load_planner(None, sc)
     import tempfile
 
+    # SUMO work directories go to a folder of this test's own (the worker processes inherit it),
+    # so that other epgsim processes on the machine do not change what it counts
+    monkeypatch.setenv("TMPDIR", str(tmp_path))  # the spawned root processes
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # this one and its forks
     workdirs = lambda: set(Path(tempfile.gettempdir()).glob("epgsim-sumo-*"))  # noqa: E731
     before = workdirs()
     loaded = []
 
     def loader():  # predictors may also come as a loader, called once while a worker warms up
-        loaded.append(1)
+        loaded.append(len(workdirs()))  # the warming worker's SUMO work directory is there now
         return {"cv": ConstantVelocityPredictor().predict}
 
     runs = [closed_loop(sc, 4, planner, "library", {"cv": ConstantVelocityPredictor().predict},
                         ("cv", "keep", "oracle"), workers=1),
             closed_loop(sc, 4, planner, "library", loader, ("cv", "keep", "oracle"), workers=2)]
-    assert loaded == [1]
+    assert len(loaded) == 1 and loaded[0] >= 1  # called once; the work directories are counted where they are
     a, b = runs
     assert len(a.decisions) == len(b.decisions) >= 3
     for da, db in zip(a.decisions, b.decisions):

@@ -239,3 +239,40 @@ def test_plan_kind_model_trains_and_evaluates_with_each_windows_kind(tmp_path):
     assert meta["history"][-1]["train_loss"] < meta["history"][0]["train_loss"]
     loaded, _, _ = ck.load(tmp_path / "m.pt")
     assert loaded.config.use_plan_kind
+
+
+def test_fine_tune_carries_the_record_of_its_starting_checkpoints(tmp_path):
+    """`--init`: the fine-tune's checkpoint holds its starting checkpoint's training record, so
+    that `training_chain` tells every stage from one file, even once the earlier files are gone."""
+    from epgsim.evaluate.accuracy import training_chain, training_wall_s
+
+    data = tiny_dataset(tmp_path)
+    cfg = TrainConfig(epochs=2, batch_size=16, hidden=8, val_fraction=0.34, lr_milestones=(10,), threads=1)
+    quiet = dict(progress=False, log=lambda s: None)
+    train(cfg, str(data), str(tmp_path / "a.pt"), **quiet)
+    train(cfg.model_copy(update={"epochs": 1, "lr": 1e-4}), str(data), str(tmp_path / "b.pt"), init=str(tmp_path / "a.pt"), **quiet)
+    train(cfg.model_copy(update={"epochs": 1, "lr": 1e-5}), str(data), str(tmp_path / "c.pt"), init=str(tmp_path / "b.pt"), **quiet)
+    (tmp_path / "a.pt").unlink()
+    (tmp_path / "b.pt").unlink()
+    _, _, meta = ck.load(tmp_path / "c.pt")
+    chain = training_chain(meta)
+    assert [len(m["history"]) for m in chain] == [2, 1, 1]
+    assert [m["train_config"]["lr"] for m in chain] == [cfg.lr, 1e-4, 1e-5]
+    assert chain[1]["init"] == str(tmp_path / "a.pt") and chain[0]["init"] is None
+    assert sum(training_wall_s(m["history"]) for m in chain) > training_wall_s(meta["history"])
+
+
+def test_accuracy_sections_merge_the_reports_of_one_test_set(tmp_path):
+    from epgsim.evaluate.accuracy import _merged
+
+    def rep(windows, **models):
+        return {"windows": windows, "windows_planned": 1, "models": models}
+
+    (tmp_path / "a.json").write_text(json.dumps(rep(10, cv={"ade": 2.0}, no_plan={"ade": 1.5}, epg_mgcn={"ade": 1.2})))
+    (tmp_path / "b.json").write_text(json.dumps(rep(10, cv={"ade": 2.0}, epg_mgcn={"ade": 1.0})))
+    (tmp_path / "c.json").write_text(json.dumps(rep(11, cv={"ade": 2.1})))
+    m = _merged(tmp_path, ("a.json", "b.json"))
+    assert {k: v["ade"] for k, v in m["models"].items()} == {"cv": 2.0, "no_plan": 1.5, "epg_mgcn": 1.0}
+    assert _merged(tmp_path, ("a.json", "missing.json")) is None
+    with pytest.raises(ValueError, match="not the same test set"):
+        _merged(tmp_path, ("a.json", "c.json"))

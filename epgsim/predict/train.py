@@ -204,6 +204,7 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
     from epgsim.data.dataset import collate_windows, open_windows, split_by_episode
     from epgsim.predict import checkpoint
 
+    init_info = None
     torch.set_num_threads(cfg.threads)
     torch.use_deterministic_algorithms(True)
     torch.manual_seed(cfg.seed)
@@ -219,12 +220,15 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         from epgsim.predict.checkpoint import CheckpointError, load, resolve
 
         try:
-            base, base_cfg, _ = load(resolve(init))
+            base, base_cfg, base_meta = load(resolve(init))
         except CheckpointError as e:
             raise UserError(str(e)) from None
         if base_cfg != mcfg:
             raise UserError(f"{init}: its model ({base_cfg}) is not the one configured ({mcfg})")
         model.load_state_dict(base.state_dict())
+        # the starting checkpoint's own record travels with the fine-tune, so that one file tells
+        # the whole training (its data, config, epochs and time), even where that file is gone
+        init_info = {"path": str(init), "record": init_record(base_meta)}
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(cfg.lr_milestones), gamma=cfg.lr_gamma)
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -298,20 +302,29 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
         else:
             stale += 1
-        meta = _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad, init)
+        meta = _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad, init_info)
         current = {k: v.detach().clone() for k, v in model.state_dict().items()}
         model.load_state_dict(best_state)
         checkpoint.save(out, model, mcfg, meta)
         model.load_state_dict(current)
         _save_state(state_path, model, opt, sched, gen, epoch + 1, best, best_state, stale, history, fingerprint, cfg)
     model.load_state_dict(best_state)
-    return _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad, init)
+    return _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad, init_info)
 
 
-def _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad, init=None) -> dict:
+#: what a fine-tune keeps of its starting checkpoint's metadata (``init_record``)
+INIT_RECORD_KEYS = ("model_name", "init", "init_record", "train_config", "data", "val", "history")
+
+
+def init_record(meta: dict) -> dict:
+    return {k: meta.get(k) for k in INIT_RECORD_KEYS}
+
+
+def _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad, init_info=None) -> dict:
     return {
         "model_name": cfg.model,
-        "init": None if init is None else str(init),
+        "init": None if init_info is None else init_info["path"],
+        "init_record": None if init_info is None else init_info["record"],
         "train_config": cfg.model_dump(mode="json"),
         "data": {"path": str(data), "content_hash": fingerprint, "windows": len(windows),
                  "train_windows": len(train_w), "val_windows": len(val_w)},
