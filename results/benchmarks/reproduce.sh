@@ -107,3 +107,9 @@ epgsim eval --data data/ngsim_dev/test --checkpoint vlstm=$M/vlstm_v3.pt --check
   --json $B/eval_ngsim_v3.json --plots $B/ngsim_v3
 python -m epgsim.evaluate.accuracy plan-signal data/test_us101_v3 $B/plan_signal_v3.json
 python -m epgsim.evaluate.accuracy table $B
+
+# Session 10: the shipped default and accuracy.md's first sections ("the shipped models") come
+# from these, in this order (each judge compares with results/seeds_default as it stood then):
+#   bash results/benchmarks/branches5/reproduce.sh          # the five-branch data and model
+#   bash results/benchmarks/pair_loss/reproduce.sh && bash results/benchmarks/pair_loss/adopt.sh
+#   bash results/benchmarks/pair_library/reproduce.sh && bash results/benchmarks/pair_library/adopt.sh

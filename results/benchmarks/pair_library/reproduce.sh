@@ -3,6 +3,8 @@
 # adoption_rule.txt). Needs data/models/epg_mgcn_b5.pt (results/benchmarks/branches5/
 # reproduce.sh), data/test_us101_v3 and data/ngsim_dev (results/benchmarks/reproduce.sh), and the
 # pair-loss default adopted (results/benchmarks/pair_loss/: its seeds_default is the baseline).
+# The judge (last line) compares with results/seeds_default as it stood before this adoption
+# (pair_loss: `git show 90fc8bc:results/seeds_default/...`; pair_library: the pair_loss default's).
 set -euo pipefail
 E=.venv/bin/epgsim; D=results/benchmarks/pair_library; M=data/models
 $E generate $D/us101_onramp_library.yaml --out data/train_us101_lib --episodes 200 --workers 2 --seed 1000

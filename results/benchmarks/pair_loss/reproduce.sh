@@ -2,6 +2,8 @@
 # Pair-loss experiment (session 10; the rule fixed before the loss existed: adoption_rule.txt).
 # Needs data/train_us101_b5 and data/models/epg_mgcn_b5.pt (results/benchmarks/branches5/
 # reproduce.sh makes them), data/test_us101_v3 and data/ngsim_dev (results/benchmarks/reproduce.sh).
+# The judge (last line) compares with results/seeds_default as it stood before this adoption
+# (pair_loss: `git show 90fc8bc:results/seeds_default/...`; pair_library: the pair_loss default's).
 set -euo pipefail
 E=.venv/bin/epgsim; D=results/benchmarks/pair_loss; M=data/models
 $E train --data data/train_us101_b5 --config $D/train_pair.yaml --model epg_mgcn --init $M/epg_mgcn_b5.pt --out $M/epg_mgcn_pair.pt
