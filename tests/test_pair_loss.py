@@ -28,7 +28,9 @@ def test_decision_groups_pairs_windows_of_one_decision_only():
     other_history = straight_window([20.0, 18.5, 22.0])  # same key, another history
     later = replace(straight_window([20.0, 18.0, 22.0]), t_s=4.0)  # another decision, alone
     elsewhere = replace(twin(a, 1.0), scene_id="s1")  # another scene
-    ws = [a, other_history, twin(a, -2.0), later, elsewhere, twin(a, 1.0)]
+    other_agents = replace(twin(a, 0.5), ids=np.array([0, 1, 7]))  # same key and history, other agents
+    other_valid = replace(twin(a, 0.5), history_valid=np.ones((3, 16), bool) & (np.arange(16) > 0))
+    ws = [a, other_history, twin(a, -2.0), later, elsewhere, twin(a, 1.0), other_agents, other_valid]
     assert decision_groups(ws) == [[0, 2, 5]]
     b = collate_groups(ws, [[0, 2, 5], [0, 5]])
     assert b["ref"].tolist() == [0, 0, 0, 3, 3]
@@ -45,7 +47,7 @@ def test_plan_effect_loss_exact():
     pred = torch.zeros(B, N, F, 2)
     pred[1, 1, :, 0] = 1.0
     pred[2, 2, :, 1] = 3.0
-    pred[:, 0] = 50.0  # the ego's row never counts
+    pred[1, 0] = 50.0  # the ego's row never counts (in a branch only, so that it does not cancel)
     valid = torch.ones(B, N, F, dtype=torch.bool)
     mask = torch.ones(B, N, dtype=torch.bool)
     ref = torch.tensor([0, 0, 0])
@@ -57,6 +59,11 @@ def test_plan_effect_loss_exact():
     # a padded agent 2 in window 2 drops out too
     mask[2, 2] = False
     assert float(plan_effect_loss(pred, future, valid, mask, ref, eps=0.0)) == pytest.approx(2 / 5)
+    # padding in the reference only drops the agent from its branches too
+    mask = torch.ones(B, N, dtype=torch.bool)
+    mask[0, 1] = False
+    valid = torch.ones(B, N, F, dtype=torch.bool)
+    assert float(plan_effect_loss(pred, future, valid, mask, ref, eps=0.0)) == pytest.approx(6 / 4)
     # a prediction that ignores the plan errs by the whole true effect
     assert float(plan_effect_loss(future * 0, future, torch.ones_like(valid), torch.ones_like(mask), ref,
                                   eps=0.0)) == pytest.approx(2 * 2 / 8)

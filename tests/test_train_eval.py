@@ -260,6 +260,13 @@ def test_fine_tune_carries_the_record_of_its_starting_checkpoints(tmp_path):
     assert [m["train_config"]["lr"] for m in chain] == [cfg.lr, 1e-4, 1e-5]
     assert chain[1]["init"] == str(tmp_path / "a.pt") and chain[0]["init"] is None
     assert sum(training_wall_s(m["history"]) for m in chain) > training_wall_s(meta["history"])
+    # a record from before `init_record` (the start only by its path): read from that path; a
+    # checkpoint fine-tuned in place (its start is itself) is one stage, not a loop
+    train(cfg, str(data), str(tmp_path / "d.pt"), **quiet)
+    _, _, d_meta = ck.load(tmp_path / "d.pt")
+    assert len(training_chain({**meta, "init": str(tmp_path / "d.pt"), "init_record": None})) == 2
+    assert training_chain({**d_meta, "init": str(tmp_path / "d.pt"), "init_record": None}) == [
+        {**d_meta, "init": str(tmp_path / "d.pt"), "init_record": None}]
 
 
 def test_accuracy_sections_merge_the_reports_of_one_test_set(tmp_path):

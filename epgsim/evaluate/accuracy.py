@@ -188,15 +188,21 @@ def training_chain(meta: dict) -> list[dict]:
     """A checkpoint's training and those it was fine-tuned from (``init_record``, which
     `epgsim train --init` stores), first trained first; a starting checkpoint recorded only by
     its path (before session 10) is read from that path if it exists, else left out."""
-    from epgsim.predict.checkpoint import CheckpointError, load
+    from epgsim.predict.checkpoint import CheckpointError, load, resolve
 
-    chain = [meta]
+    chain, seen = [meta], set()
     while chain[0].get("init"):
         rec = chain[0].get("init_record")
         if rec is None:
+            path = resolve(chain[0]["init"]).resolve()
+            if path in seen:  # fine-tuned in place: the file is this training's own
+                break
+            seen.add(path)
             try:
-                rec = load(chain[0]["init"])[2]
+                rec = load(path)[2]
             except (CheckpointError, OSError):
+                break
+            if rec.get("history") == chain[0].get("history"):  # the file was overwritten by this training
                 break
         chain.insert(0, rec)
     return chain
@@ -211,7 +217,7 @@ def training_record(meta: dict) -> list[str]:
     md = [f"{meta['model_name']}, {meta['data']['train_windows']} training windows, {len(hist)} epochs, "
           f"{cfg.get('threads')} threads: {training_wall_s(hist) / 60:.1f} min of training loop "
           f"(`epgsim train`'s own clock, over every resumed run; best validation ADE {meta['val']['ade']:.4f} m).", "",
-          "| epoch | train loss | validation ADE | validation plan-effect error / true effect | lr after | wall s (cumulative per run) |",
+          "| epoch | train loss (with the weighted pair loss where it is on) | validation ADE | validation plan-effect error / true effect | lr after | wall s (cumulative per run) |",
           "|---|---|---|---|---|---|"]
 
     def effect(h: dict) -> str:  # recorded since session 10, where the validation split has decision groups
@@ -261,10 +267,11 @@ if __name__ == "__main__":
         split_ngsim(Path(args[0]), Path(args[1]))
     elif cmd == "table":
         table(Path(args[0]))
-    elif cmd == "history":
+    elif cmd == "history":  # every stage, first trained first
         from epgsim.predict.checkpoint import load
 
-        print("\n".join(training_record(load(args[0])[2])))
+        for stage in training_chain(load(args[0])[2]):
+            print("\n".join(training_record(stage)) + "\n")
     elif cmd == "plan-signal":
         from epgsim.data.dataset import open_windows
 

@@ -247,7 +247,11 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         except Exception as e:  # noqa: BLE001 - any damage to the file is the user's to know
             raise UserError(f"{state_path}: cannot resume: {e}") from None
         same = {k: v for k, v in cfg.model_dump(mode="json").items() if k != "epochs"}
-        if st["data"] != fingerprint or {k: v for k, v in st["train_config"].items() if k != "epochs"} != same:
+        try:  # a state written before a setting existed gets that setting's default
+            theirs = TrainConfig.model_validate(st["train_config"]).model_dump(mode="json")
+        except ValidationError:
+            theirs = st["train_config"]
+        if st["data"] != fingerprint or {k: v for k, v in theirs.items() if k != "epochs"} != same:
             raise UserError(f"{state_path}: was trained on other data or with another config "
                             f"(only epochs may change on resume); start afresh")
         start_epoch, best, stale, history = st["epoch"], st["best"], st["stale"], st["history"]
@@ -288,13 +292,14 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
             bar.set_postfix(loss=f"{run_loss / n:.3f}")
         sched.step()
         val = validation_ade(model, val_w, 512)
-        entry = {"epoch": epoch + 1, "train_loss": run_loss / max(n, 1), "val_ade": val,
-                 "lr": opt.param_groups[0]["lr"], "wall_s": round(time.perf_counter() - t0, 1)}
+        # train_loss: the optimised loss, the ADE loss plus the weighted pair loss where it is on
+        entry = {"epoch": epoch + 1, "train_loss": run_loss / max(n, 1), "val_ade": val, "lr": opt.param_groups[0]["lr"]}
         effect = ""
         if val_groups:
             entry["val_plan_effect_error"], entry["val_true_plan_effect"] = validation_plan_effect(model, val_w, val_groups)
             effect = (f", validation plan-effect error {entry['val_plan_effect_error']:.3f} m "
                       f"of {entry['val_true_plan_effect']:.3f} m")
+        entry["wall_s"] = round(time.perf_counter() - t0, 1)  # the epoch's validations included
         history.append(entry)
         log(f"epoch {epoch + 1}: train loss {run_loss / max(n, 1):.3f} m, validation ADE {val:.3f} m{effect}")
         if val < best - 1e-6:
