@@ -219,15 +219,20 @@ def decision_groups(windows: Sequence[Window]) -> list[list[int]]:
     return groups
 
 
-def collate_groups(windows: Sequence[Window], groups: Sequence[Sequence[int]]) -> dict:
-    """`collate_windows` of the members of ``groups`` (one after the other) plus ``ref`` (B,)
-    long: each window's group reference in the batch (the reference points at itself)."""
-    torch = _torch()
+def group_members(windows: Sequence[Window], groups: Sequence[Sequence[int]]) -> tuple[list[Window], list[int]]:
+    """The members of ``groups``, one group after the other, and each one's group reference:
+    its index in that list (the reference points at itself)."""
     members, ref = [], []
     for g in groups:
-        start = len(members)
+        ref += [len(members)] * len(g)
         members += [windows[i] for i in g]
-        ref += [start] * len(g)
+    return members, ref
+
+
+def collate_groups(windows: Sequence[Window], groups: Sequence[Sequence[int]]) -> dict:
+    """`collate_windows` of `group_members` plus ``ref`` (B,) long."""
+    torch = _torch()
+    members, ref = group_members(windows, groups)
     b = collate_windows(members)
     b["ref"] = torch.tensor(ref, dtype=torch.long)
     return b

@@ -60,7 +60,7 @@ def plan_effect_mask(future_valid: np.ndarray, agent_mask: np.ndarray, ref: np.n
     """(B, N, F) bool: the points a plan effect is measured on in a batch of decision groups
     (``ref`` (B,): each window's group reference; the windows of a group share their agents in
     one order): valid in window i and in ref[i], real agents, not the ego (row 0), not a
-    reference window itself. numpy twin of `epgsim.predict.base.plan_effect_mask`."""
+    reference window itself. The mask of `epgsim.predict.base.plan_effect_loss`."""
     m = future_valid & future_valid[ref] & (agent_mask & agent_mask[ref])[..., None]
     m[:, 0] = False
     return m & (ref != np.arange(ref.shape[0]))[:, None, None]

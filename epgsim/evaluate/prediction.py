@@ -23,7 +23,7 @@ from typing import Callable
 
 import numpy as np
 
-from epgsim.data.dataset import decision_groups
+from epgsim.data.dataset import decision_groups, group_members
 from epgsim.data.windows import WINDOW_KINDS, Window, stack_windows
 from epgsim.evaluate import metrics as M
 from epgsim.sim.base import CATEGORY_NAMES
@@ -104,10 +104,7 @@ def plan_effect(predictors: dict[str, BatchPredictor], windows: list[Window], gr
     ``points`` each: the plan-effect error over ``groups`` (module docstring)."""
     sums = {k: {"all": np.zeros(3), "behind": np.zeros(3)} for k in predictors}  # error, true, points
     for g0 in range(0, len(groups), groups_per_batch):
-        members, ref = [], []
-        for g in groups[g0:g0 + groups_per_batch]:
-            ref += [len(members)] * len(g)
-            members += [windows[i] for i in g]
+        members, ref = group_members(windows, groups[g0:g0 + groups_per_batch])
         ref = np.asarray(ref)
         b = stack_windows(members)
         b["kind"] = np.array([WINDOW_KINDS.index(w.kind) for w in members])

@@ -208,13 +208,6 @@ def displacement_loss(pred: torch.Tensor, future: torch.Tensor, future_valid: to
     return (d * w).sum() / w.sum().clamp_min(1.0)
 
 
-def plan_effect_mask(future_valid: torch.Tensor, agent_mask: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
-    """(B, N, F) bool: the points `plan_effect_loss` averages over -- valid in window i and in
-    its reference ref[i], real agents, not the ego, and not a reference window itself."""
-    m = _point_mask(future_valid, agent_mask, True, torch) & _point_mask(future_valid[ref], agent_mask[ref], True, torch)
-    return m & (ref != torch.arange(ref.shape[0], device=ref.device))[:, None, None]
-
-
 def plan_effect_loss(pred: torch.Tensor, future: torch.Tensor, future_valid: torch.Tensor,
                      agent_mask: torch.Tensor, ref: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
     """Masked mean plan-effect error [m]: for each window i of a batch of decision groups
@@ -231,7 +224,8 @@ def plan_effect_loss(pred: torch.Tensor, future: torch.Tensor, future_valid: tor
     loop (`epgsim.report.counterfactual_errors`) made differentiable, with any group member,
     not only `keep`, as the reference.
     """
-    m = plan_effect_mask(future_valid, agent_mask, ref)
+    m = _point_mask(future_valid, agent_mask, True, torch) & _point_mask(future_valid[ref], agent_mask[ref], True, torch)
+    m = m & (ref != torch.arange(ref.shape[0], device=ref.device))[:, None, None]  # not the references
     d = (pred - pred[ref]) - (future - future[ref])
     err = torch.sqrt((d ** 2).sum(-1) + eps)
     w = m.to(err.dtype)

@@ -151,26 +151,15 @@ def pair_loss(model, windows: list, groups: list, gen: torch.Generator, n: int) 
     return plan_effect_loss(_forward(model, b), b["future"], b["future_valid"], b["agent_mask"], b["ref"])
 
 
-@torch.no_grad()
-def validation_plan_effect(model, windows: list, groups: list, n_per_batch: int = 64) -> tuple[float, float]:
+def validation_plan_effect(model, windows: list, groups: list) -> tuple[float, float]:
     """(mean plan-effect error, mean true plan effect) [m] over the neighbours of every
-    non-reference window of ``groups`` (`base.plan_effect_loss` without its eps; the true
-    effect is ``|future[i] - future[ref[i]]|`` on the same points)."""
-    from epgsim.data.dataset import collate_groups
-    from epgsim.predict.base import plan_effect_loss, plan_effect_mask
+    non-reference window of ``groups``: `epgsim eval`'s offline measure
+    (`epgsim.evaluate.prediction.plan_effect`, all neighbours)."""
+    from epgsim.evaluate.prediction import plan_effect, torch_predictor
 
-    model.eval()
-    err = true = count = 0.0
-    for k in range(0, len(groups), n_per_batch):
-        b = collate_groups(windows, groups[k:k + n_per_batch])
-        pred = _forward(model, b)
-        m = plan_effect_mask(b["future_valid"], b["agent_mask"], b["ref"])
-        c = float(m.sum())
-        err += float(plan_effect_loss(pred, b["future"], b["future_valid"], b["agent_mask"], b["ref"], eps=0.0)) * c
-        true += float(torch.linalg.vector_norm(b["future"] - b["future"][b["ref"]], dim=-1)[m].sum())
-        count += c
+    r = plan_effect({"m": torch_predictor(model)}, windows, groups)["m"]["all"]  # puts the model in eval mode
     model.train()
-    return err / max(count, 1.0), true / max(count, 1.0)
+    return r["error_m"], r["true_m"]
 
 
 @torch.no_grad()
