@@ -38,6 +38,12 @@ def Range(lo: float, hi: float, kind=float):  # noqa: N802 - reads like a type
     return Annotated[kind, _in_range(lo, hi)]
 
 
+def _ordered(lo_hi: tuple[float, float]) -> tuple[float, float]:
+    if lo_hi[0] > lo_hi[1]:
+        raise ValueError(f"the lower bound {lo_hi[0]:g} is above the upper {lo_hi[1]:g}")
+    return lo_hi
+
+
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -157,6 +163,9 @@ class Generation(_Model):
     other_egos_radius_m: Range(0.0, 500.0) = 60.0  # other vehicles this close to the ego also serve as egos
     other_egos_stride_s: Range(0.2, 10.0) = 1.0  # ... every ... seconds (natural windows)
     vary_traffic: bool = True  # draw demand, bottleneck speed and driver imperfection per episode
+    # ... the driver imperfection (SUMO sigma) from U(lo, hi). The default (0.3, 0.8) predates
+    # the default scenario's tuning to US-101 (imperfection 1.0), which it never reaches
+    imperfection_range: Annotated[tuple[Range(0.0, 1.0), Range(0.0, 1.0)], AfterValidator(_ordered)] = (0.3, 0.8)
 
 
 class Scoring(_Model):
@@ -207,6 +216,8 @@ class Scenario(_Model):
         content = self.model_dump(mode="json")
         if self.scoring == Scoring():  # added after datasets existed: at its default it is left
             del content["scoring"]  # out, so they keep their hashes (scoring changes no data)
+        if self.generation.imperfection_range == Generation().imperfection_range:
+            del content["generation"]["imperfection_range"]  # the same: added after datasets existed
         text = json.dumps(content, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
 

@@ -43,6 +43,9 @@ MALFORMED = [
     (with_("duration_s", -5), "duration_s: must be in [1, 3600]"),
     (with_("planner", "no_colon"), "planner: must be 'module:Class'"),
     (with_("scoring.ttc_soft_s", 0.5), "scoring.ttc_soft_s: must be in [1, 10]"),
+    (with_("generation.imperfection_range", [0.9, 0.5]),
+     "generation.imperfection_range: the lower bound 0.9 is above the upper 0.5"),
+    (with_("generation.imperfection_range", [0.5, 1.5]), "generation.imperfection_range[1]: must be in [0, 1]"),
 ]
 
 
@@ -100,6 +103,27 @@ def test_defaults_and_hash():
     # the scoring section, added later, counts only when set (older datasets keep their hashes)
     assert s.content_hash() == parse_scenario({**BASE, "scoring": {"ttc_soft_s": None}}).content_hash()
     assert s.content_hash() != parse_scenario({**BASE, "scoring": {"ttc_soft_s": 3.0}}).content_hash()
+    # so does generation.imperfection_range (at its default every older dataset keeps its hash)
+    assert s.content_hash() == parse_scenario({**BASE, "generation": {"imperfection_range": [0.3, 0.8]}}).content_hash()
+    assert s.content_hash() != parse_scenario({**BASE, "generation": {"imperfection_range": [0.7, 1.0]}}).content_hash()
+
+
+def test_vary_traffic_draws_imperfection_from_the_range():
+    import numpy as np
+
+    from epgsim.data.episodes import vary_traffic
+
+    def drawn(rng_seed, **generation):
+        s = parse_scenario({**BASE, "generation": generation})
+        return vary_traffic(s, np.random.default_rng(rng_seed)).traffic.behaviour.imperfection
+
+    # the default range: the draw of the sessions before the setting existed (BASE has no
+    # bottleneck, so the demand scale is the only draw before it)
+    rng = np.random.default_rng(7)
+    rng.uniform(0.8, 1.1)
+    assert drawn(7) == round(float(rng.uniform(0.3, 0.8)), 3)
+    assert drawn(7, imperfection_range=[1.0, 1.0]) == 1.0
+    assert all(0.7 <= drawn(k, imperfection_range=[0.7, 1.0]) <= 1.0 for k in range(20))
 
 
 def test_cli_subprocess_no_traceback(tmp_path):

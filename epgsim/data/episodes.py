@@ -3,7 +3,8 @@
 An episode (deterministic in scenario and seed):
 
 1. the traffic is varied from the seed (``generation.vary_traffic``: demand x U(0.8, 1.1),
-   bottleneck speed U(5, 12) m/s, driver imperfection U(0.3, 0.8)), so that 200 episodes
+   bottleneck speed U(5, 12) m/s, driver imperfection U(``generation.imperfection_range``),
+   by default U(0.3, 0.8)), so that 200 episodes
    cover free-flowing to stop-and-go traffic;
 2. every ``decision_period_s`` the ego either drives naturally (holds the speed of its lane's
    traffic, IDM-capped behind its leader) or, with probability ``planned_share``, plays a plan
@@ -51,7 +52,8 @@ def vary_traffic(s: Scenario, rng: np.random.Generator) -> Scenario:
     if road.bottleneck is not None:
         road = road.model_copy(update={"bottleneck": road.bottleneck.model_copy(
             update={"speed_limit_mps": round(float(rng.uniform(5.0, 12.0)), 2)})})
-    behaviour = s.traffic.behaviour.model_copy(update={"imperfection": round(float(rng.uniform(0.3, 0.8)), 3)})
+    lo, hi = s.generation.imperfection_range
+    behaviour = s.traffic.behaviour.model_copy(update={"imperfection": round(float(rng.uniform(lo, hi)), 3)})
     traffic = s.traffic.model_copy(update={"demand_vph_per_lane": demand, "behaviour": behaviour})
     return s.model_copy(update={"road": road, "traffic": traffic})
 
