@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import yaml
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
 
 
 class ScenarioError(Exception):
@@ -36,6 +36,12 @@ def _in_range(lo: float, hi: float):
 
 def Range(lo: float, hi: float, kind=float):  # noqa: N802 - reads like a type
     return Annotated[kind, _in_range(lo, hi)]
+
+
+def _pair(v):
+    if not isinstance(v, (list, tuple)) or len(v) != 2:
+        raise ValueError(f"must be two numbers [lo, hi], got {v!r}")
+    return v
 
 
 def _ordered(lo_hi: tuple[float, float]) -> tuple[float, float]:
@@ -165,7 +171,8 @@ class Generation(_Model):
     vary_traffic: bool = True  # draw demand, bottleneck speed and driver imperfection per episode
     # ... the driver imperfection (SUMO sigma) from U(lo, hi). The default (0.3, 0.8) predates
     # the default scenario's tuning to US-101 (imperfection 1.0), which it never reaches
-    imperfection_range: Annotated[tuple[Range(0.0, 1.0), Range(0.0, 1.0)], AfterValidator(_ordered)] = (0.3, 0.8)
+    imperfection_range: Annotated[tuple[Range(0.0, 1.0), Range(0.0, 1.0)], BeforeValidator(_pair),
+                                  AfterValidator(_ordered)] = (0.3, 0.8)
 
 
 class Scoring(_Model):

@@ -46,6 +46,8 @@ MALFORMED = [
     (with_("generation.imperfection_range", [0.9, 0.5]),
      "generation.imperfection_range: the lower bound 0.9 is above the upper 0.5"),
     (with_("generation.imperfection_range", [0.5, 1.5]), "generation.imperfection_range[1]: must be in [0, 1]"),
+    (with_("generation.imperfection_range", 0.5), "generation.imperfection_range: must be two numbers [lo, hi], got 0.5"),
+    (with_("generation.imperfection_range", [0.1, 0.2, 0.3]), "generation.imperfection_range: must be two numbers"),
 ]
 
 
@@ -103,7 +105,10 @@ def test_defaults_and_hash():
     # the scoring section, added later, counts only when set (older datasets keep their hashes)
     assert s.content_hash() == parse_scenario({**BASE, "scoring": {"ttc_soft_s": None}}).content_hash()
     assert s.content_hash() != parse_scenario({**BASE, "scoring": {"ttc_soft_s": 3.0}}).content_hash()
-    # so does generation.imperfection_range (at its default every older dataset keeps its hash)
+    # so does generation.imperfection_range (at its default every older dataset keeps its hash:
+    # the default scenario's, pinned as the v3 sets' manifests of session 7 recorded it)
+    pinned = "1fa507bb592b83996170db7d8e7ba1238edbff59e476fb7fbff801838c7399c7"
+    assert load_scenario(ROOT / "scenarios" / "us101_onramp.yaml").content_hash() == pinned
     assert s.content_hash() == parse_scenario({**BASE, "generation": {"imperfection_range": [0.3, 0.8]}}).content_hash()
     assert s.content_hash() != parse_scenario({**BASE, "generation": {"imperfection_range": [0.7, 1.0]}}).content_hash()
 
