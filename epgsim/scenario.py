@@ -292,6 +292,10 @@ def _cross_checks(s: Scenario) -> list[str]:
         errs.append("plans: at least one plan is needed")
     if s.planner is not None and ":" not in s.planner:
         errs.append("planner: must be 'module:Class'")
+    g = s.generation
+    if not g.vary_traffic and g.imperfection_range != Generation().imperfection_range:
+        errs.append("generation.imperfection_range: used only when generation.vary_traffic is true "
+                    "(with it false, the drivers' imperfection is traffic.behaviour.imperfection)")
     return errs
 
 

@@ -48,6 +48,8 @@ MALFORMED = [
     (with_("generation.imperfection_range", [0.5, 1.5]), "generation.imperfection_range[1]: must be in [0, 1]"),
     (with_("generation.imperfection_range", 0.5), "generation.imperfection_range: must be two numbers [lo, hi], got 0.5"),
     (with_("generation.imperfection_range", [0.1, 0.2, 0.3]), "generation.imperfection_range: must be two numbers"),
+    ({**BASE, "generation": {"vary_traffic": False, "imperfection_range": [0.7, 1.0]}},
+     "generation.imperfection_range: used only when generation.vary_traffic is true"),
 ]
 
 
