@@ -418,3 +418,25 @@ def test_branches_narrow_after_the_snapshot_in_this_and_worker_processes():
             p.snapshot().discard()
     for x in (b, snap_n, snap_w):
         x.close()
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5, 6])
+def test_ego_appears_with_a_spawned_vehicles_gap_ahead_and_behind(seed):
+    # the ego's lane is cleared for the gap a spawned vehicle keeps (minGap + v tau / 2, or the
+    # ego's IDM s0 + v0 T / 2), where the vehicles are when the ego appears: before session 12
+    # only 3 m at the warm-up's end was cleared, and the default scenario (seed 105) had a
+    # follower 0.28 m behind the ego at t = 0
+    sc = SCENARIO
+    b = SumoBackend(sc)
+    try:
+        scene = b.reset(seed)
+    finally:
+        b.close()
+    e = scene.ego_index
+    beh, lim = sc.traffic.behaviour, b.limits
+    lane = (scene.lane == scene.lane[e]) & (np.arange(len(scene)) != e)
+    gaps = np.abs(scene.xy[lane, 0] - scene.xy[e, 0]) - (scene.size[lane, 0] + scene.size[e, 0]) / 2
+    need = np.maximum(lim.idm_min_gap_m + scene.velocity[e, 0] * lim.idm_time_headway_s / 2,
+                      beh.min_gap_m + scene.velocity[lane, 0] * beh.time_headway_s / 2)
+    assert lane.sum() >= 2
+    assert (gaps >= need - 0.3).all(), (gaps, need)

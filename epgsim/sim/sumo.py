@@ -153,21 +153,29 @@ class SumoBackend:
         _Process.active = self
 
     def _insert_ego(self) -> None:
+        """Add the ego at ``ego.start_x_m`` in its lane. Vehicles of that lane closer to its place
+        than the gap a spawned vehicle keeps are removed first, as `epgsim.sim.highway` does:
+        the larger of the ego's (IDM s0 + v0 T / 2) and the vehicle's own (minGap + v tau / 2),
+        measured where the vehicle will be when the ego appears (after the one step that places
+        it: a follower at 17 m/s closes 3.4 m in it; session 12 found one left 0.28 m behind)."""
         s = self.scenario
         x0 = s.ego_start_x_m
         y0 = self.road.lane_center_y(s.ego.lane)
         L = s.ego.length_m
-        speeds = []
+        b = s.traffic.behaviour
+        in_lane = []  # (id, centre x after the insertion step [m], length [m], speed [m/s])
         for vid in libsumo.vehicle.getIDList():
             fx, fy = libsumo.vehicle.getPosition(vid)
-            length = libsumo.vehicle.getLength(vid)
-            cx = fx - length / 2.0
             if abs(fy - y0) < self.road.lane_width_m / 2:
-                if abs(cx - x0) < (length + L) / 2.0 + 3.0:
-                    libsumo.vehicle.remove(vid)  # make room: nothing overlaps the ego at t = 0
-                elif abs(cx - x0) < 60.0:
-                    speeds.append(libsumo.vehicle.getSpeed(vid))
+                length, v = libsumo.vehicle.getLength(vid), libsumo.vehicle.getSpeed(vid)
+                in_lane.append((vid, fx - length / 2.0 + v * SIM_STEP_S, length, v))
+        speeds = [v for _, cx, _, v in in_lane if abs(cx - x0) < 60.0]
         v0 = s.ego.speed_mps if s.ego.speed_mps is not None else (float(np.mean(speeds)) if speeds else 0.6 * s.road.speed_limit_mps)
+        ego_req = self.limits.idm_min_gap_m + v0 * self.limits.idm_time_headway_s / 2.0
+        for vid, cx, length, v in in_lane:
+            gap = abs(cx - x0) - (length + L) / 2.0
+            if gap < max(ego_req, b.min_gap_m + v * b.time_headway_s / 2.0):
+                libsumo.vehicle.remove(vid)  # make room
         libsumo.vehicle.add(EGO, "r_main", typeID=EGO_TYPE, depart="now", departSpeed=str(min(v0, 45.0)))
         self._ego = EgoState(x_m=x0, y_m=y0, speed_mps=v0, lane=s.ego.lane, length_m=L, width_m=s.ego.width_m)
         self._apply_ego_settings()
