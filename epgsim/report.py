@@ -140,10 +140,21 @@ def regret_all_states(decisions: list[Decision], selectors: tuple[str, ...] = AL
     return out
 
 
+def _behind(d: Decision, same_lane: bool) -> bool:
+    """Whether the window of ``d`` has a neighbour behind the ego now (in the ego's lane)."""
+    w = d.window
+    m = w.history_valid[1:, -1] & (w.history[1:, -1, 0] < 0)
+    if same_lane:
+        m &= w.lane[1:] == w.lane[0]
+    return bool(m.any())
+
+
 def typical_decision(decisions: list[Decision]) -> Decision:
-    """The decision of the first group nearest the middle of the run with a neighbour behind."""
+    """The decision of the first group nearest the middle of the run, among those with a
+    follower in the ego's lane (the neighbour that reacts most to the ego's plans), else with
+    a neighbour behind in any lane, else all of them."""
     first = [d for d in decisions if "epg_mgcn" in d.selectors or d.selectors == decisions[0].selectors]
-    pool = [d for d in first if (d.window.history[1:, -1, 0] < 0).any()] or first
+    pool = [d for d in first if _behind(d, True)] or [d for d in first if _behind(d, False)] or first
     return pool[len(pool) // 2]
 
 
