@@ -29,6 +29,7 @@ from epgsim.data.tracks import Tracks
 from epgsim.data.windows import N_FUTURE, N_HISTORY, Window, neighbours, to_local
 from epgsim.evaluate import safety as S
 from epgsim.evaluate.braking import apply_bounds, braking_bounds
+from epgsim.evaluate.entrants import far_lane_entrants
 from epgsim.evaluate.scoring import best_plan, plan_score
 from epgsim.scenario import Scenario
 from epgsim.sim import KEEP, STEP_S, Scene, make_backend
@@ -246,8 +247,10 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
         submit(set(names) if snapshot_at is not None else set())
     predicted = {name: pred(window, plans_local) for name, pred in predictors.items()}
     comforts = S.plan_comfort(plans_local, np.zeros(2), STEP_S)  # the same on every future
+    entrants = ((scenario.road.lane_width_m, scenario.traffic.behaviour.lane_change_duration_s)
+                if scenario.scoring.entrant_check else None)
     predicted_safety = _predicted_safety(window, plans_local, predicted, OutsideWindow.of(window, traffic), comforts,
-                                         scenario.scoring.braking_check)
+                                         scenario.scoring.braking_check, entrants)
     if not early:
         scores = _scores(predicted_safety, scenario.scoring.ttc_soft_s)
         submit({"keep" if sel == "keep" else best_plan(dict(zip(names, scores[sel].tolist())))
@@ -263,11 +266,14 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
 
 def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[str, np.ndarray],
                       outside: OutsideWindow | None = None, comforts: list[dict] | None = None,
-                      braking_check: bool = False) -> dict[str, list[dict]]:
+                      braking_check: bool = False,
+                      entrants: tuple[float, float] | None = None) -> dict[str, list[dict]]:
     """Per predictor, the safety of every plan on its predicted futures: the window's agents
     as predicted (with ``braking_check``, the braking agents ahead held to their constant-
     deceleration bound, `epgsim.evaluate.braking`), then the perceived vehicles ``outside`` the
-    window at constant velocity."""
+    window at constant velocity. ``entrants`` (lane width [m], the traffic's lane-change
+    duration [s]): the far-lane entrant check (`epgsim.evaluate.entrants`), hypothetical copies of
+    the vehicles beyond each lane change's target lane, for that plan alone."""
     now = window.history_valid[1:, -1]
     xy0 = np.where(now[:, None], window.history[1:, -1], np.nan)
     valid = np.repeat(now[:, None], N_FUTURE, axis=1)
@@ -277,6 +283,16 @@ def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[s
         xy0 = np.concatenate([xy0, outside.xy0])
         valid = np.concatenate([valid, np.ones((len(outside.ids), N_FUTURE), bool)])
         sizes = np.concatenate([sizes, outside.size])
+    ent = None
+    if entrants is not None:
+        both = now & window.history_valid[1:, -2]
+        v0 = np.where(both[:, None], (window.history[1:, -1] - window.history[1:, -2]) / STEP_S, np.nan)
+        if extra:
+            v0 = np.concatenate([v0, (outside.future[:, 0] - outside.xy0) / STEP_S])
+        ent = far_lane_entrants(plans_local, xy0, v0, entrants[0], entrants[1], STEP_S)
+        valid = np.concatenate([np.broadcast_to(valid, (len(plans_local),) + valid.shape), ent[1]], axis=1)
+        xy0 = np.concatenate([xy0, xy0])
+        sizes = np.concatenate([sizes, sizes])
     bounds = braking_bounds(window.history, window.history_valid, N_FUTURE, STEP_S) if braking_check else None
     out = {}
     for name, pred in predicted.items():
@@ -285,9 +301,29 @@ def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[s
         others = pred[:, 1:]
         if extra:
             others = np.concatenate([others, np.broadcast_to(outside.future, (len(pred),) + outside.future.shape)], 1)
-        out[name] = S.plan_safety_batch(plans_local, window.size[0], others, sizes, valid,
-                                        ego_xy0=np.zeros(2), others_xy0=xy0, dt=STEP_S, ego_comfort=comforts)
+        if ent is not None:
+            others = np.concatenate([others, ent[0]], 1)
+        rows = S.plan_safety_batch(plans_local, window.size[0], others, sizes, valid,
+                                   ego_xy0=np.zeros(2), others_xy0=xy0, dt=STEP_S, ego_comfort=comforts)
+        if ent is not None:
+            _entrants_at_fault(rows, plans_local, window.size[0], ent, sizes, xy0, comforts)
+        out[name] = rows
     return out
+
+
+def _entrants_at_fault(rows: list[dict], plans_local: np.ndarray, ego_size: np.ndarray, ent: tuple,
+                       sizes: np.ndarray, xy0: np.ndarray, comforts: list[dict] | None) -> None:
+    """Make a plan that meets a far-lane entrant (`epgsim.evaluate.entrants`) an at-fault
+    collision: in a simultaneous merge neither driver has the right of way, and which of two
+    equal lateral speeds is the larger is an accident of rounding. ``sizes`` and ``xy0`` hold
+    the originals then the copies (the second half)."""
+    m = len(sizes) // 2
+    hits = S.plan_safety_batch(plans_local, ego_size, ent[0], sizes[m:], ent[1], ego_xy0=np.zeros(2),
+                               others_xy0=xy0[m:], dt=STEP_S, ego_comfort=comforts)
+    for row, hit in zip(rows, hits):
+        if hit["collided"] and not row["at_fault_collision"]:
+            row["at_fault_collision"] = True
+            row["at_fault_collision_time_s"] = hit["collision_time_s"]
 
 
 def _scores(safety: dict[str, list[dict]], ttc_soft_s: float | None = None) -> dict[str, np.ndarray]:

@@ -187,6 +187,9 @@ class Scoring(_Model):
     #: constant-deceleration extrapolation. On by default since session 8 (adopted by a rule
     #: fixed in advance, on held-out seeds: results/benchmarks/braking_check/)
     braking_check: bool = True
+    #: the far-lane entrant check (`epgsim.evaluate.entrants`): each lane change is also scored
+    #: against hypothetical copies of the vehicles beyond its target lane changing into it now
+    entrant_check: bool = False
 
 
 class Predictor(_Model):
