@@ -80,8 +80,9 @@ def _row(r: dict) -> dict:
 #: the test-set sections of the tables: (accuracy.json key, eval files, title). The rows of
 #: several files of one test set are merged, a later file's model replacing an earlier one of
 #: the same name: the shipped default's sections (session 10: five-branch data, the pair loss)
-#: take the baselines, unchanged since session 8, from the v3 files and the default from their
-#: own. The v3 data are those of every model since session 7 (the forking generator); v2 (the
+#: take V-LSTM, unchanged since session 8, from the v3 files, and the default and no-plan
+#: (session 12: trained through the default's two stages, results/benchmarks/same_data/) from
+#: their own. The v3 data are those of every model since session 7 (the forking generator); v2 (the
 #: generator that reloaded saved states) is kept for the record
 SECTIONS = (
     ("synthetic_default", ("eval_synthetic_v3.json", "eval_synthetic_default.json"),
@@ -116,8 +117,9 @@ def table(d: Path) -> None:
           "`epg_mgcn` is the shipped default in the first sections (since session 10: trained on the five-branch",
           "data, then one epoch with the plan-effect loss on library-branch data; README), `epg_mgcn_pair_b5` the",
           "same with that epoch on the five-branch data, `epg_mgcn_v3data` the default of sessions 7-9 (v3 data,",
-          "one branch per decision), `epg_mgcn_v2data` that of sessions 1-6. The baselines (vlstm, no_plan) are",
-          "trained on the v3 data.", ""]
+          "one branch per decision), `epg_mgcn_v2data` that of sessions 1-6. In the shipped sections no_plan is",
+          "trained through the default's own two stages (results/benchmarks/same_data/) and vlstm on the v3 data;",
+          "in the v3 sections both baselines are the v3 data's.", ""]
     for key, names, title in SECTIONS:
         rep = _merged(d, names)
         if rep is None:
