@@ -37,3 +37,39 @@ def follower_of_ego(scene):
     same = (scene.lane == scene.lane[e]) & (scene.xy[:, 0] < scene.xy[e, 0]) & (scene.ids != 0)
     assert same.any(), "no follower behind the ego"
     return int(scene.ids[same][np.argmax(scene.xy[same, 0])])
+
+
+#: a small SUMO straight road (2 lanes, 600 m) for the tests of what the closed loop hands on
+WIRING = {"name": "wiring", "backend": "sumo", "seed": 2, "duration_s": 9,
+          "road": {"type": "straight", "lanes": 2, "length_m": 600},
+          "traffic": {"demand_vph_per_lane": [1500, 1500], "warmup_s": 20},
+          "ego": {"lane": 1, "start_x_m": 200}}
+
+
+def predicted_safety_arguments(monkeypatch, scenarios, position: int, keyword: str) -> list:
+    """One counterfactual step (a constant-velocity predictor, after 3 s of `keep`) on each
+    scenario; the argument of `epgsim.loop._predicted_safety` at ``position`` (or ``keyword``)
+    that each step handed it."""
+    from epgsim import loop
+    from epgsim.predict.base import ConstantVelocityPredictor
+    from planners.base import load_planner
+
+    seen = []
+    real = loop._predicted_safety
+
+    def spy(*args, **kwargs):
+        seen.append(args[position] if len(args) > position else kwargs.get(keyword))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(loop, "_predicted_safety", spy)
+    for sc in scenarios:
+        backend = loop.run_backend(sc)
+        try:
+            scenes = [backend.reset(2)]
+            for _ in range(15):
+                scenes.append(backend.step())
+            loop.counterfactual_step(backend, scenes, sc, load_planner(None, sc), "library",
+                                     {"cv": ConstantVelocityPredictor().predict})
+        finally:
+            backend.close()
+    return seen

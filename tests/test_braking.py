@@ -82,37 +82,11 @@ def test_hold_to_braking_threshold_and_deceleration_clip():
 
 def test_closed_loop_passes_the_scenario_braking_check(monkeypatch):
     """`start_counterfactual_step` hands ``scoring.braking_check`` to the predicted safety."""
-    from epgsim import loop
-    from epgsim.predict.base import ConstantVelocityPredictor
+    from backend_checks import WIRING, predicted_safety_arguments
 
-    small = {"name": "wiring", "backend": "sumo", "seed": 2, "duration_s": 9,
-             "road": {"type": "straight", "lanes": 2, "length_m": 600},
-             "traffic": {"demand_vph_per_lane": [1500, 1500], "warmup_s": 20},
-             "ego": {"lane": 1, "start_x_m": 200},
-             "plans": [{"name": "keep", "kind": "keep"}, {"name": "decelerate", "kind": "decelerate"}]}
-
-    seen = []
-    real = loop._predicted_safety
-
-    def spy(*args, **kwargs):
-        seen.append(args[5] if len(args) > 5 else kwargs.get("braking_check"))
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(loop, "_predicted_safety", spy)
-    from planners.base import load_planner
-
-    for flag in (False, True):
-        sc = parse_scenario({**small, "scoring": {"braking_check": flag}})
-        backend = loop.run_backend(sc)
-        try:
-            scenes = [backend.reset(2)]
-            for _ in range(15):
-                scenes.append(backend.step())
-            loop.counterfactual_step(backend, scenes, sc, load_planner(None, sc), "library",
-                                     {"cv": ConstantVelocityPredictor().predict})
-        finally:
-            backend.close()
-    assert seen == [False, True]
+    plans = [{"name": "keep", "kind": "keep"}, {"name": "decelerate", "kind": "decelerate"}]
+    scenarios = [parse_scenario({**WIRING, "plans": plans, "scoring": {"braking_check": flag}}) for flag in (False, True)]
+    assert predicted_safety_arguments(monkeypatch, scenarios, 5, "braking_check") == [False, True]
 
 
 def test_predicted_safety_with_the_braking_check_sees_the_rear_end():

@@ -75,33 +75,10 @@ def test_scenario_entrant_check_defaults_off_and_keeps_the_hash():
 
 
 def test_counterfactual_step_hands_the_check_its_lane_width_and_duration(monkeypatch):
-    from epgsim import loop
-    from epgsim.predict.base import ConstantVelocityPredictor
-    from planners.base import load_planner
+    from backend_checks import WIRING, predicted_safety_arguments
 
-    small = {"name": "wiring", "backend": "sumo", "seed": 2, "duration_s": 9,
-             "road": {"type": "straight", "lanes": 2, "length_m": 600, "lane_width_m": 3.5},
-             "traffic": {"demand_vph_per_lane": [1500, 1500], "warmup_s": 20,
-                         "behaviour": {"lane_change_duration_s": 2.5}},
-             "ego": {"lane": 1, "start_x_m": 200},
-             "plans": [{"name": "keep", "kind": "keep"}, {"name": "change_left", "kind": "change_left"}]}
-    seen = []
-    real = loop._predicted_safety
-
-    def spy(*args, **kwargs):
-        seen.append(args[6] if len(args) > 6 else kwargs.get("entrants"))
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(loop, "_predicted_safety", spy)
-    for flag in (False, True):
-        sc = parse_scenario({**small, "scoring": {"entrant_check": flag}})
-        backend = loop.run_backend(sc)
-        try:
-            scenes = [backend.reset(2)]
-            for _ in range(15):
-                scenes.append(backend.step())
-            loop.counterfactual_step(backend, scenes, sc, load_planner(None, sc), "library",
-                                     {"cv": ConstantVelocityPredictor().predict})
-        finally:
-            backend.close()
-    assert seen == [None, (3.5, 2.5)]
+    plans = [{"name": "keep", "kind": "keep"}, {"name": "change_left", "kind": "change_left"}]
+    scenarios = [parse_scenario({**WIRING, "plans": plans, "road": {**WIRING["road"], "lane_width_m": 3.5},
+                                 "traffic": {**WIRING["traffic"], "behaviour": {"lane_change_duration_s": 2.5}},
+                                 "scoring": {"entrant_check": flag}}) for flag in (False, True)]
+    assert predicted_safety_arguments(monkeypatch, scenarios, 6, "entrants") == [None, (3.5, 2.5)]
