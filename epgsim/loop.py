@@ -320,8 +320,11 @@ def _entrants_at_fault(rows: list[dict], plans_local: np.ndarray, ego_size: np.n
     m = len(sizes) // 2
     hits = S.plan_safety_batch(plans_local, ego_size, ent[0], sizes[m:], ent[1], ego_xy0=np.zeros(2),
                                others_xy0=xy0[m:], dt=STEP_S, ego_comfort=comforts)
-    for row, hit in zip(rows, hits):
-        if hit["collided"] and not row["at_fault_collision"]:
+    for row, hit, plan_valid in zip(rows, hits, ent[1]):
+        # a plan's copies exist from its first step on (at t0 each copy sits on its original,
+        # which the plan's own safety already has): a hit counts only for a plan with copies
+        # and after t0
+        if hit["collided"] and hit["collision_step"] > 0 and plan_valid.any() and not row["at_fault_collision"]:
             row["at_fault_collision"] = True
             row["at_fault_collision_time_s"] = hit["collision_time_s"]
 

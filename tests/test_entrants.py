@@ -36,19 +36,46 @@ def test_only_the_lane_beyond_the_target_lane_enters():
     assert fut[2, 2, 24] == pytest.approx([0.0 + 8.0 * 5.0, W])
 
 
+def test_a_two_lane_change_takes_the_lane_beyond_its_own_target():
+    plans = np.stack([_plan(-2 * W)])  # ends two lanes right: target lane -2 W, beyond it -3 W
+    xy0 = np.array([[0.0, -2 * W], [0.0, -3 * W]])
+    _, valid = far_lane_entrants(plans, xy0, np.array([[15.0, 0.0], [15.0, 0.0]]), W, 3.0, DT)
+    assert valid[0].any(axis=1).tolist() == [False, True]
+
+
+def _ego_window():
+    from epgsim.data.windows import Window
+
+    hist = np.zeros((1, 16, 2))
+    hist[0, :, 0] = 14.5 * DT * np.arange(-15, 1)
+    return Window(history=hist, history_valid=np.ones((1, 16), bool), future=np.zeros((1, 25, 2)),
+                  future_valid=np.zeros((1, 25), bool), category=np.zeros(1, np.int8), ids=np.array([0]),
+                  size=np.array([[4.5, 1.8]]), lane=np.zeros(1, np.int16), ego_plan=np.zeros((25, 2)),
+                  origin=np.zeros(2), heading_rad=0.0, t_s=53.0, kind="planned", frame=15, scene_id="", source="loop")
+
+
+def test_an_overlap_at_t0_is_not_made_an_entrant_collision():
+    # a car overlapping the ego now from behind, in its lane (a rear-end: not the ego's fault):
+    # the plans' safety is the same with the check (its copy, never an entrant, sits on it at t0)
+    from epgsim.loop import OutsideWindow, _predicted_safety
+
+    xy0 = np.array([[-3.0, 0.0]])
+    out = OutsideWindow(np.array([9]), xy0, xy0[:, None] + np.array([20.0, 0.0]) * T[None, :, None], np.array([[4.5, 1.8]]))
+    plans = np.stack([_plan(0.0), _plan(-W), _plan(W)])
+    pred = {"cv": plans[:, None]}
+    off = _predicted_safety(_ego_window(), plans, pred, out)["cv"]
+    on = _predicted_safety(_ego_window(), plans, pred, out, entrants=(W, 3.0))["cv"]
+    assert all(r["collided"] for r in off) and not any(r["at_fault_collision"] for r in off)
+    assert not any(r["at_fault_collision"] for r in on)
+
+
 def test_predicted_safety_sees_the_entrant_only_with_the_check():
     """The seed-101 collision, idealised: the ego at 14.5 m/s changes right over 3 s; a car two
     lanes right, 3.1 m behind at 16 m/s, perceived outside the window, keeps its lane in the
     forecast. With the check its copy changes into the ego's target lane and meets the ego."""
-    from epgsim.data.windows import Window
     from epgsim.loop import OutsideWindow, _predicted_safety
 
-    hist = np.zeros((1, 16, 2))
-    hist[0, :, 0] = 14.5 * DT * np.arange(-15, 1)
-    w = Window(history=hist, history_valid=np.ones((1, 16), bool), future=np.zeros((1, 25, 2)),
-               future_valid=np.zeros((1, 25), bool), category=np.zeros(1, np.int8), ids=np.array([0]),
-               size=np.array([[4.5, 1.8]]), lane=np.zeros(1, np.int16), ego_plan=np.zeros((25, 2)),
-               origin=np.zeros(2), heading_rad=0.0, t_s=53.0, kind="planned", frame=15, scene_id="", source="loop")
+    w = _ego_window()
     xy0 = np.array([[-3.1, -2 * W]])
     out = OutsideWindow(np.array([572]), xy0, xy0[:, None] + np.array([16.0, 0.0]) * T[None, :, None],
                         np.array([[4.5, 1.8]]))
@@ -58,7 +85,7 @@ def test_predicted_safety_sees_the_entrant_only_with_the_check():
     on = _predicted_safety(w, plans, pred, out, entrants=(W, 3.0))["cv"]
     assert [r["collided"] for r in off] == [False, False, False]
     assert [r["collided"] for r in on] == [False, True, False]
-    assert on[1]["at_fault_collision"]  # side by side, the ego moving towards it at least as fast
+    assert on[1]["at_fault_collision"]  # forced by `_entrants_at_fault`: equal lateral speeds leave fault to rounding
     for k in (0, 2):  # the other plans are scored exactly as without the check
         assert on[k]["min_ttc_s"] == off[k]["min_ttc_s"] and on[k]["min_gap_m"] == off[k]["min_gap_m"]
 

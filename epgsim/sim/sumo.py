@@ -157,7 +157,9 @@ class SumoBackend:
         than the gap a spawned vehicle keeps are removed first, as `epgsim.sim.highway` does:
         the larger of the ego's (IDM s0 + v0 T / 2) and the vehicle's own (minGap + v tau / 2),
         measured where the vehicle will be when the ego appears (after the one step that places
-        it: a follower at 17 m/s closes 3.4 m in it; session 12 found one left 0.28 m behind)."""
+        it: a follower at 17 m/s closes 3.4 m in it; session 12 found one left 0.28 m behind).
+        Its speed, unless ``ego.speed_mps`` is set, is the mean of that lane's vehicles within
+        60 m, those removed included (before session 12: excluded)."""
         s = self.scenario
         x0 = s.ego_start_x_m
         y0 = self.road.lane_center_y(s.ego.lane)
