@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from epgsim.evaluate.entrants import far_lane_entrants, min_jerk
+from epgsim.evaluate.entrants import far_lane_entrants
+from epgsim.sim.ego import min_jerk
 from epgsim.scenario import parse_scenario
 
 DT = 0.2

@@ -23,11 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def min_jerk(u: np.ndarray) -> np.ndarray:
-    """The minimum-jerk blend 10 u^3 - 15 u^4 + 6 u^5 on u clipped to [0, 1]."""
-    u = np.clip(u, 0.0, 1.0)
-    return u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
+from epgsim.sim.ego import min_jerk
 
 
 def far_lane_entrants(plans_local: np.ndarray, xy0: np.ndarray, v0: np.ndarray, lane_width_m: float,

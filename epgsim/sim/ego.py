@@ -49,10 +49,17 @@ class RoadGeometry:
         return np.clip(lane, 0, self.n_lanes).astype(np.int16)
 
 
+def min_jerk(u):
+    """The minimum-jerk blend s(u) = 10 u^3 - 15 u^4 + 6 u^5 on u clipped to [0, 1] (a float or
+    an array): the ego's lane-change profile, and the entrants' of `epgsim.evaluate.entrants`."""
+    u = np.clip(u, 0.0, 1.0)
+    return u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+
+
 def _quintic(tau: float) -> tuple[float, float]:
     """Minimum-jerk profile s(tau) and ds/dtau on tau in [0, 1]."""
     tau = min(max(tau, 0.0), 1.0)
-    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+    s = float(min_jerk(tau))
     ds = 30.0 * tau * tau * (1.0 - tau) ** 2
     return s, ds
 
