@@ -1,6 +1,7 @@
 """EPG-MGCN, the baselines, the Predictor wrappers, the loss and checkpoints (epgsim.predict)."""
 
 import copy
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -464,3 +465,38 @@ def test_checkpoint_errors_name_the_file(tmp_path):
         checkpoint.save(tmp_path / "x.pt", model, ModelConfig(hidden=16))
     with pytest.raises(TypeError):
         checkpoint.save(tmp_path / "x.pt", model, model.config, {"bad": object()})
+
+
+
+@pytest.mark.parametrize("target", [ModelConfig(hidden=16, use_plan_decoder=True),
+                                    ModelConfig(hidden=16, lateral_scale=10.0),
+                                    ModelConfig(hidden=16, use_plan_decoder=True, lateral_scale=10.0)])
+def test_warm_start_keeps_the_predictions(target):
+    """`warm_start`: the guided decoder's zero columns and the lateral inputs' rescaled weights
+    leave every prediction as it was, for every plan; the change reaches the model once the
+    weights move; any other pair of configs is refused."""
+    from epgsim.predict.model import warm_start
+
+    base_cfg = ModelConfig(hidden=16)
+    base = model_for(base_cfg).eval()
+    twin = EPGMGCN(target).eval()
+    twin.load_state_dict(warm_start(base.state_dict(), base_cfg, target))
+    batch = collate([scene(6, 8), scene(4, 9)])
+    plans = np.stack([PLANS, PLANS[[2, 0, 4, 3, 1]]])
+    # equal to float32 rounding (positions of ~70 m: a few 1e-5 m)
+    np.testing.assert_allclose(run(twin, batch, plans).numpy(), run(base, batch, plans).numpy(), atol=1e-5, rtol=1e-6)
+    # without the compensation the lateral scale changes the predictions (the test can fail)
+    if target.lateral_scale != 1.0:
+        raw = EPGMGCN(dataclasses.replace(target, use_plan_decoder=False)).eval()
+        raw.load_state_dict(base.state_dict())
+        assert np.abs(run(raw, batch, plans).numpy() - run(base, batch, plans).numpy()).max() > 1e-3
+    with torch.no_grad():
+        for m in twin.decoders.members:
+            m.cell.weight_ih[:, 4 if target.use_plan_decoder else 1] += 0.5
+    assert np.abs(run(twin, batch, plans).numpy() - run(base, batch, plans).numpy()).max() > 1e-3
+    for wrong in (ModelConfig(hidden=8, use_plan_decoder=True), ModelConfig(hidden=16, use_planning=False)):
+        with pytest.raises(ValueError, match="a warm start may add"):
+            warm_start(base.state_dict(), base_cfg, wrong)
+    with pytest.raises(ValueError, match="a warm start may add"):  # the guide cannot be taken away
+        warm_start(twin.state_dict(), target, dataclasses.replace(target, use_plan_decoder=False)) \
+            if target.use_plan_decoder else warm_start(base.state_dict(), base_cfg, ModelConfig(hidden=16, n_hops=1))

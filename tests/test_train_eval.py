@@ -1,6 +1,7 @@
 """Metrics, `epgsim train` and `epgsim eval` on tiny hand-built windows."""
 
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -283,3 +284,15 @@ def test_accuracy_sections_merge_the_reports_of_one_test_set(tmp_path):
     assert _merged(tmp_path, ("a.json", "missing.json")) is None
     with pytest.raises(ValueError, match="not the same test set"):
         _merged(tmp_path, ("a.json", "c.json"))
+
+
+def test_subsample_episodes_keeps_whole_episodes():
+    from epgsim.predict.train import subsample_episodes
+
+    ws = [SimpleNamespace(scene_id=f"ep{i % 4}", k=i) for i in range(12)]
+    got = subsample_episodes(ws, 2, seed=0)
+    kept = {w.scene_id for w in got}
+    assert len(kept) == 2
+    assert [w.k for w in got] == [w.k for w in ws if w.scene_id in kept]  # whole, in order
+    assert subsample_episodes(ws, 2, seed=0) == got  # deterministic
+    assert subsample_episodes(ws, None, 0) is ws and subsample_episodes(ws, 4, 0) is ws

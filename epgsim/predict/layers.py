@@ -63,14 +63,14 @@ class PlanEncoder(nn.Module):
 
     Shapes: plans (M, F, 2) [m] local frame, kind (M,) in {0, 1} (``with_kind`` only) -> (M, C)."""
 
-    def __init__(self, hidden: int, with_kind: bool = False):
+    def __init__(self, hidden: int, with_kind: bool = False, lateral_scale: float = 1.0):
         super().__init__()
-        self.with_kind = with_kind
+        self.with_kind, self.lateral_scale = with_kind, lateral_scale
         self.conv = nn.Conv1d(3 if with_kind else 2, hidden, kernel_size=3, padding=1)
         self.gru = nn.GRU(hidden, hidden, batch_first=True)
 
     def forward(self, plans: torch.Tensor, kind: torch.Tensor | None = None) -> torch.Tensor:
-        x = plans / POS_SCALE_M
+        x = plans * plans.new_tensor([1.0, self.lateral_scale]) / POS_SCALE_M
         if self.with_kind:
             if kind is None or kind.shape != plans.shape[:1]:
                 raise ValueError(f"PlanEncoder with_kind needs kind ({plans.shape[0]},)")
@@ -107,9 +107,11 @@ class TrajectoryDecoder(nn.Module):
     only) -> (R, F, 2) [m].
     """
 
-    def __init__(self, c_in: int, hidden: int, future_steps: int, dt_s: float, guided: bool = False):
+    def __init__(self, c_in: int, hidden: int, future_steps: int, dt_s: float, guided: bool = False,
+                 lateral_scale: float = 1.0):
         super().__init__()
         self.future_steps, self.dt_s, self.guided = future_steps, dt_s, guided
+        self.lateral_scale = lateral_scale  # `ModelConfig.lateral_scale`: y inputs x this
         self.encoder = nn.GRU(c_in, hidden, batch_first=True)
         self.cell = nn.GRUCell(6 if guided else 4, hidden)
         self.head = nn.Linear(hidden, 2)
@@ -122,11 +124,12 @@ class TrajectoryDecoder(nn.Module):
         _, h = self.encoder(feats)
         h = h[0]
         p, v = pos0, vel0
+        axis = pos0.new_tensor([1.0, self.lateral_scale])
         out = []
         for k in range(self.future_steps):
-            x = [p / POS_SCALE_M, v / VEL_SCALE_MPS]
+            x = [p * axis / POS_SCALE_M, v * axis / VEL_SCALE_MPS]
             if self.guided:
-                x.append((guide[:, k] - p) / POS_SCALE_M)
+                x.append((guide[:, k] - p) * axis / POS_SCALE_M)
             h = self.cell(torch.cat(x, dim=-1), h)
             v = vel0 + VEL_SCALE_MPS * self.head(h)
             p = p + v * self.dt_s
@@ -218,7 +221,9 @@ class GroupedDecoders(nn.Module):
         # hidden part of n), with the input scaling and the head's 10 m/s folded into the
         # stacked weights (the same maths as `TrajectoryDecoder.forward`, fewer ops).
         hid = h.shape[-1]
-        scale = torch.tensor([1 / POS_SCALE_M] * 2 + [1 / VEL_SCALE_MPS] * 2 + [1 / POS_SCALE_M] * 2 * guided,
+        ls = first.lateral_scale  # every member has the model's one lateral scale
+        scale = torch.tensor([1 / POS_SCALE_M, ls / POS_SCALE_M, 1 / VEL_SCALE_MPS, ls / VEL_SCALE_MPS]
+                             + [1 / POS_SCALE_M, ls / POS_SCALE_M] * guided,
                              dtype=x.dtype, device=x.device)[:, None]
         w_x, w_h = w["c_wih"] * scale, w["c_whh"]  # (G, 4, 3H), (G, H, 3H)
         zeros_x = w_x.new_zeros(w_x.shape[0], w_x.shape[1], hid)

@@ -99,6 +99,14 @@ class ModelConfig:
     #: says more about the neighbours' futures than a plan chosen without knowing them can; the
     #: flag lets one model learn both without mixing the two (`EPGMGCN.forward`'s ``plan_kind``)
     use_plan_kind: bool = False
+    #: a choice where the paper is silent: how the lateral (y) component of every position and
+    #: velocity that enters a layer is scaled against the longitudinal one (node features, the
+    #: plan encoder's plan, the decoders' inputs). 1: both axes alike (x / 20 m, v / 10 m/s); 10:
+    #: y / 2 m and v_y / 1 m/s, so that a lane (3.7 m) is an O(1) input as a 20 m gap is. With
+    #: Adam every weight moves by about the learning rate per step whatever its input's size, so
+    #: a tiny input is slow to learn from: an ego that changes lanes (3.7 m of a 100 m plan) and a
+    #: neighbour one lane over are both small numbers at scale 1
+    lateral_scale: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("hidden", "n_blocks", "n_hops", "history_steps", "future_steps", "n_categories"):
@@ -110,6 +118,8 @@ class ModelConfig:
         for name in ("dt_s", "distance_threshold_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ModelConfig.{name} must be > 0")
+        if not self.lateral_scale > 0:
+            raise ValueError("ModelConfig.lateral_scale must be > 0")
         if not 0 <= self.plan_beta_deg <= 180:
             raise ValueError("ModelConfig.plan_beta_deg must be in [0, 180]")
         if not self.graphs:
@@ -222,11 +232,13 @@ class EPGMGCN(nn.Module):
             for name in config.graphs
         })
         self.fusion = nn.Linear(len(config.graphs) * c, c)
-        self.plan_encoder = PlanEncoder(c, config.use_plan_kind) if config.use_plan_guidance else None
+        self.plan_encoder = (PlanEncoder(c, config.use_plan_kind, config.lateral_scale)
+                             if config.use_plan_guidance else None)
         self.plan_fusion = nn.Linear(2 * c, c) if config.use_plan_guidance else None
         n_dec = config.n_categories if config.use_category_decoders else 1
         self.decoders = GroupedDecoders(
-            [TrajectoryDecoder(c, c, config.future_steps, config.dt_s, guided=config.use_plan_decoder)
+            [TrajectoryDecoder(c, c, config.future_steps, config.dt_s, guided=config.use_plan_decoder,
+                               lateral_scale=config.lateral_scale)
              for _ in range(n_dec)])
 
     # -- helpers -------------------------------------------------------------------------------
@@ -276,7 +288,8 @@ class EPGMGCN(nn.Module):
         vel = torch.where(bwd_ok[..., None], bwd,
                           torch.where(fwd_ok[..., None], fwd, torch.zeros_like(fwd))) / cfg.dt_s
         vmask = valid[..., None].to(pos.dtype)
-        feats = torch.cat([pos / POS_SCALE_M, vel / VEL_SCALE_MPS, vmask], -1) * vmask
+        axis = pos.new_tensor([1.0, cfg.lateral_scale])  # x, y (ModelConfig.lateral_scale)
+        feats = torch.cat([pos * axis / POS_SCALE_M, vel * axis / VEL_SCALE_MPS, vmask], -1) * vmask
         features = feats.transpose(1, 2)  # (B, T, N, 5)
 
         t = cfg.history_steps
@@ -363,3 +376,37 @@ class EPGMGCN(nn.Module):
         pred = self.decode_plans(self.encode_scene(history, history_valid, category, agent_mask), plans,
                                  plan_kind)
         return pred[:, 0] if single else pred
+
+
+
+def warm_start(state: dict[str, torch.Tensor], base: ModelConfig, target: ModelConfig) -> dict[str, torch.Tensor]:
+    """The weights of a model of config ``base`` as the starting weights of ``target``, which
+    may differ from it in two epsgim extensions only, so that the new model starts with exactly
+    the old one's predictions and fine-tuning learns what the change adds:
+
+    - ``use_plan_decoder`` off -> on: every decoder cell's input weights get zero columns for
+      the guide's two inputs;
+    - ``lateral_scale``: every weight that reads a lateral input (the first graph block of each
+      branch, its residual, the plan encoder's y channel, the decoder cells' y and v_y inputs)
+      is divided by the ratio of the new scale to the old.
+
+    Raises ValueError for any other pair of configs."""
+    same = dataclasses.replace(target, use_plan_decoder=base.use_plan_decoder, lateral_scale=base.lateral_scale)
+    if same != base or (base.use_plan_decoder and not target.use_plan_decoder):
+        raise ValueError(f"a warm start may add the guided decoder or change lateral_scale, nothing else: "
+                         f"{base} -> {target}")
+    r = target.lateral_scale / base.lateral_scale
+    out = {}
+    for name, w in state.items():
+        w = w.clone()
+        parts = name.split(".")
+        if parts[0] == "branches" and parts[2] == "0" and parts[3] in ("spatial", "residual"):
+            w[:, [1, 3]] /= r  # node features: x, y, v_x, v_y, valid
+        elif name == "plan_encoder.conv.weight":
+            w[:, 1] /= r  # plan channels: x, y (, kind)
+        elif parts[0] == "decoders" and name.endswith(".cell.weight_ih"):
+            w[:, [1, 3] + ([5] if base.use_plan_decoder else [])] /= r  # p, v (, guide)
+            if target.use_plan_decoder and not base.use_plan_decoder:
+                w = torch.cat([w, torch.zeros(w.shape[0], 2, dtype=w.dtype)], dim=1)
+        out[name] = w
+    return out

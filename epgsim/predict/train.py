@@ -42,6 +42,9 @@ class TrainConfig(BaseModel):
     val_fraction: float = Field(0.1, ge=0.0, lt=1.0)
     patience: int = Field(3, ge=1, le=1000)  # epochs without a better validation ADE before stopping
     max_windows: int | None = Field(None, ge=1)  # deterministic subsample of the data
+    #: deterministic subsample of whole episodes (scene ids): unlike ``max_windows`` it keeps
+    #: every decision group (main line and branches) whole, which the plan-effect loss needs
+    max_episodes: int | None = Field(None, ge=1)
     grad_clip: float = Field(5.0, gt=0)
     seed: int = Field(0, ge=0)
     threads: int = Field(2, ge=1, le=256)
@@ -55,6 +58,9 @@ class TrainConfig(BaseModel):
     #: and its counterfactual branches) drawn at random; 0: the ADE loss alone
     pair_loss_weight: float = Field(0.0, ge=0.0, le=100.0)
     pair_groups: int = Field(8, ge=1, le=1024)
+    #: `ModelConfig.lateral_scale` of an EPG-MGCN-family model (1: the lateral inputs scaled as
+    #: the longitudinal ones); ignored by V-LSTM
+    lateral_scale: float = Field(1.0, gt=0, le=100.0)
 
 
 def load_train_config(path: str | None, **overrides) -> TrainConfig:
@@ -83,16 +89,17 @@ def build_model(cfg: TrainConfig):
     if cfg.model == "vlstm":
         mc = VLSTMConfig(hidden=cfg.hidden)
         return VLSTM(mc), mc
+    common = dict(hidden=cfg.hidden, lateral_scale=cfg.lateral_scale)
     if cfg.model == "epg_mgcn":
-        mc = ModelConfig(hidden=cfg.hidden)
+        mc = ModelConfig(**common)
     elif cfg.model == "epg_mgcn_plan_decoder":
-        mc = ModelConfig(hidden=cfg.hidden, use_plan_decoder=True)
+        mc = ModelConfig(**common, use_plan_decoder=True)
     elif cfg.model == "epg_mgcn_plan_kind":
-        mc = ModelConfig(hidden=cfg.hidden, use_plan_kind=True)
+        mc = ModelConfig(**common, use_plan_kind=True)
     elif cfg.model == "no_plan":
-        mc = ModelConfig.no_plan(hidden=cfg.hidden)
+        mc = ModelConfig.no_plan(**common)
     else:
-        mc = ModelConfig.ablation(cfg.model, hidden=cfg.hidden)
+        mc = ModelConfig.ablation(cfg.model, **common)
     return EPGMGCN(mc), mc
 
 
@@ -117,6 +124,17 @@ def subsample(windows: list, n: int | None, seed: int) -> list:
         return windows
     idx = np.sort(np.random.default_rng([seed, 7]).choice(len(windows), n, replace=False))
     return [windows[i] for i in idx]
+
+
+def subsample_episodes(windows: list, n: int | None, seed: int) -> list:
+    """The windows of ``n`` of the distinct scene ids (sorted, drawn without replacement by
+    ``numpy.random.default_rng([seed, 11])``), in their order; all of them when ``n`` is None
+    or at least their number."""
+    scenes = sorted({w.scene_id for w in windows})
+    if n is None or n >= len(scenes):
+        return windows
+    keep = {scenes[i] for i in np.random.default_rng([seed, 11]).choice(len(scenes), n, replace=False)}
+    return [w for w in windows if w.scene_id in keep]
 
 
 def _forward(model, b: dict) -> torch.Tensor:
@@ -197,7 +215,7 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
     torch.set_num_threads(cfg.threads)
     torch.use_deterministic_algorithms(True)
     torch.manual_seed(cfg.seed)
-    windows = subsample(open_windows(data), cfg.max_windows, cfg.seed)
+    windows = subsample(subsample_episodes(open_windows(data), cfg.max_episodes, cfg.seed), cfg.max_windows, cfg.seed)
     if len(windows) < 2:
         raise UserError(f"{data}: needs at least 2 windows to train, found {len(windows)}")
     train_w, val_w = split_by_episode(windows, cfg.val_fraction, cfg.seed)
@@ -212,9 +230,15 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
             base, base_cfg, base_meta = load(resolve(init))
         except CheckpointError as e:
             raise UserError(str(e)) from None
+        state = base.state_dict()
         if base_cfg != mcfg:
-            raise UserError(f"{init}: its model ({base_cfg}) is not the one configured ({mcfg})")
-        model.load_state_dict(base.state_dict())
+            from epgsim.predict.model import warm_start
+
+            try:  # the allowed differences: the guided decoder, the lateral scale (`warm_start`)
+                state = warm_start(state, base_cfg, mcfg)
+            except (ValueError, TypeError):
+                raise UserError(f"{init}: its model ({base_cfg}) is not the one configured ({mcfg})") from None
+        model.load_state_dict(state)
         # the starting checkpoint's own record travels with the fine-tune, so that one file tells
         # the whole training (its data, config, epochs and time), even where that file is gone
         init_info = {"path": str(init), "record": init_record(base_meta)}
