@@ -248,16 +248,19 @@ def test_each_category_has_its_own_decoder():
             np.testing.assert_allclose(out[idx].numpy(), m.decoders[g](rows[idx], p0[idx], v0[idx]).numpy(),
                                        atol=1e-4, rtol=1e-5)
         assert torch.all(out[group == -1] == 0)
-    # the same with plan-reading decoders (each row gets its own plan)
-    mg = model_for(ModelConfig(hidden=16, use_plan_decoder=True))
+    # the same with plan-reading decoders (each row gets its own plan), and with the lateral
+    # inputs scaled (`ModelConfig.lateral_scale`: folded into the grouped step's weights)
     guide = torch.randn(9, 25, 2) * 20
-    with torch.no_grad():
-        out = mg.decoders(rows, p0, v0, group, guide)
-        for g in range(3):
-            idx = (group == g).nonzero()[:, 0]
-            np.testing.assert_allclose(out[idx].numpy(),
-                                       mg.decoders[g](rows[idx], p0[idx], v0[idx], guide[idx]).numpy(),
-                                       atol=1e-4, rtol=1e-5)
+    for cfg in (ModelConfig(hidden=16, use_plan_decoder=True),
+                ModelConfig(hidden=16, use_plan_decoder=True, lateral_scale=10.0)):
+        mg = model_for(cfg)
+        with torch.no_grad():
+            out = mg.decoders(rows, p0, v0, group, guide)
+            for g in range(3):
+                idx = (group == g).nonzero()[:, 0]
+                np.testing.assert_allclose(out[idx].numpy(),
+                                           mg.decoders[g](rows[idx], p0[idx], v0[idx], guide[idx]).numpy(),
+                                           atol=1e-4, rtol=1e-5)
 
 
 def test_k_plans_in_one_batch_equal_k_single_forwards():

@@ -1,5 +1,6 @@
 """A candidate checkpoint judged by the session-9 adoption rule (results/benchmarks/plan_kind/
-adoption_rule.txt; results/benchmarks/branches5/ has the same conditions), from the files its
+adoption_rule.txt; results/benchmarks/branches5/ has the same conditions; where DIR holds
+selectors_heldout.json, also session 13's condition (f) on the held-out seeds), from the files its
 experiment's reproduce.sh writes into DIR: eval_synthetic.json and eval_ngsim.json (the
 candidate as NAME beside the default as epg_mgcn) and seeds/ (`epgsim seeds` on 101-105 with the
 candidate); the default's closed loop is results/seeds_default. Prints every condition, and
@@ -64,6 +65,15 @@ def main(d: str, new: str, ckpt: str) -> None:
          "not more than the default's"),
         ("e", "training loop [min] (with the checkpoints it was fine-tuned from)", minutes, 60.0, minutes <= 60.0, "at most 60"),
     ]
+    held = D / "selectors_heldout.json"
+    if held.is_file():  # session 13 on: issue 5's selector targets on the held-out seeds 111-120
+        h = load(held)["selectors"]
+        e, c, k = h["epg_mgcn"], h["cv"], h["keep"]
+        for key, what in (("collisions", "collisions"), ("ttc_violations", "TTC violations")):
+            rows.append(("f", f"held-out 111-120: epg_mgcn {what} (against cv's; keep's {k[key]})", e[key], c[key],
+                         e[key] <= min(c[key], k[key]), "not more than cv's and keep's"))
+        rows.append(("f", f"held-out 111-120: epg_mgcn regret (against cv's; keep's {k['regret']:.4f})", e["regret"],
+                     c["regret"], e["regret"] < min(c["regret"], k["regret"]), "lower than cv's and keep's"))
     print(f"{NEW} against {D}/adoption_rule.txt (written by results/benchmarks/judge_checkpoint.py).")
     print(f"condition | quantity | {NEW} | default (or bound) | rule | holds")
     for cond, what, new, old, ok, rule in rows:

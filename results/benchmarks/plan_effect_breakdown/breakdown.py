@@ -69,6 +69,8 @@ def main(root: str, checkpoints: list[str]) -> None:
                         keys = ["all", f"plan {plan}", f"place {place(lane_rel[j], x0[j])}"]
                         if x0[j] < 0:
                             keys += ["behind", f"behind plan {plan}", f"{place(lane_rel[j], x0[j])} {plan}"]
+                            target = -1 if plan.endswith("left") else 1 if plan.endswith("right") else None
+                            keys.append("behind target_lane" if lane_rel[j] == target else "behind other")
                         for key in keys:
                             r = rows[(name, key)]
                             r["dp"].append(dp[j][m]); r["dt"].append(dt[j][m]); r["t"].append(np.flatnonzero(m))
@@ -82,6 +84,11 @@ def main(root: str, checkpoints: list[str]) -> None:
         print(f"{name} {key.replace(' ', '_')} {len(err)} {err.mean():.3f} {true.mean():.3f} {err.mean() / max(true.mean(), 1e-12):.3f} "
               f"{np.linalg.norm(dp, axis=-1).mean():.3f} {gain:.3f} {np.abs(dp - dt)[:, 0].mean():.3f} "
               f"{np.abs(dp - dt)[:, 1].mean():.3f} {np.abs(dt)[:, 0].mean():.3f} {np.abs(dt)[:, 1].mean():.3f}")
+    for name in predictors:
+        part = {key: float(np.linalg.norm(np.concatenate(rows[(name, key)]["dp"]) - np.concatenate(rows[(name, key)]["dt"]),
+                                          axis=-1).sum()) for key in ("behind", "behind target_lane")}
+        print(f"# {name}: share of the summed plan-effect error behind the ego that is the target lane's followers "
+              f"(behind the ego in the lane a lane-changing plan goes to): {part['behind target_lane'] / part['behind']:.3f}")
     print("# behind the ego, by horizon step (epg_mgcn): step err true share gain")
     r = rows[("epg_mgcn", "behind")]
     dp, dt, t = np.concatenate(r["dp"]), np.concatenate(r["dt"]), np.concatenate(r["t"])
