@@ -497,7 +497,8 @@ def test_warm_start_keeps_the_predictions(target):
         for m in twin.decoders.members:
             m.cell.weight_ih[:, 4 if target.use_plan_decoder else 1] += 0.5
     assert np.abs(run(twin, batch, plans).numpy() - run(base, batch, plans).numpy()).max() > 1e-3
-    for wrong in (ModelConfig(hidden=8, use_plan_decoder=True), ModelConfig(hidden=16, use_planning=False)):
+    for wrong in (ModelConfig(hidden=8, use_plan_decoder=True), ModelConfig(hidden=16, use_planning=False),
+                  VLSTMConfig(hidden=16)):
         with pytest.raises(ValueError, match="a warm start may add"):
             warm_start(base.state_dict(), base_cfg, wrong)
     with pytest.raises(ValueError, match="a warm start may add"):  # the guide cannot be taken away

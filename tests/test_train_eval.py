@@ -296,3 +296,21 @@ def test_subsample_episodes_keeps_whole_episodes():
     assert [w.k for w in got] == [w.k for w in ws if w.scene_id in kept]  # whole, in order
     assert subsample_episodes(ws, 2, seed=0) == got  # deterministic
     assert subsample_episodes(ws, None, 0) is ws and subsample_episodes(ws, 4, 0) is ws
+
+
+def test_init_may_add_the_guide_and_rescale_but_not_change_the_model(tmp_path):
+    """`train(init=...)` starts a guided, lateral-scaled model from a plain one (`warm_start`),
+    and names the file when the models differ in anything else."""
+    from epgsim.errors import UserError
+
+    data = tiny_dataset(tmp_path)
+    cfg = TrainConfig(epochs=1, batch_size=16, hidden=8, val_fraction=0.34, lr_milestones=(10,), threads=1)
+    quiet = dict(progress=False, log=lambda s: None)
+    train(cfg, str(data), str(tmp_path / "a.pt"), **quiet)
+    twin = cfg.model_copy(update={"model": "epg_mgcn_plan_decoder", "lateral_scale": 10.0, "lr": 1e-4})
+    train(twin, str(data), str(tmp_path / "b.pt"), init=str(tmp_path / "a.pt"), **quiet)
+    m, mc, _ = ck.load(tmp_path / "b.pt")
+    assert mc.use_plan_decoder and mc.lateral_scale == 10.0
+    with pytest.raises(UserError, match="a.pt: its model"):
+        train(cfg.model_copy(update={"model": "vlstm"}), str(data), str(tmp_path / "c.pt"),
+              init=str(tmp_path / "a.pt"), **quiet)

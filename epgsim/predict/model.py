@@ -378,10 +378,9 @@ class EPGMGCN(nn.Module):
         return pred[:, 0] if single else pred
 
 
-
 def warm_start(state: dict[str, torch.Tensor], base: ModelConfig, target: ModelConfig) -> dict[str, torch.Tensor]:
     """The weights of a model of config ``base`` as the starting weights of ``target``, which
-    may differ from it in two epsgim extensions only, so that the new model starts with exactly
+    may differ from it in two epgsim extensions only, so that the new model starts with exactly
     the old one's predictions and fine-tuning learns what the change adds:
 
     - ``use_plan_decoder`` off -> on: every decoder cell's input weights get zero columns for
@@ -391,6 +390,9 @@ def warm_start(state: dict[str, torch.Tensor], base: ModelConfig, target: ModelC
       is divided by the ratio of the new scale to the old.
 
     Raises ValueError for any other pair of configs."""
+    if not (isinstance(base, ModelConfig) and isinstance(target, ModelConfig)):
+        raise ValueError(f"a warm start may add the guided decoder or change lateral_scale of an EPG-MGCN "
+                         f"model, nothing else: {base} -> {target}")
     same = dataclasses.replace(target, use_plan_decoder=base.use_plan_decoder, lateral_scale=base.lateral_scale)
     if same != base or (base.use_plan_decoder and not target.use_plan_decoder):
         raise ValueError(f"a warm start may add the guided decoder or change lateral_scale, nothing else: "
