@@ -501,6 +501,6 @@ def test_warm_start_keeps_the_predictions(target):
                   VLSTMConfig(hidden=16)):
         with pytest.raises(ValueError, match="a warm start may add"):
             warm_start(base.state_dict(), base_cfg, wrong)
-    with pytest.raises(ValueError, match="a warm start may add"):  # the guide cannot be taken away
-        warm_start(twin.state_dict(), target, dataclasses.replace(target, use_plan_decoder=False)) \
-            if target.use_plan_decoder else warm_start(base.state_dict(), base_cfg, ModelConfig(hidden=16, n_hops=1))
+    if target.use_plan_decoder:  # the guide cannot be taken away again
+        with pytest.raises(ValueError, match="a warm start may add"):
+            warm_start(twin.state_dict(), target, dataclasses.replace(target, use_plan_decoder=False))

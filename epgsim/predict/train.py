@@ -130,8 +130,10 @@ def subsample_episodes(windows: list, n: int | None, seed: int) -> list:
     """The windows of ``n`` of the distinct scene ids (sorted, drawn without replacement by
     ``numpy.random.default_rng([seed, 11])``), in their order; all of them when ``n`` is None
     or at least their number."""
+    if n is None:
+        return windows
     scenes = sorted({w.scene_id for w in windows})
-    if n is None or n >= len(scenes):
+    if n >= len(scenes):
         return windows
     keep = {scenes[i] for i in np.random.default_rng([seed, 11]).choice(len(scenes), n, replace=False)}
     return [w for w in windows if w.scene_id in keep]

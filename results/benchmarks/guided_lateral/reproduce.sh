@@ -15,3 +15,8 @@ $E seeds $D/us101_onramp_guided_lat10.yaml --seeds 101,102,103,104,105 --out $D/
 $E seeds $D/us101_onramp_guided_lat10.yaml --seeds 111,112,113,114,115,116,117,118,119,120 --out data/guided_lat10_heldout
 cp data/guided_lat10_heldout/selectors.json $D/selectors_heldout.json
 .venv/bin/python results/benchmarks/judge_checkpoint.py $D guided_lat10 $M/guided_lat10.pt > $D/outcome.txt
+# the stages on the tuning seeds' decisions (results/benchmarks/plan_decoder_ft/reproduce.sh makes data/analysis_tune)
+.venv/bin/python results/benchmarks/plan_effect_breakdown/breakdown.py data/analysis_tune b5=$M/epg_mgcn_b5.pt \
+  gl_b5=$M/guided_lat10_b5.pt > $D/stage1_tuning_breakdown.txt
+.venv/bin/python results/benchmarks/plan_effect_breakdown/breakdown.py data/analysis_tune gl=$M/guided_lat10.pt \
+  > $D/stage2_tuning_breakdown.txt

@@ -5,11 +5,12 @@ offset beyond half a lane; else slower / faster / alike than the main line by 5 
 and per neighbour behind the ego its lane relative to the ego's at the decision. True effect
 ``future_i - future_ref`` against a checkpoint's predicted one; gain = sum dp.dt / sum dt.dt.
 
-    .venv/bin/python results/benchmarks/plan_effect_breakdown/data_breakdown.py data/train_us101_lib 20 default
+    .venv/bin/python results/benchmarks/plan_effect_breakdown/data_breakdown.py data/train_us101_lib 10 default > results/benchmarks/plan_effect_breakdown/data_breakdown.txt
 """
 
 import sys
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -18,6 +19,9 @@ from epgsim.data.dataset import decision_groups, open_windows
 from epgsim.predict import checkpoint as ck
 from epgsim.predict.base import TorchPredictor, collate
 from epgsim.predict.train import subsample_episodes
+
+sys.path.insert(0, str(Path(__file__).parent))
+from breakdown import place  # noqa: E402 - the same labels as the closed loop's breakdown
 
 HALF_LANE_M = 1.85
 
@@ -55,8 +59,7 @@ def main(data: str, episodes: int, checkpoint: str) -> None:
             for j in range(1, n):
                 if not both[j].any() or ref.history[j, -1, 0] >= 0:
                     continue
-                lane = {0: "same", -1: "left", 1: "right"}.get(lane_rel[j], "far")  # lanes count from the left
-                for key in (f"behind/{lane} {kind}", f"behind {kind}", "behind"):
+                for key in (f"{place(lane_rel[j], ref.history[j, -1, 0])} {kind}", f"behind {kind}", "behind"):
                     rows[key][0].append(dp[j][both[j]])
                     rows[key][1].append(dt[j][both[j]])
     print(f"{data}: {episodes} episodes, {len(groups)} decision groups; {checkpoint}")
