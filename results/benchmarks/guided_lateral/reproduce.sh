@@ -20,3 +20,15 @@ cp data/guided_lat10_heldout/selectors.json $D/selectors_heldout.json
   gl_b5=$M/guided_lat10_b5.pt > $D/stage1_tuning_breakdown.txt
 .venv/bin/python results/benchmarks/plan_effect_breakdown/breakdown.py data/analysis_tune gl=$M/guided_lat10.pt \
   > $D/stage2_tuning_breakdown.txt
+# session 14: the candidate after stage 1 only, under adoption_rule_stage1.txt
+S=$D/stage1; mkdir -p $S; cp $D/adoption_rule_stage1.txt $S/adoption_rule.txt
+for X in synthetic:data/test_us101_v3 ngsim:data/ngsim_dev/test; do
+  $E eval --data ${X#*:} --checkpoint guided_lat10_b5=$M/guided_lat10_b5.pt --checkpoint epg_mgcn=default \
+    --json $S/eval_${X%%:*}.json
+done
+$E seeds $D/us101_onramp_guided_lat10_b5.yaml --seeds 101,102,103,104,105 --out $S/seeds && rm $S/seeds/seed-*/decisions.csv
+$E seeds $D/us101_onramp_guided_lat10_b5.yaml --seeds 111,112,113,114,115,116,117,118,119,120 --out data/guided_lat10_b5_heldout
+cp data/guided_lat10_b5_heldout/selectors.json $S/selectors_heldout.json
+.venv/bin/python results/benchmarks/judge_checkpoint.py $S guided_lat10_b5 $M/guided_lat10_b5.pt > $S/outcome.txt
+# what one training step costs, the default against the candidate, in one run
+.venv/bin/python $D/step_cost.py data/train_us101_b5 > $D/step_cost.txt
