@@ -32,3 +32,8 @@ cp data/guided_lat10_b5_heldout/selectors.json $S/selectors_heldout.json
 .venv/bin/python results/benchmarks/judge_checkpoint.py $S guided_lat10_b5 $M/guided_lat10_b5.pt > $S/outcome.txt
 # what one training step costs, the default against the candidate, in one run
 .venv/bin/python $D/step_cost.py data/train_us101_b5 > $D/step_cost.txt
+# the held-out runs' safety events and plan-effect shares: the default's (entrant_check/reproduce.sh's
+# data/entrant_off_heldout) and the two guided checkpoints'
+for d in data/entrant_off_heldout data/guided_lat10_heldout data/guided_lat10_b5_heldout; do
+  .venv/bin/python results/benchmarks/closed_loop_events.py $d; echo
+done > $D/heldout_events.txt

@@ -1,0 +1,89 @@
+"""The analysis fixed in plan.txt: two `epgsim seeds` directories of the same seeds, one per
+checkpoint (A, B); per selector the totals over the seeds, and per-seed paired differences of
+(collisions + TTC violations) with a two-sided sign test and a 95% bootstrap interval of the mean
+difference over seeds (10,000 resamples, numpy seed 0).
+
+    .venv/bin/python results/benchmarks/selector_power/analyse.py default=data/power_default \
+        guided=data/power_guided > results/benchmarks/selector_power/analysis.txt
+"""
+
+import json
+import sys
+from math import comb
+from pathlib import Path
+
+import numpy as np
+
+SELECTORS = ("epg_mgcn", "cv", "keep", "oracle")
+
+
+def per_seed(root: Path) -> dict[int, dict]:
+    out = {}
+    for d in sorted(root.glob("seed-*")):
+        s = json.loads((d / "summary.json").read_text())
+        out[int(s["seed"])] = s["selectors"]
+    return out
+
+
+def events(sel: dict) -> int:
+    return int(sel["collisions"]) + int(sel["ttc_violations"])
+
+
+def sign_test(diff: np.ndarray) -> tuple[int, int, float]:
+    """(seeds where the first is worse, where it is better, two-sided p) over the nonzero diffs."""
+    worse, better = int((diff > 0).sum()), int((diff < 0).sum())
+    n = worse + better
+    if n == 0:
+        return worse, better, 1.0
+    k = min(worse, better)
+    p = min(1.0, 2 * sum(comb(n, i) for i in range(k + 1)) / 2 ** n)
+    return worse, better, p
+
+
+def bootstrap(diff: np.ndarray, n: int = 10_000) -> tuple[float, float]:
+    rng = np.random.default_rng(0)
+    means = diff[rng.integers(0, len(diff), (n, len(diff)))].mean(1)
+    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
+
+
+def compare(label: str, a: np.ndarray, b: np.ndarray) -> None:
+    d = a - b
+    worse, better, p = sign_test(d)
+    lo, hi = bootstrap(d)
+    print(f"{label}: mean difference {d.mean():+.3f} events per seed (95% bootstrap {lo:+.3f} .. {hi:+.3f}); "
+          f"first worse on {worse} seeds, better on {better}, equal on {len(d) - worse - better}; sign test p = {p:.3f}")
+
+
+def main(args: list[str]) -> None:
+    runs = {}
+    for a in args:
+        name, path = a.split("=", 1)
+        runs[name] = per_seed(Path(path))
+    names = list(runs)
+    seeds = sorted(set.intersection(*(set(r) for r in runs.values())))
+    print(f"seeds: {len(seeds)} ({seeds[0]}-{seeds[-1]}); runs: " + ", ".join(f"{n}={a.split('=', 1)[1]}" for n, a in zip(names, args)))
+    for n in names:
+        for sel in ("cv", "keep", "oracle"):  # checkpoint-independent selectors: must agree across runs
+            base = [events(runs[names[0]][s][sel]) for s in seeds]
+            if [events(runs[n][s][sel]) for s in seeds] != base:
+                print(f"WARNING: {sel} differs between {names[0]} and {n}")
+    print("run selector collisions ttc_violations sum per-seed(collisions+ttc) mean_regret")
+    for n in names:
+        for sel in SELECTORS:
+            c = sum(int(runs[n][s][sel]["collisions"]) for s in seeds)
+            t = sum(int(runs[n][s][sel]["ttc_violations"]) for s in seeds)
+            ev = " ".join(str(events(runs[n][s][sel])) for s in seeds)
+            dec = sum(runs[n][s][sel]["decisions"] for s in seeds)
+            reg = sum(runs[n][s][sel]["regret"] * runs[n][s][sel]["decisions"] for s in seeds) / dec
+            print(f"{n} {sel} {c} {t} {c + t} [{ev}] {reg:.4f}")
+    arr = {(n, sel): np.array([events(runs[n][s][sel]) for s in seeds], float) for n in names for sel in SELECTORS}
+    for n in names:
+        compare(f"{n}: epg_mgcn - cv", arr[(n, "epg_mgcn")], arr[(n, "cv")])
+        compare(f"{n}: epg_mgcn - keep", arr[(n, "epg_mgcn")], arr[(n, "keep")])
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            compare(f"epg_mgcn: {a} - {b}", arr[(a, "epg_mgcn")], arr[(b, "epg_mgcn")])
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
