@@ -294,7 +294,8 @@ def generate(file, out, episodes, seed, workers, executor, ray_address, duration
 @click.option("--data", required=True, type=click.Path(exists=True), help="generated dataset directory or NGSIM CSV")
 @click.option("--config", "config_file", type=click.Path(dir_okay=False, exists=True), default=None, help="training config YAML")
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="checkpoint to write")
-@click.option("--model", default=None, help="epg_mgcn | no_plan | vlstm | A1..A6 (overrides the config)")
+@click.option("--model", default=None, help="epg_mgcn | epg_mgcn_plan_decoder | epg_mgcn_plan_kind | no_plan | vlstm | "
+              "A1..A6 (overrides the config; model settings such as lateral_scale go in --config)")
 @click.option("--epochs", type=int, default=None, help="overrides the config")
 @click.option("--max-windows", type=int, default=None, help="deterministic subsample of the data")
 @click.option("--seed", type=int, default=None)

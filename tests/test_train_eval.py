@@ -129,6 +129,17 @@ def test_cli_bad_config_and_checkpoint(tmp_path, capsys):
     assert e.value.code == 2 and str(bad) in err and "Traceback" not in err
 
 
+def test_cli_train_help_names_every_model(capsys):
+    from epgsim.predict.train import MODEL_NAMES
+
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--help"])
+    out = " ".join(capsys.readouterr().out.split())  # click wraps the help text
+    assert e.value.code == 0
+    named = {n for n in MODEL_NAMES if not n.startswith("A")}
+    assert named and all(f"{n} |" in out or f"| {n}" in out for n in named) and "A1..A6" in out
+
+
 def test_shipped_default_checkpoint_loads_and_predicts():
     model, cfg, extra = ck.load(ck.resolve("default"))
     assert cfg.use_planning and cfg.use_plan_guidance and cfg.use_category_decoders
