@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# The 20-seed measurement of plan.txt (session 14): the shipped default and the guided,
+# lateral-scale-10 checkpoint (results/benchmarks/guided_lateral/, copied to data/models/guided_lat10.pt)
+# on seeds 131-150, then the analysis fixed in plan.txt.
+set -euo pipefail
+E=.venv/bin/epgsim; P=results/benchmarks/selector_power
+S=131,132,133,134,135,136,137,138,139,140,141,142,143,144,145,146,147,148,149,150
+$E seeds scenarios/us101_onramp.yaml --seeds $S --out data/power_default
+$E seeds results/benchmarks/guided_lateral/us101_onramp_guided_lat10.yaml --seeds $S --out data/power_guided
+.venv/bin/python $P/analyse.py default=data/power_default guided=data/power_guided > $P/analysis.txt
+for n in default guided; do
+  .venv/bin/python results/benchmarks/closed_loop_events.py data/power_$n > $P/events_$n.txt
+  cp data/power_$n/selectors.json $P/selectors_$n.json
+done
