@@ -1,12 +1,16 @@
 """The analysis fixed in plan.txt: two `epgsim seeds` directories of the same seeds, one per
 checkpoint (A, B); per selector the totals over the seeds, and per-seed paired differences of
 (collisions + TTC violations) with a two-sided sign test and a 95% bootstrap interval of the mean
-difference over seeds (10,000 resamples, numpy seed 0).
+difference over seeds (10,000 resamples, numpy seed 0). Added after the runs, and so not part of
+plan.txt's analysis: the same comparison state for state (`safety_all_states.py`'s choices at every
+state any selector reached: epg_mgcn's and cv's choices judged at the same states; exact McNemar
+test over the states where one choice is unsafe on its true branch and the other is not).
 
     .venv/bin/python results/benchmarks/selector_power/analyse.py default=data/power_default \
         guided=data/power_guided > results/benchmarks/selector_power/analysis.txt
 """
 
+import csv
 import json
 import sys
 from math import comb
@@ -54,6 +58,27 @@ def compare(label: str, a: np.ndarray, b: np.ndarray) -> None:
           f"first worse on {worse} seeds, better on {better}, equal on {len(d) - worse - better}; sign test p = {p:.3f}")
 
 
+def unsafe_states(root: Path, a: str, b: str) -> tuple[int, int, int]:
+    """(states, where a's choice is unsafe and b's not, the reverse): unsafe = collides or breaks
+    the TTC bound on its true branch (`safety_all_states.py`'s rule)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    from safety_all_states import TTC_BOUND_S, choice
+
+    n = only_a = only_b = 0
+    for f in sorted(root.glob("seed-*/decisions.csv")):
+        groups: dict = {}
+        for r in csv.DictReader(f.open()):
+            groups.setdefault((r["t_s"], r["selectors"]), []).append(r)
+        for rows in groups.values():
+            by_plan = {r["plan"]: r for r in rows}
+            bad = [by_plan[choice(s, rows)]["true_collision"] == "1"
+                   or float(by_plan[choice(s, rows)]["true_min_ttc_s"]) < TTC_BOUND_S for s in (a, b)]
+            n += 1
+            only_a += bad[0] and not bad[1]
+            only_b += bad[1] and not bad[0]
+    return n, only_a, only_b
+
+
 def main(args: list[str]) -> None:
     runs = {}
     for a in args:
@@ -83,6 +108,12 @@ def main(args: list[str]) -> None:
     for i, a in enumerate(names):
         for b in names[i + 1:]:
             compare(f"epg_mgcn: {a} - {b}", arr[(a, "epg_mgcn")], arr[(b, "epg_mgcn")])
+    print("state for state (added after the runs; module docstring):")
+    for n, a in zip(names, args):
+        states, only_e, only_c = unsafe_states(Path(a.split("=", 1)[1]), "epg_mgcn", "cv")
+        _, _, p = sign_test(np.array([1.0] * only_e + [-1.0] * only_c))
+        print(f"{n}: {states} states; epg_mgcn's choice unsafe where cv's is not: {only_e}, the reverse: {only_c}; "
+              f"exact McNemar p = {p:.3f}")
 
 
 if __name__ == "__main__":

@@ -12,3 +12,7 @@ for n in default guided; do
   .venv/bin/python results/benchmarks/closed_loop_events.py data/power_$n > $P/events_$n.txt
   cp data/power_$n/selectors.json $P/selectors_$n.json
 done
+# safety state for state (every selector's choice at every state any selector reached)
+for n in default guided; do
+  .venv/bin/python results/benchmarks/safety_all_states.py data/power_$n > $P/safety_all_states_$n.txt
+done
