@@ -59,6 +59,27 @@ def test_eval_counts_errors_of_a_wrong_predictor():
     assert m["fde_s"]["5"] == pytest.approx((90.0 + 110.0) / 2)
 
 
+def test_predict_all_keeps_the_windows_order_across_scene_sizes():
+    # windows of 3, 1 and 2 agents: predict_all batches them sorted by size, each padded to its
+    # own largest scene; every row must come back where its window was
+    from epgsim.evaluate.prediction import predict_all
+
+    ws = [straight_window([20.0, 18.0, 22.0]), straight_window([15.0], cat=(0,)),
+          straight_window([10.0, 12.5], cat=(0, 2), kind="planned")]
+    still = lambda b: np.repeat(b["history"][:, :, -1:, :], 25, axis=2)  # noqa: E731 - stands still
+    errs, valid, cat, behind, planned = predict_all({"still": still}, ws, batch_size=2)
+    t = np.arange(1, 26) * 0.2
+    assert errs["still"].shape == (3, 3, 25) and valid.shape == (3, 3, 25)
+    np.testing.assert_allclose(errs["still"][0, 1], 18.0 * t, rtol=1e-5)  # window 0, agent 1: 18 m/s
+    np.testing.assert_allclose(errs["still"][0, 2], 22.0 * t, rtol=1e-5)
+    np.testing.assert_allclose(errs["still"][2, 1], 12.5 * t, rtol=1e-5)  # window 2, agent 1: 12.5 m/s
+    assert valid[0, 1:].all() and not valid[0, 0].any()  # the ego never counts
+    assert not valid[1].any() and valid[2, 1].all() and not valid[2, 2].any()  # padding is not valid
+    assert cat.tolist() == [[0, 1, 2], [0, 0, 0], [0, 2, 0]]
+    assert behind.tolist() == [[False, False, True], [False, False, False], [False, False, False]]
+    assert planned.tolist() == [False, False, True]
+
+
 def tiny_dataset(tmp_path):
     rng = np.random.default_rng(0)
     windows = []

@@ -48,24 +48,38 @@ def torch_predictor(model) -> BatchPredictor:
 
 
 def predict_all(predictors: dict[str, BatchPredictor], windows: list[Window], batch_size: int = 512):
-    """Errors of every predictor: ({name: err (W, Nmax, 25)}, valid, category, behind, planned)."""
+    """Errors of every predictor: ({name: err (W, Nmax, 25)}, valid, category, behind, planned),
+    rows in the order of ``windows``.
+
+    The windows go to the predictors sorted by their number of agents, each batch padded to its
+    own largest scene: a scene of 5 agents padded to the set's largest (14 to 20) costs a
+    graph network 3-4x the rows and 10x the pairs, and padded agents change nothing for the
+    real ones (tested), so only the speed depends on the order."""
     n_max = max(w.n_agents for w in windows)
-    errs = {k: [] for k in predictors}
-    valid, cat, behind, planned = [], [], [], []
-    for i in range(0, len(windows), batch_size):
-        chunk = windows[i:i + batch_size]
-        b = stack_windows(chunk, n_max=n_max)
+    n_w, n_f = len(windows), windows[0].future.shape[1]
+    errs: dict[str, np.ndarray] = {}  # allocated at the first batch, in each predictor's own dtype
+    valid = np.zeros((n_w, n_max, n_f), bool)
+    cat = np.zeros((n_w, n_max), np.asarray(windows[0].category).dtype)
+    behind = np.zeros((n_w, n_max), bool)
+    planned = np.array([w.kind == "planned" for w in windows])
+    order = np.argsort([w.n_agents for w in windows], kind="stable")
+    for i in range(0, n_w, batch_size):
+        idx = order[i:i + batch_size]
+        chunk = [windows[j] for j in idx]
+        b = stack_windows(chunk)  # padded to this batch's largest scene
+        n = b["agent_mask"].shape[1]
         b["kind"] = np.array([WINDOW_KINDS.index(w.kind) for w in chunk])  # (B,) 0 natural, 1 planned
         v = b["future_valid"] & b["agent_mask"][..., None]
         v[:, 0] = False
         for name, p in predictors.items():
-            errs[name].append(M.displacement(p(b), b["future"]))
-        valid.append(v)
-        cat.append(b["category"])
-        behind.append(b["history"][:, :, -1, 0] < 0)
-        planned.append(np.array([w.kind == "planned" for w in chunk]))
-    return ({k: np.concatenate(v) for k, v in errs.items()}, np.concatenate(valid), np.concatenate(cat),
-            np.concatenate(behind), np.concatenate(planned))
+            e = M.displacement(p(b), b["future"])
+            if name not in errs:
+                errs[name] = np.zeros((n_w, n_max, n_f), e.dtype)
+            errs[name][idx, :n] = e
+        valid[idx, :n] = v
+        cat[idx, :n] = b["category"]
+        behind[idx, :n] = b["history"][:, :, -1, 0] < 0
+    return errs, valid, cat, behind, planned
 
 
 def evaluate(predictors: dict[str, BatchPredictor], windows: list[Window], batch_size: int = 512) -> dict:

@@ -184,10 +184,13 @@ def validation_plan_effect(model, windows: list, groups: list) -> tuple[float, f
 
 @torch.no_grad()
 def validation_ade(model, windows: list, batch_size: int) -> float:
-    """ADE [m] of the non-ego agents over ``windows`` (mean over valid points)."""
+    """ADE [m] of the non-ego agents over ``windows`` (mean over valid points). The windows go in
+    batches sorted by their number of agents, each padded to its own largest scene (as
+    `epgsim.evaluate.prediction.predict_all`: the same result, a fraction of the padding)."""
     from epgsim.data.dataset import collate_windows
 
     model.eval()
+    windows = sorted(windows, key=lambda w: w.n_agents)
     total, count = 0.0, 0
     for i in range(0, len(windows), batch_size):
         b = collate_windows(windows[i:i + batch_size])
