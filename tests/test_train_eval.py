@@ -66,8 +66,14 @@ def test_predict_all_keeps_the_windows_order_across_scene_sizes():
 
     ws = [straight_window([20.0, 18.0, 22.0]), straight_window([15.0], cat=(0,)),
           straight_window([10.0, 12.5], cat=(0, 2), kind="planned")]
-    still = lambda b: np.repeat(b["history"][:, :, -1:, :], 25, axis=2)  # noqa: E731 - stands still
+    seen = []
+
+    def still(b):  # stands still; records the agent count each batch is padded to
+        seen.append(b["history"].shape[1])
+        return np.repeat(b["history"][:, :, -1:, :], 25, axis=2)
+
     errs, valid, cat, behind, planned = predict_all({"still": still}, ws, batch_size=2)
+    assert seen == [2, 3]  # sizes 1 and 2 together, padded to 2; then the 3-agent window alone
     t = np.arange(1, 26) * 0.2
     assert errs["still"].shape == (3, 3, 25) and valid.shape == (3, 3, 25)
     np.testing.assert_allclose(errs["still"][0, 1], 18.0 * t, rtol=1e-5)  # window 0, agent 1: 18 m/s
@@ -157,8 +163,11 @@ def test_cli_train_help_names_every_model(capsys):
         main(["train", "--help"])
     out = " ".join(capsys.readouterr().out.split())  # click wraps the help text
     assert e.value.code == 0
-    named = {n for n in MODEL_NAMES if not n.startswith("A")}
-    assert named and all(f"{n} |" in out or f"| {n}" in out for n in named) and "A1..A6" in out
+    listed = out.split("--model TEXT ")[1].split(" (overrides")[0]  # "epg_mgcn | ... | A1..A6"
+    names = {n.strip() for n in listed.split("|")}
+    ablations = {n for n in MODEL_NAMES if n[0] == "A" and n[1:].isdigit()}
+    assert ablations == {f"A{i}" for i in range(1, 7)}
+    assert names == (set(MODEL_NAMES) - ablations) | {"A1..A6"}
 
 
 def test_shipped_default_checkpoint_loads_and_predicts():

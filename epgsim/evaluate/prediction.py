@@ -59,7 +59,7 @@ def predict_all(predictors: dict[str, BatchPredictor], windows: list[Window], ba
     n_w, n_f = len(windows), windows[0].future.shape[1]
     errs: dict[str, np.ndarray] = {}  # allocated at the first batch, in each predictor's own dtype
     valid = np.zeros((n_w, n_max, n_f), bool)
-    cat = np.zeros((n_w, n_max), np.asarray(windows[0].category).dtype)
+    cat = None  # allocated at the first batch, in stack_windows' dtype
     behind = np.zeros((n_w, n_max), bool)
     planned = np.array([w.kind == "planned" for w in windows])
     order = np.argsort([w.n_agents for w in windows], kind="stable")
@@ -77,6 +77,8 @@ def predict_all(predictors: dict[str, BatchPredictor], windows: list[Window], ba
                 errs[name] = np.zeros((n_w, n_max, n_f), e.dtype)
             errs[name][idx, :n] = e
         valid[idx, :n] = v
+        if cat is None:
+            cat = np.zeros((n_w, n_max), b["category"].dtype)
         cat[idx, :n] = b["category"]
         behind[idx, :n] = b["history"][:, :, -1, 0] < 0
     return errs, valid, cat, behind, planned

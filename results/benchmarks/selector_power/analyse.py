@@ -3,8 +3,9 @@ checkpoint (A, B); per selector the totals over the seeds, and per-seed paired d
 (collisions + TTC violations) with a two-sided sign test and a 95% bootstrap interval of the mean
 difference over seeds (10,000 resamples, numpy seed 0). Added after the runs, and so not part of
 plan.txt's analysis: the same comparison state for state (`safety_all_states.py`'s choices at every
-state any selector reached: epg_mgcn's and cv's choices judged at the same states; exact McNemar
-test over the states where one choice is unsafe on its true branch and the other is not).
+state any selector reached: epg_mgcn's and cv's choices judged at the same states; an exact McNemar
+test over the states where one choice is unsafe on its true branch and the other is not, which
+treats consecutive decisions of one conflict as independent, and so also a sign test by seed).
 
     .venv/bin/python results/benchmarks/selector_power/analyse.py default=data/power_default \
         guided=data/power_guided > results/benchmarks/selector_power/analysis.txt
@@ -58,25 +59,28 @@ def compare(label: str, a: np.ndarray, b: np.ndarray) -> None:
           f"first worse on {worse} seeds, better on {better}, equal on {len(d) - worse - better}; sign test p = {p:.3f}")
 
 
-def unsafe_states(root: Path, a: str, b: str) -> tuple[int, int, int]:
-    """(states, where a's choice is unsafe and b's not, the reverse): unsafe = collides or breaks
-    the TTC bound on its true branch (`safety_all_states.py`'s rule)."""
+def unsafe_states(root: Path, a: str, b: str) -> tuple[int, list[tuple[int, float, str, str]]]:
+    """(states, the discordant ones as (seed, t_s, group, which selector's choice alone is unsafe)):
+    unsafe = collides or breaks the TTC bound on its true branch (`safety_all_states.py`'s rule)."""
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
     from safety_all_states import TTC_BOUND_S, choice
 
-    n = only_a = only_b = 0
+    n, discordant = 0, []
     for f in sorted(root.glob("seed-*/decisions.csv")):
+        seed = int(f.parent.name.split("-")[1])
         groups: dict = {}
         for r in csv.DictReader(f.open()):
-            groups.setdefault((r["t_s"], r["selectors"]), []).append(r)
-        for rows in groups.values():
+            groups.setdefault((float(r["t_s"]), r["selectors"]), []).append(r)
+        for (t, group), rows in sorted(groups.items()):
             by_plan = {r["plan"]: r for r in rows}
-            bad = [by_plan[choice(s, rows)]["true_collision"] == "1"
-                   or float(by_plan[choice(s, rows)]["true_min_ttc_s"]) < TTC_BOUND_S for s in (a, b)]
+            bad = []
+            for sel in (a, b):
+                r = by_plan[choice(sel, rows)]
+                bad.append(r["true_collision"] == "1" or float(r["true_min_ttc_s"]) < TTC_BOUND_S)
             n += 1
-            only_a += bad[0] and not bad[1]
-            only_b += bad[1] and not bad[0]
-    return n, only_a, only_b
+            if bad[0] != bad[1]:
+                discordant.append((seed, t, group, a if bad[0] else b))
+    return n, discordant
 
 
 def main(args: list[str]) -> None:
@@ -110,10 +114,19 @@ def main(args: list[str]) -> None:
             compare(f"epg_mgcn: {a} - {b}", arr[(a, "epg_mgcn")], arr[(b, "epg_mgcn")])
     print("state for state (added after the runs; module docstring):")
     for n, a in zip(names, args):
-        states, only_e, only_c = unsafe_states(Path(a.split("=", 1)[1]), "epg_mgcn", "cv")
-        _, _, p = sign_test(np.array([1.0] * only_e + [-1.0] * only_c))
-        print(f"{n}: {states} states; epg_mgcn's choice unsafe where cv's is not: {only_e}, the reverse: {only_c}; "
-              f"exact McNemar p = {p:.3f}")
+        states, disc = unsafe_states(Path(a.split("=", 1)[1]), "epg_mgcn", "cv")
+        only_e = sum(d[3] == "epg_mgcn" for d in disc)
+        _, _, p = sign_test(np.array([1.0] * only_e + [-1.0] * (len(disc) - only_e)))
+        print(f"{n}: {states} states; epg_mgcn's choice unsafe where cv's is not: {only_e}, the reverse: "
+              f"{len(disc) - only_e}; exact McNemar p = {p:.3f} (treats the states as independent; they are not)")
+        for seed, t, group, who in disc:
+            print(f"  seed {seed} t {t:.1f} s, state of {group}: only {who}'s choice unsafe")
+        # consecutive decisions of one conflict are one event: count by seed instead
+        by_seed: dict[int, int] = {}
+        for seed, _, _, who in disc:
+            by_seed[seed] = by_seed.get(seed, 0) + (1 if who == "epg_mgcn" else -1)
+        worse, better, ps = sign_test(np.array(list(by_seed.values()), float))
+        print(f"  by seed: epg_mgcn worse on {worse} seeds, better on {better}; sign test p = {ps:.3f}")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The soft-TTC-margin experiment (session 7, README "The closed loop on the default scenario").
+# The soft-TTC-margin experiment (session 7; EXPERIMENTS.md, "The closed loop on the default scenario").
 # The default scenario's seeds 101-105 are results/seeds_default/selectors.json.
 set -euo pipefail
 E=.venv/bin/epgsim; D=results/benchmarks/soft_ttc; T=$(mktemp -d)
