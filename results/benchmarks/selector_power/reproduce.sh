@@ -16,3 +16,6 @@ done
 for n in default guided; do
   .venv/bin/python results/benchmarks/safety_all_states.py data/power_$n > $P/safety_all_states_$n.txt
 done
+# the paired design (plan.txt's addition): both checkpoints judged at the same states, seeds 151-160
+.venv/bin/python $P/paired.py results/benchmarks/guided_lateral/guided_lat10.pt 151,152,153,154,155,156,157,158,159,160 \
+  > $P/paired_guided_151-160.txt
