@@ -7,7 +7,7 @@ of 128 after 5 of warm-up), and of the two validations, with the epoch time they
 import sys, time, statistics as st
 import torch
 from epgsim.data.dataset import collate_windows, open_windows, split_by_episode, decision_groups
-from epgsim.predict.train import TrainConfig, build_model, batch_loss, validation_plan_effect, validation_ade, subsample_episodes
+from epgsim.predict.train import TrainConfig, build_model, batch_loss, validation_plan_effect, validation_ade
 
 torch.set_num_threads(int(sys.argv[2]) if len(sys.argv) > 2 else 2)
 data = sys.argv[1]

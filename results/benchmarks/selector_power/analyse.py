@@ -34,15 +34,16 @@ def events(sel: dict) -> int:
     return int(sel["collisions"]) + int(sel["ttc_violations"])
 
 
+def sign_p(a: int, b: int) -> float:
+    """Two-sided exact binomial p of a successes against b (p = 1/2): the sign test, and McNemar's."""
+    n, k = a + b, min(a, b)
+    return 1.0 if n == 0 else min(1.0, 2 * sum(comb(n, i) for i in range(k + 1)) / 2 ** n)
+
+
 def sign_test(diff: np.ndarray) -> tuple[int, int, float]:
     """(seeds where the first is worse, where it is better, two-sided p) over the nonzero diffs."""
     worse, better = int((diff > 0).sum()), int((diff < 0).sum())
-    n = worse + better
-    if n == 0:
-        return worse, better, 1.0
-    k = min(worse, better)
-    p = min(1.0, 2 * sum(comb(n, i) for i in range(k + 1)) / 2 ** n)
-    return worse, better, p
+    return worse, better, sign_p(worse, better)
 
 
 def bootstrap(diff: np.ndarray, n: int = 10_000) -> tuple[float, float]:
@@ -116,7 +117,7 @@ def main(args: list[str]) -> None:
     for n, a in zip(names, args):
         states, disc = unsafe_states(Path(a.split("=", 1)[1]), "epg_mgcn", "cv")
         only_e = sum(d[3] == "epg_mgcn" for d in disc)
-        _, _, p = sign_test(np.array([1.0] * only_e + [-1.0] * (len(disc) - only_e)))
+        p = sign_p(only_e, len(disc) - only_e)
         print(f"{n}: {states} states; epg_mgcn's choice unsafe where cv's is not: {only_e}, the reverse: "
               f"{len(disc) - only_e}; exact McNemar p = {p:.3f} (treats the states as independent; they are not)")
         for seed, t, group, who in disc:

@@ -12,8 +12,8 @@ one conflict are not independent), and the choices that differ between the two c
 """
 
 import sys
-from math import comb
 
+from analyse import sign_p  # this directory's analyse.py
 from epgsim.cli import _predictor_loader
 from epgsim.evaluate import safety as S
 from epgsim.loop import SELECTORS, choose, closed_loop
@@ -21,12 +21,6 @@ from epgsim.scenario import load_scenario
 from planners.base import load_planner
 
 JUDGED = ("epg_mgcn", "alt", "cv")
-
-
-def sign_p(a: int, b: int) -> float:
-    """Two-sided exact binomial p of a against b (p = 1/2)."""
-    n, k = a + b, min(a, b)
-    return 1.0 if n == 0 else min(1.0, 2 * sum(comb(n, i) for i in range(k + 1)) / 2 ** n)
 
 
 def unsafe(d, plan: str) -> bool:
