@@ -355,3 +355,35 @@ def test_init_may_add_the_guide_and_rescale_but_not_change_the_model(tmp_path):
     with pytest.raises(UserError, match="a.pt: its model"):
         train(cfg.model_copy(update={"model": "vlstm"}), str(data), str(tmp_path / "c.pt"),
               init=str(tmp_path / "a.pt"), **quiet)
+
+
+def test_snapshots_are_the_checkpoints_that_max_steps_ends_with(tmp_path):
+    """``snapshot_every``: the weights after N steps, with their own validation, in one run; the
+    same weights as a run with ``max_steps: N``, and taking them changes nothing after."""
+    from epgsim.predict.train import snapshot_path
+
+    data = tiny_dataset(tmp_path)  # 4 training scenes of 12 windows: 3 steps per epoch of 16
+    cfg = TrainConfig(epochs=2, batch_size=16, hidden=8, lr=3e-3, val_fraction=0.34, patience=5,
+                      lr_milestones=(10,), threads=1)
+    quiet = dict(progress=False, log=lambda s: None)
+
+    def current(out):  # the weights the run ended with (its .state), not the best epoch's
+        return torch.load(str(out) + ".state", map_location="cpu", weights_only=True)["model"]
+
+    meta = train(cfg.model_copy(update={"snapshot_every": 2}), str(data), str(tmp_path / "a.pt"), **quiet)
+    assert [p.name for p in sorted(tmp_path.glob("a.step*.pt"))] == ["a.step000002.pt", "a.step000004.pt",
+                                                                   "a.step000006.pt"]
+    assert [h["steps"] for h in meta["history"]] == [3, 3] and meta["history"][-1]["snapshot_validation_s"] > 0
+    snap, _, snap_meta = ck.load(snapshot_path(tmp_path / "a.pt", 4))
+    assert snap_meta["snapshot"]["step"] == 4 and snap_meta["snapshot"]["epoch"] == 2
+    assert snap_meta["val"]["ade"] == snap_meta["snapshot"]["val_ade"] and len(snap_meta["history"]) == 2
+    train(cfg.model_copy(update={"max_steps": 4}), str(data), str(tmp_path / "b.pt"), **quiet)
+    b = current(tmp_path / "b.pt")
+    for k, v in snap.state_dict().items():
+        assert torch.equal(v, b[k]), k
+    _, _, b_meta = ck.load(tmp_path / "b.pt")
+    assert [h["steps"] for h in b_meta["history"]] == [3, 1]
+    train(cfg, str(data), str(tmp_path / "c.pt"), **quiet)
+    a, c = current(tmp_path / "a.pt"), current(tmp_path / "c.pt")
+    assert all(torch.equal(a[k], c[k]) for k in c)
+    assert not all(torch.equal(a[k], b[k]) for k in b)

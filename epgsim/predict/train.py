@@ -61,6 +61,13 @@ class TrainConfig(BaseModel):
     #: `ModelConfig.lateral_scale` of an EPG-MGCN-family model (1: the lateral inputs scaled as
     #: the longitudinal ones); ignored by V-LSTM
     lateral_scale: float = Field(1.0, gt=0, le=100.0)
+    #: stop after this many optimiser steps in all (the epoch it falls in ends there, with its
+    #: validation and checkpoint): a fine-tune shorter than one epoch; None: every epoch in full
+    max_steps: int | None = Field(None, ge=1)
+    #: every this many optimiser steps, also write the weights of that moment, with their own
+    #: validation, to ``OUT.step<N>.pt`` (`snapshot_path`): the training's path in one run, each
+    #: snapshot the checkpoint that ``max_steps: N`` would end with (the same weights; tested)
+    snapshot_every: int | None = Field(None, ge=1)
 
 
 def load_train_config(path: str | None, **overrides) -> TrainConfig:
@@ -137,6 +144,12 @@ def subsample_episodes(windows: list, n: int | None, seed: int) -> list:
         return windows
     keep = {scenes[i] for i in np.random.default_rng([seed, 11]).choice(len(scenes), n, replace=False)}
     return [w for w in windows if w.scene_id in keep]
+
+
+def snapshot_path(out: str | Path, step: int) -> Path:
+    """Where ``snapshot_every`` writes the weights after ``step`` optimiser steps."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}.step{step:06d}{out.suffix}")
 
 
 def _forward(model, b: dict) -> torch.Tensor:
@@ -285,9 +298,30 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
     val_groups = decision_groups(val_w)
     bad = 0
     t0 = time.perf_counter()
+    steps = sum(int(h.get("steps", 0)) for h in history)  # optimiser steps before this run (resume)
+    snapshot_s = 0.0  # wall time spent validating snapshots: not part of a run that stops there
+    snapshots: list[dict] = []
+
+    def snapshot() -> None:
+        nonlocal snapshot_s
+        t1 = time.perf_counter()
+        ade = validation_ade(model, val_w, 512)
+        entry = {"step": steps, "epoch": epoch + 1, "val_ade": ade}
+        if val_groups:
+            entry["val_plan_effect_error"], entry["val_true_plan_effect"] = validation_plan_effect(model, val_w, val_groups)
+        # the wall time of a run with ``max_steps: step`` (its own validation, not the earlier snapshots')
+        entry["wall_s"] = round(time.perf_counter() - t0 - snapshot_s, 1)
+        meta = _meta(cfg, data, fingerprint, windows, train_w, val_w, ade, history + [entry], bad, init_info)
+        meta["snapshot"] = entry
+        path = snapshot_path(out, steps)
+        checkpoint.save(path, model, mcfg, meta)
+        snapshots.append({**entry, "path": str(path)})
+        snapshot_s += time.perf_counter() - t1
+        log(f"step {steps}: validation ADE {ade:.3f} m; wrote {path}")
+
     model.train()
     for epoch in range(start_epoch, cfg.epochs):
-        if stale >= cfg.patience:
+        if stale >= cfg.patience or (cfg.max_steps is not None and steps >= cfg.max_steps):
             break
         bar = tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not progress, leave=False)
         run_loss, n = 0.0, 0
@@ -307,17 +341,27 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
             opt.step()
             run_loss += loss.item()
             n += 1
+            steps += 1
             bar.set_postfix(loss=f"{run_loss / n:.3f}")
+            if cfg.max_steps is not None and steps >= cfg.max_steps:
+                break  # the last step's state is the epoch's checkpoint: no snapshot of it
+            if cfg.snapshot_every and steps % cfg.snapshot_every == 0:
+                snapshot()
+        bar.close()
         sched.step()
         val = validation_ade(model, val_w, 512)
         # train_loss: the optimised loss, the ADE loss plus the weighted pair loss where it is on
-        entry = {"epoch": epoch + 1, "train_loss": run_loss / max(n, 1), "val_ade": val, "lr": opt.param_groups[0]["lr"]}
+        entry = {"epoch": epoch + 1, "train_loss": run_loss / max(n, 1), "val_ade": val, "lr": opt.param_groups[0]["lr"],
+                 "steps": n}
         effect = ""
         if val_groups:
             entry["val_plan_effect_error"], entry["val_true_plan_effect"] = validation_plan_effect(model, val_w, val_groups)
             effect = (f", validation plan-effect error {entry['val_plan_effect_error']:.3f} m "
                       f"of {entry['val_true_plan_effect']:.3f} m")
-        entry["wall_s"] = round(time.perf_counter() - t0, 1)  # the epoch's validations included
+        # the epoch's validations included, the snapshots' not (`snapshot`)
+        entry["wall_s"] = round(time.perf_counter() - t0 - snapshot_s, 1)
+        if snapshots:
+            entry["snapshot_validation_s"] = round(snapshot_s, 1)
         history.append(entry)
         log(f"epoch {epoch + 1}: train loss {run_loss / max(n, 1):.3f} m, validation ADE {val:.3f} m{effect}")
         if val < best - 1e-6:
