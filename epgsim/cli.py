@@ -40,9 +40,10 @@ def validate(files: tuple[str, ...]) -> int:
     return 2 if bad else 0
 
 
-def _predictors(sc) -> dict:
-    """The closed loop's predictors. One torch thread: the simulation processes take the cores, and
-    the predictions are the same whatever ``--workers`` is."""
+def _predictors(sc, extra: tuple[tuple[str, str], ...] = ()) -> dict:
+    """The closed loop's predictors: the scenario's checkpoint as ``epg_mgcn``, constant velocity
+    as ``cv``, and ``extra`` checkpoints by name (``--predictor``). One torch thread: the
+    simulation processes take the cores, and the predictions are the same whatever ``--workers`` is."""
     import torch
 
     from epgsim.predict import checkpoint as ck
@@ -50,29 +51,76 @@ def _predictors(sc) -> dict:
 
     torch.set_num_threads(1)
 
-    path = ck.resolve(sc.predictor.checkpoint)
-    try:
-        model, _cfg, _extra = ck.load(path)
-    except ck.CheckpointError as e:
-        raise UserError(f"predictor.checkpoint: {e}") from None
-    return {"epg_mgcn": TorchPredictor(model).predict, "cv": ConstantVelocityPredictor().predict}
+    def load(path: str, field: str):
+        try:
+            return TorchPredictor(ck.load(ck.resolve(path))[0]).predict
+        except ck.CheckpointError as e:
+            raise UserError(f"{field}: {e}") from None
+
+    out = {"epg_mgcn": load(sc.predictor.checkpoint, "predictor.checkpoint"), "cv": ConstantVelocityPredictor().predict}
+    for name, path in extra:
+        out[name] = load(path, f"--predictor {name}")
+    return out
 
 
-def _predictor_loader(sc) -> Callable[[], dict]:
+def _predictor_loader(sc, extra: tuple[tuple[str, str], ...] = ()) -> Callable[[], dict]:
     """`_predictors`, loaded on the first call (the closed loop calls it while a worker warms
     the traffic up: torch's import and the checkpoint cost seconds), the same dict after."""
     loaded: dict = {}
 
     def load() -> dict:
         if not loaded:
-            loaded.update(_predictors(sc))
+            loaded.update(_predictors(sc, extra))
         return loaded
 
     return load
 
 
+#: names the closed loop gives itself: a ``--predictor`` may not take them
+_RESERVED = ("epg_mgcn", "cv", "keep", "oracle", "true")
+
+
+def _extra_predictors(specs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
+    """``--predictor NAME=CKPT`` (repeatable): (name, checkpoint) pairs, or one clear error. The
+    checkpoints are checked when they load (`_predictors`)."""
+    import re
+
+    out: list[tuple[str, str]] = []
+    for spec in specs:
+        name, sep, path = spec.partition("=")
+        if not sep or not re.fullmatch(r"[a-z][a-z0-9_]*", name) or not path:
+            raise UserError(f"--predictor: NAME=CHECKPOINT with a lower-case NAME (letters, digits, _), got {spec!r}")
+        if name in _RESERVED or name in dict(out):
+            raise UserError(f"--predictor: the name {name!r} is taken (reserved: {', '.join(_RESERVED)})")
+        if path != "default" and not Path(path).is_file():
+            raise UserError(f"--predictor {name}: {path}: no such checkpoint file")
+        out.append((name, path))
+    return tuple(out)
+
+
+def _selector_list(selectors: str, extra: tuple[tuple[str, str], ...]) -> tuple[str, ...]:
+    """``--selectors``: distinct names among keep, oracle and the predictors', or one clear error."""
+    allowed = ("epg_mgcn", "cv", "keep", "oracle", *(n for n, _ in extra))
+    names = tuple(x.strip() for x in selectors.split(",") if x.strip())
+    bad = [n for n in names if n not in allowed]
+    if not names or bad or len(set(names)) != len(names):
+        raise UserError(f"--selectors: distinct names among {', '.join(allowed)}, got {selectors!r}")
+    return names
+
+
+def _loop_options(f):
+    """``--predictor`` and ``--selectors``, shared by `run` and `seeds`."""
+    f = click.option("--selectors", default="epg_mgcn,cv,keep,oracle", show_default=True,
+                     help="who chooses the plans, each in its own closed loop on one tree of branches: "
+                          "keep, oracle, or a predictor's name")(f)
+    return click.option("--predictor", "extra", multiple=True, metavar="NAME=CKPT",
+                        help="another checkpoint, judged at the same states as the others (its "
+                             "counterfactual and plan-effect errors in summary.json); repeatable; "
+                             "name it in --selectors to let it choose too")(f)
+
+
 def _closed_loop_to(out_dir: Path, file: str, sc, seed: int, planner, predictors, workers: int | None,
-                    desc: str):
+                    desc: str, selectors: tuple[str, ...] | None = None):
     """One closed loop (every selector) with a progress bar; its summary.json and decisions.csv
     written to ``out_dir``. Returns (RunResult, summary dict)."""
     from tqdm import tqdm
@@ -82,7 +130,8 @@ def _closed_loop_to(out_dir: Path, file: str, sc, seed: int, planner, predictors
 
     t0 = time.perf_counter()
     bar = tqdm(total=sc.duration_s, unit="sim-s", desc=desc, disable=not sys.stderr.isatty(), leave=False)
-    result = closed_loop(sc, seed, planner, sc.planner or "library", predictors, SELECTORS, progress=bar.update,
+    result = closed_loop(sc, seed, planner, sc.planner or "library", predictors, selectors or SELECTORS,
+                         progress=bar.update,
                          workers=workers)
     bar.close()
     if not result.decisions:
@@ -102,17 +151,22 @@ def _closed_loop_to(out_dir: Path, file: str, sc, seed: int, planner, predictors
 @click.option("--workers", type=click.IntRange(1, 64), default=None,
               help="simulation jobs (groups of branches) at once (default: one per core, at most 4; "
                    "the result does not depend on it)")
-def run(file: str, out: str | None, seed: int | None, seconds: float | None, workers: int | None) -> int:
+@_loop_options
+def run(file: str, out: str | None, seed: int | None, seconds: float | None, workers: int | None,
+        extra: tuple[str, ...], selectors: str) -> int:
     """The closed loop: at every decision, predict all candidate plans in one batch, branch the
     simulator to play each for real, score them, let each selector pick; compare selectors."""
     from epgsim import report as R
     from planners.base import load_planner
 
+    extra_p = _extra_predictors(extra)
+    sel = _selector_list(selectors, extra_p)
     sc = load_scenario(file, overrides={"duration_s": seconds} if seconds else None)
     seed = sc.seed if seed is None else seed
     out_dir = Path(out) if out else Path(sc.output.dir) / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     planner = load_planner(sc.planner, sc)
-    result, summ = _closed_loop_to(out_dir, file, sc, seed, planner, _predictor_loader(sc), workers, "run")
+    result, summ = _closed_loop_to(out_dir, file, sc, seed, planner, _predictor_loader(sc, extra_p), workers, "run",
+                                   sel)
     wall = summ["wall_s"]
     typical = R.typical_decision(result.decisions)
     R.what_if_figure(typical, out_dir / "what_if.png")
@@ -150,20 +204,25 @@ def _seed_list(seeds: str) -> list[int]:
 @click.option("--seconds", type=click.FloatRange(5, 3600), default=None, help="overrides the scenario's duration")
 @click.option("--workers", type=click.IntRange(1, 64), default=None,
               help="simulation jobs (groups of branches) at once (default: one per core, at most 4)")
-def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int | None) -> int:
+@_loop_options
+def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int | None,
+          extra: tuple[str, ...], selectors: str) -> int:
     """The closed loop of `epgsim run` on several seeds: per seed summary.json and decisions.csv
     in OUT/seed-<n>/, and OUT/selectors.json with the selector outcomes over all of them."""
     from epgsim import report as R
     from planners.base import load_planner
 
     seed_list = _seed_list(seeds)
+    extra_p = _extra_predictors(extra)
+    sel = _selector_list(selectors, extra_p)
     sc = load_scenario(file, overrides={"duration_s": seconds} if seconds else None)
     planner = load_planner(sc.planner, sc)
-    predictors = _predictor_loader(sc)
+    predictors = _predictor_loader(sc, extra_p)
     out_dir = Path(out)
     summaries = []
     for seed in seed_list:
-        _, summ = _closed_loop_to(out_dir / f"seed-{seed}", file, sc, seed, planner, predictors, workers, f"seed {seed}")
+        _, summ = _closed_loop_to(out_dir / f"seed-{seed}", file, sc, seed, planner, predictors, workers, f"seed {seed}",
+                                  sel)
         summaries.append(summ)
         click.echo(f"seed {seed}: {summ['decisions']} decisions in {summ['wall_s']:.1f} s")
     agg = R.aggregate_summaries(summaries)
@@ -173,6 +232,8 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
     click.echo(f"over {len(seed_list)} seeds ({', '.join(map(str, seed_list))}):")
     click.echo(R.selectors_table(agg["selectors"]))
     click.echo(R.regret_all_states_table(agg["regret_all_states"]))
+    click.echo("")
+    click.echo(R.counterfactual_table(agg["counterfactual"]))
     click.echo(f"wrote {out_dir / 'selectors.json'}")
     return 0
 

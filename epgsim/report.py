@@ -164,7 +164,9 @@ def summary(result: RunResult, scenario_name: str, seed: int, wall_s: float) -> 
         "scenario": scenario_name, "seed": seed, "wall_s": round(wall_s, 2),
         "decisions": len(decisions),
         "selectors": selector_outcomes(result),
-        "regret_all_states": regret_all_states(decisions),
+        # every predictor of the run, the ``--predictor`` ones too, judged at every state
+        "regret_all_states": regret_all_states(
+            decisions, tuple(dict.fromkeys((*ALL_STATES, *(decisions[0].predicted if decisions else ()))))),
         "counterfactual": counterfactual_errors(decisions),
         "ego_path_max_deviation_m": max((d.ego_path_deviation_m for d in decisions), default=0.0),
     }
@@ -202,12 +204,37 @@ def aggregate_summaries(summaries: list[dict]) -> dict:
             agg[sel] = {"differs": differs, "regret": differs / max(n, 1),
                         "regret_score": sum(r[sel]["regret_score"] * r["decisions"] for r in with_all) / max(n, 1)}
         out["regret_all_states"] = agg
+    with_cf = [s["counterfactual"] for s in summaries if "counterfactual" in s]
+    if len(with_cf) == len(summaries):
+        # per predictor: the runs' mean ADE and FDE, and the plan-effect shares as the sum over
+        # the runs of each run's mean error over the sum of its mean true effect
+        out["counterfactual"] = {p: {
+            "ade": float(np.mean([c[p]["ade"] for c in with_cf])),
+            "fde": float(np.mean([c[p]["fde"] for c in with_cf])),
+            "plan_effect_share": _share(with_cf, p, ""),
+            "plan_effect_share_behind": _share(with_cf, p, "_behind"),
+        } for p in with_cf[0]}
     for s in summaries:
         out["per_run"].append({"seed": s["seed"], **{sel: {"ttc_violations": o["ttc_violations"],
                                                             "ttc_violations_avoidable": o["ttc_violations_avoidable"],
                                                             "collisions": o["collisions"]}
                                                       for sel, o in s["selectors"].items()}})
     return out
+
+
+def _share(runs: list[dict], predictor: str, part: str) -> float:
+    err = sum(r[predictor][f"plan_effect_error{part}"] for r in runs)
+    true = sum(r[predictor][f"true_plan_effect{part}"] for r in runs)
+    return err / true if true > 0 else float("nan")
+
+
+def counterfactual_table(cf: dict) -> str:
+    """`aggregate_summaries`' counterfactual errors, one row per predictor."""
+    lines = [f"{'predictor':<12}{'ADE m':>8}{'FDE m':>8}{'plan-effect error / effect':>28}{'behind the ego':>16}"]
+    for p, c in cf.items():
+        lines.append(f"{p:<12}{c['ade']:>8.3f}{c['fde']:>8.3f}{c['plan_effect_share']:>28.3f}"
+                     f"{c['plan_effect_share_behind']:>16.3f}")
+    return "\n".join(lines)
 
 
 def write_decisions_csv(decisions: list[Decision], path: Path) -> None:

@@ -296,6 +296,13 @@ def test_aggregate_summaries_over_seeds():
     assert (k["collisions"], k["ttc_violations"], k["min_gap_m"]) == (1, 4, 5.0)
     assert agg["per_run"][1] == {"seed": 2, "epg_mgcn": {"ttc_violations": 0, "ttc_violations_avoidable": 0, "collisions": 1},
                                  "keep": {"ttc_violations": 3, "ttc_violations_avoidable": 1, "collisions": 0}}
+    assert "counterfactual" not in agg  # the runs carry none
+    cf = lambda ade, e, t, eb, tb: {"m": {"ade": ade, "fde": 2 * ade, "plan_effect_error": e, "true_plan_effect": t,  # noqa: E731
+                                          "plan_effect_error_behind": eb, "true_plan_effect_behind": tb}}
+    agg = aggregate_summaries([{**a, "counterfactual": cf(1.0, 0.5, 1.0, 1.0, 2.0)},
+                               {**b, "counterfactual": cf(2.0, 0.1, 1.0, 0.2, 0.4)}])
+    assert agg["counterfactual"]["m"] == {"ade": 1.5, "fde": 3.0, "plan_effect_share": pytest.approx(0.3),
+                                          "plan_effect_share_behind": pytest.approx(0.5)}
     with pytest.raises(ValueError):
         aggregate_summaries([])
 
@@ -343,8 +350,18 @@ def test_seeds_command(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "epgsim.cli", "seeds", str(f), "--seeds", "1,x", "--out", str(tmp_path / "o")],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--seeds" in bad.stderr and "Traceback" not in bad.stderr
+    for args, field in ((["--predictor", "cv=" + str(tmp_path / "m.pt")], "is taken"),
+                        (["--predictor", "alt=" + str(tmp_path / "none.pt")], "no such checkpoint"),
+                        (["--selectors", "epg_mgcn,alt"], "--selectors")):
+        bad = subprocess.run([sys.executable, "-m", "epgsim.cli", "seeds", str(f), "--seeds", "1", "--out",
+                              str(tmp_path / "o"), *args], capture_output=True, text=True, timeout=120)
+        assert bad.returncode == 2 and field in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
+    assert not (tmp_path / "o").exists()
+    # the scenario's checkpoint a second time, as `alt`, with a selector of its own: the same
+    # predictions and choices as epg_mgcn's at every state
     out = tmp_path / "seeds"
-    p = subprocess.run([sys.executable, "-m", "epgsim.cli", "seeds", str(f), "--seeds", "2,3", "--out", str(out)],
+    p = subprocess.run([sys.executable, "-m", "epgsim.cli", "seeds", str(f), "--seeds", "2,3", "--out", str(out),
+                        "--predictor", "alt=" + str(tmp_path / "m.pt"), "--selectors", "epg_mgcn,cv,alt,keep,oracle"],
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     agg = json.loads((out / "selectors.json").read_text())
@@ -353,7 +370,12 @@ def test_seeds_command(tmp_path):
     for name in ("epg_mgcn", "cv", "keep", "oracle"):
         assert agg["selectors"][name]["decisions"] == sum(r["selectors"][name]["decisions"] for r in runs)
         assert agg["selectors"][name]["ttc_violations"] == sum(r["selectors"][name]["ttc_violations"] for r in runs)
-    assert (out / "seed-3" / "decisions.csv").is_file() and "over 2 seeds" in p.stdout
+    assert set(agg["selectors"]) == {"epg_mgcn", "cv", "alt", "keep", "oracle"}
+    assert agg["selectors"]["alt"] == agg["selectors"]["epg_mgcn"]
+    assert agg["counterfactual"]["alt"] == agg["counterfactual"]["epg_mgcn"] != agg["counterfactual"]["cv"]
+    assert agg["regret_all_states"]["alt"] == agg["regret_all_states"]["epg_mgcn"]
+    assert runs[0]["counterfactual"]["alt"] == runs[0]["counterfactual"]["epg_mgcn"]
+    assert (out / "seed-3" / "decisions.csv").is_file() and "over 2 seeds" in p.stdout and "alt" in p.stdout
 
 
 def test_the_scenarios_soft_ttc_margin_scores_every_source(monkeypatch):

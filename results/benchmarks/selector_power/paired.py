@@ -6,7 +6,8 @@ is judged on that plan's true branch: unsafe = a collision (overlap or the simul
 a TTC violation (< 0.95 s), as `safety_all_states.py` judges them. Printed per seed and in all:
 states, unsafe choices per predictor, the discordant states (one predictor's choice unsafe, the
 other's not), an exact McNemar test over them and a sign test by seed (consecutive decisions of
-one conflict are not independent), and the choices that differ between the two checkpoints.
+one conflict are not independent), the choices that differ between the two checkpoints, and
+(session 15) how many of each predictor's choices collide.
 
     .venv/bin/python results/benchmarks/selector_power/paired.py CKPT SEEDS > OUT.txt
 """
@@ -23,10 +24,14 @@ from planners.base import load_planner
 JUDGED = ("epg_mgcn", "alt", "cv")
 
 
+def collided(d, plan: str) -> bool:
+    k = d.plan_names.index(plan)
+    return bool(d.safety["true"][k]["collided"] or d.true_collision_event[k])
+
+
 def unsafe(d, plan: str) -> bool:
     k = d.plan_names.index(plan)
-    t = d.safety["true"][k]
-    return bool(t["collided"] or d.true_collision_event[k] or S.ttc_violation(t["min_ttc_s"]))
+    return collided(d, plan) or bool(S.ttc_violation(d.safety["true"][k]["min_ttc_s"]))
 
 
 def main(ckpt: str, seeds: str) -> None:
@@ -48,6 +53,7 @@ def main(ckpt: str, seeds: str) -> None:
     print(f"epg_mgcn = {sc.predictor.checkpoint}, alt = {ckpt}; seeds {seeds}")
     print("seed states unsafe(epg_mgcn) unsafe(alt) unsafe(cv) only_epg_mgcn only_alt choices_differ")
     tot = {"states": 0, "differ": 0, **{s: 0 for s in JUDGED}}
+    collisions = {s: 0 for s in JUDGED}
     disc_a = disc_b = seeds_a = seeds_b = 0
     listed = []
     for seed in map(int, seeds.split(",")):
@@ -59,6 +65,7 @@ def main(ckpt: str, seeds: str) -> None:
             u = {s: unsafe(d, ch[s]) for s in JUDGED}
             for s in JUDGED:
                 bad[s] += u[s]
+                collisions[s] += collided(d, ch[s])
             differ += ch["epg_mgcn"] != ch["alt"]
             if u["epg_mgcn"] != u["alt"]:
                 only_a += u["epg_mgcn"]
@@ -79,6 +86,7 @@ def main(ckpt: str, seeds: str) -> None:
     print(f"discordant states: only epg_mgcn's choice unsafe {disc_a}, only alt's {disc_b}; exact McNemar p = "
           f"{sign_p(disc_a, disc_b):.3f} (states as independent); by seed: epg_mgcn worse on {seeds_a}, "
           f"alt worse on {seeds_b}, sign test p = {sign_p(seeds_a, seeds_b):.3f}")
+    print("collisions of the choices: " + ", ".join(f"{s} {collisions[s]}" for s in JUDGED))
     print("\n".join(listed))
 
 
