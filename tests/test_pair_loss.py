@@ -137,3 +137,28 @@ def test_eval_reports_the_offline_plan_effect():
     assert h["behind"]["share"] == pytest.approx(0.5) and h["behind"]["error_m"] == pytest.approx(1.0)
     assert "1 decisions" in format_table(r)
     assert "decision_groups" not in evaluate({"cv": cv_predictor()}, ws[2:])
+
+
+def test_pair_data_draws_the_groups_from_another_dataset(tmp_path):
+    """``pair_data``: the ADE loss on the training data, the pair loss on another set's groups."""
+    (tmp_path / "plain").mkdir()
+    (tmp_path / "grouped").mkdir()
+    plain = _grouped_dataset(tmp_path / "plain", groups=False)
+    grouped = _grouped_dataset(tmp_path / "grouped")
+    cfg = TrainConfig(hidden=8, epochs=2, batch_size=8, lr=3e-3, lr_milestones=(10,), val_fraction=0.25,
+                      patience=5, threads=1, pair_loss_weight=1.0, pair_groups=4)
+    quiet = dict(progress=False, log=lambda _: None)
+    meta = train(cfg.model_copy(update={"pair_data": grouped}), plain, str(tmp_path / "a.pt"), **quiet)
+    assert meta["data"]["path"] == plain and meta["pair_data"]["path"] == grouped and meta["pair_data"]["content_hash"]
+    # the validation plan effect is the pair data's: its twins move agent 1 by 2 m, 1 m on average
+    assert all(e["val_true_plan_effect"] == pytest.approx(1.0, abs=1e-5) for e in meta["history"])
+    # the training data as its own pair data: the same weights as without the setting
+    train(cfg.model_copy(update={"pair_data": grouped}), grouped, str(tmp_path / "b.pt"), **quiet)
+    train(cfg, grouped, str(tmp_path / "c.pt"), **quiet)
+    sb = torch.load(tmp_path / "b.pt", weights_only=False)["state_dict"]
+    sc = torch.load(tmp_path / "c.pt", weights_only=False)["state_dict"]
+    assert all(torch.equal(v, sc[k]) for k, v in sb.items())
+    with pytest.raises(UserError, match="pair_data: needs pair_loss_weight"):
+        train(cfg.model_copy(update={"pair_data": grouped, "pair_loss_weight": 0.0}), plain, str(tmp_path / "d.pt"), **quiet)
+    with pytest.raises(UserError, match="decision groups"):
+        train(cfg.model_copy(update={"pair_data": plain}), grouped, str(tmp_path / "e.pt"), **quiet)

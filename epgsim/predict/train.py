@@ -58,6 +58,11 @@ class TrainConfig(BaseModel):
     #: and its counterfactual branches) drawn at random; 0: the ADE loss alone
     pair_loss_weight: float = Field(0.0, ge=0.0, le=100.0)
     pair_groups: int = Field(8, ge=1, le=1024)
+    #: where the plan-effect loss draws its decision groups: another generated dataset (split
+    #: by episode as the training data is; its validation split's groups give the validation
+    #: plan-effect error), so that the ADE loss keeps the training data's windows while the
+    #: pair loss asks for the effects of other plans; None: the training data's own groups
+    pair_data: str | None = None
     #: `ModelConfig.lateral_scale` of an EPG-MGCN-family model (1: the lateral inputs scaled as
     #: the longitudinal ones); ignored by V-LSTM
     lateral_scale: float = Field(1.0, gt=0, le=100.0)
@@ -291,11 +296,20 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
     loader = DataLoader(train_w, batch_size=cfg.batch_size, shuffle=True, generator=gen, collate_fn=collate_windows)
     from epgsim.data.dataset import decision_groups
 
-    train_groups = decision_groups(train_w) if cfg.pair_loss_weight > 0 else []
+    pair_w, pair_val_w, pair_source = train_w, val_w, data
+    if cfg.pair_data is not None:
+        if cfg.pair_loss_weight <= 0:
+            raise UserError("pair_data: needs pair_loss_weight > 0")
+        pair_source = cfg.pair_data
+        try:
+            pair_w, pair_val_w = split_by_episode(open_windows(cfg.pair_data), cfg.val_fraction, cfg.seed)
+        except (OSError, ValueError) as e:
+            raise UserError(f"pair_data: {cfg.pair_data}: {e}") from None
+    train_groups = decision_groups(pair_w) if cfg.pair_loss_weight > 0 else []
     if cfg.pair_loss_weight > 0 and not train_groups:
-        raise UserError(f"{data}: pair_loss_weight > 0 needs decision groups (counterfactual branches "
+        raise UserError(f"{pair_source}: pair_loss_weight > 0 needs decision groups (counterfactual branches "
                         f"of one decision, generation.branches_per_decision >= 1); the training split has none")
-    val_groups = decision_groups(val_w)
+    val_groups = decision_groups(pair_val_w)
     bad = 0
     t0 = time.perf_counter()
     steps = sum(int(h.get("steps", 0)) for h in history)  # optimiser steps before this run (resume)
@@ -308,7 +322,7 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         ade = validation_ade(model, val_w, 512)
         entry = {"step": steps, "epoch": epoch + 1, "val_ade": ade}
         if val_groups:
-            entry["val_plan_effect_error"], entry["val_true_plan_effect"] = validation_plan_effect(model, val_w, val_groups)
+            entry["val_plan_effect_error"], entry["val_true_plan_effect"] = validation_plan_effect(model, pair_val_w, val_groups)
         # the wall time of a run with ``max_steps: step`` (its own validation, not the earlier snapshots')
         entry["wall_s"] = round(time.perf_counter() - t0 - snapshot_s, 1)
         meta = _meta(cfg, data, fingerprint, windows, train_w, val_w, ade, history + [entry], bad, init_info)
@@ -328,7 +342,7 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         for b in bar:
             loss = batch_loss(model, b, cfg.planned_behind_weight)
             if train_groups:
-                loss = loss + cfg.pair_loss_weight * pair_loss(model, train_w, train_groups, gen, cfg.pair_groups)
+                loss = loss + cfg.pair_loss_weight * pair_loss(model, pair_w, train_groups, gen, cfg.pair_groups)
             if not torch.isfinite(loss):
                 bad += 1
                 if bad > cfg.max_bad_batches:
@@ -355,7 +369,7 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
                  "steps": n}
         effect = ""
         if val_groups:
-            entry["val_plan_effect_error"], entry["val_true_plan_effect"] = validation_plan_effect(model, val_w, val_groups)
+            entry["val_plan_effect_error"], entry["val_true_plan_effect"] = validation_plan_effect(model, pair_val_w, val_groups)
             effect = (f", validation plan-effect error {entry['val_plan_effect_error']:.3f} m "
                       f"of {entry['val_true_plan_effect']:.3f} m")
         # the epoch's validations included, the snapshots' not (`snapshot`)
@@ -395,6 +409,7 @@ def _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad, i
         "train_config": cfg.model_dump(mode="json"),
         "data": {"path": str(data), "content_hash": fingerprint, "windows": len(windows),
                  "train_windows": len(train_w), "val_windows": len(val_w)},
+        "pair_data": None if cfg.pair_data is None else {"path": cfg.pair_data, "content_hash": data_fingerprint(cfg.pair_data)},
         "val": {"ade": best},
         "history": history,
         "non_finite_batches": bad,
