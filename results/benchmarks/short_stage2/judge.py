@@ -5,10 +5,16 @@ same_states/selectors.json (`epgsim seeds` on 101-105 with every snapshot as a -
 once the selected candidate's paired run exists, paired_161-170.txt (selector_power/paired.py).
 
     .venv/bin/python results/benchmarks/short_stage2/judge.py > results/benchmarks/short_stage2/outcome.txt
+
+The same rule for another run of snapshots (results/benchmarks/mixed_stage2/plan.txt): its
+directory, its checkpoint's stem under data/models and its last step as arguments,
+
+    .venv/bin/python results/benchmarks/short_stage2/judge.py results/benchmarks/mixed_stage2 gm2 1104
 """
 
 import json
 import re
+import sys
 from pathlib import Path
 
 D = Path(__file__).parent
@@ -21,13 +27,13 @@ def load(p):
     return json.loads(Path(p).read_text())
 
 
-def main() -> None:
+def main(D: Path = D, stem: str = "gs2", last: int = 552) -> None:
     from epgsim.evaluate.accuracy import training_wall_s
     from epgsim.predict.checkpoint import load as load_checkpoint
 
     syn, ngs = load(D / "eval_synthetic.json")["models"], load(D / "eval_ngsim.json")["models"]
     cf = load(D / "same_states" / "selectors.json")["counterfactual"]
-    names = sorted(n for n in syn if re.fullmatch(r"s\d{3}", n))
+    names = sorted((n for n in syn if re.fullmatch(r"s\d{3,}", n)), key=lambda n: int(n[1:]))
     cv, old = syn["cv"], syn["epg_mgcn"]
     print(f"the default at the same states: share behind {cf['epg_mgcn']['plan_effect_share_behind']:.4f} "
           f"(plan.txt's {DEFAULT_SHARE}); ADE / CV {old['ade'] / cv['ade']:.4f}")
@@ -36,7 +42,7 @@ def main() -> None:
     eligible = {}
     for n in names:
         step = int(n[1:])
-        path = MODELS / f"gs2.step{step:06d}.pt" if step != 552 else MODELS / "gs2.pt"
+        path = MODELS / f"{stem}.step{step:06d}.pt" if step != last else MODELS / f"{stem}.pt"
         meta = load_checkpoint(path)[2]
         minutes = STAGE1_MIN + training_wall_s(meta["history"]) / 60
         m, g = syn[n], ngs[n]
@@ -75,4 +81,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(*((Path(sys.argv[1]), sys.argv[2], int(sys.argv[3])) if len(sys.argv) > 1 else ()))
