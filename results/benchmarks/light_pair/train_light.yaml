@@ -1,0 +1,17 @@
+# short_stage2/train_stage2_short.yaml with the plan-effect loss at a quarter of its weight: plan.txt.
+batch_size: 128
+lr: 0.0001
+epochs: 1
+lr_milestones: [1]
+lr_gamma: 0.1
+val_fraction: 0.1
+patience: 2
+hidden: 32
+threads: 2
+seed: 0
+pair_loss_weight: 0.25
+pair_groups: 8
+model: epg_mgcn_plan_decoder
+lateral_scale: 10.0
+max_steps: 552
+snapshot_every: 92
