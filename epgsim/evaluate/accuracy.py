@@ -219,8 +219,13 @@ def training_record(meta: dict) -> list[str]:
     hist, cfg = meta.get("history", []), meta.get("train_config", {})
     if not hist:
         return []
-    md = [f"{meta['model_name']}, {meta['data']['train_windows']} training windows, {len(hist)} epochs, "
-          f"{cfg.get('threads')} threads: {training_wall_s(hist) / 60:.1f} min of training loop "
+    steps = sum(h.get("steps", 0) for h in hist)  # recorded since session 15
+    length = f"{len(hist)} epoch(s)" + (f", {steps} optimiser steps" if steps else "")
+    if cfg.get("max_steps"):
+        length += f" (max_steps {cfg['max_steps']})"
+    extra = f"; plan-effect loss on the groups of `{meta['pair_data']['path']}`" if meta.get("pair_data") else ""
+    md = [f"{meta['model_name']}, {meta['data']['train_windows']} training windows, {length}, "
+          f"{cfg.get('threads')} threads{extra}: {training_wall_s(hist) / 60:.1f} min of training loop "
           f"(`epgsim train`'s own clock, over every resumed run; best validation ADE {meta['val']['ade']:.4f} m).", "",
           "| epoch | train loss (with the weighted pair loss where it is on) | validation ADE | validation plan-effect error / true effect | lr after | wall s (cumulative per run) |",
           "|---|---|---|---|---|---|"]
