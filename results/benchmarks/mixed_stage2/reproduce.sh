@@ -6,16 +6,5 @@
 set -euo pipefail
 E=.venv/bin/epgsim; D=results/benchmarks/mixed_stage2; M=data/models
 $E train --data data/train_us101_b5 --config $D/train_mixed.yaml --init $M/guided_lat10_b5.pt --out $M/gm2.pt
-CK=(); P=()  # the snapshots (s184 ... s920) and the run's own checkpoint (s1104)
-for s in 184 368 552 736 920 1104; do
-  n=s$s; f=$M/gm2.step$(printf '%06d' $s).pt; [ $s = 1104 ] && f=$M/gm2.pt
-  CK+=(--checkpoint $n=$f); P+=(--predictor $n=$f)
-done
-for X in synthetic:data/test_us101_v3 ngsim:data/ngsim_dev/test; do
-  $E eval --data ${X#*:} "${CK[@]}" --checkpoint epg_mgcn=default --json $D/eval_${X%%:*}.json
-done
-# every snapshot judged at the default's own states of seeds 101-105, and stage 1 (0 steps) beside them
-$E seeds scenarios/us101_onramp.yaml --seeds 101,102,103,104,105 --out $D/same_states "${P[@]}" \
-  --predictor stage1=$M/guided_lat10_b5.pt
-rm $D/same_states/seed-*/decisions.csv
-.venv/bin/python results/benchmarks/short_stage2/judge.py $D gm2 1104 > $D/outcome.txt
+# the snapshots and the run's own checkpoint, measured and judged (plan.txt); stage 1 (0 steps) beside them
+EXTRA_PREDICTORS="--predictor stage1=$M/guided_lat10_b5.pt" results/benchmarks/short_stage2/evaluate_snapshots.sh $D gm2 "184 368 552 736 920 1104"
