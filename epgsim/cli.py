@@ -77,7 +77,7 @@ def _predictor_loader(sc, extra: tuple[tuple[str, str], ...] = ()) -> Callable[[
 
 
 #: names the closed loop gives itself: a ``--predictor`` may not take them
-_RESERVED = ("epg_mgcn", "cv", "keep", "oracle", "true")
+_RESERVED = ("epg_mgcn", "cv", "keep", "oracle", "true", "decisions")  # "decisions": a count beside them in summaries
 
 
 def _extra_predictors(specs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:

@@ -351,6 +351,7 @@ def test_seeds_command(tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--seeds" in bad.stderr and "Traceback" not in bad.stderr
     for args, field in ((["--predictor", "cv=" + str(tmp_path / "m.pt")], "is taken"),
+                        (["--predictor", "decisions=" + str(tmp_path / "m.pt")], "is taken"),
                         (["--predictor", "alt=" + str(tmp_path / "none.pt")], "no such checkpoint"),
                         (["--selectors", "epg_mgcn,alt"], "--selectors")):
         bad = subprocess.run([sys.executable, "-m", "epgsim.cli", "seeds", str(f), "--seeds", "1", "--out",

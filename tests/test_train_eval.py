@@ -376,7 +376,13 @@ def test_snapshots_are_the_checkpoints_that_max_steps_ends_with(tmp_path):
     assert [h["steps"] for h in meta["history"]] == [3, 3] and meta["history"][-1]["snapshot_validation_s"] > 0
     snap, _, snap_meta = ck.load(snapshot_path(tmp_path / "a.pt", 4))
     assert snap_meta["snapshot"]["step"] == 4 and snap_meta["snapshot"]["epoch"] == 2
-    assert snap_meta["val"]["ade"] == snap_meta["snapshot"]["val_ade"] and len(snap_meta["history"]) == 2
+    assert snap_meta["val"]["ade"] == snap_meta["snapshot"]["val_ade"] and len(snap_meta["history"]) == 1
+    # its record: the finished epoch and its own partial one (the time, the report's table)
+    from epgsim.evaluate.accuracy import record_wall_s, training_record
+
+    assert record_wall_s(snap_meta) == snap_meta["snapshot"]["wall_s"] >= snap_meta["history"][0]["wall_s"]
+    rows = training_record(snap_meta)
+    assert "4 optimiser steps" in rows[0] and rows[-1].startswith("| 2 (step 4, snapshot) | - |")
     train(cfg.model_copy(update={"max_steps": 4}), str(data), str(tmp_path / "b.pt"), **quiet)
     b = current(tmp_path / "b.pt")
     for k, v in snap.state_dict().items():

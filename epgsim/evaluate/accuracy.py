@@ -189,6 +189,15 @@ def training_wall_s(history: list[dict]) -> float:
     return sum(a["wall_s"] for a, b in zip(history, history[1:]) if b["wall_s"] < a["wall_s"]) + history[-1]["wall_s"]
 
 
+def record_wall_s(meta: dict) -> float:
+    """Wall seconds of one checkpoint's training (`training_wall_s` of its epochs), with the
+    partial epoch of a snapshot (``snapshot_every``: its ``snapshot`` record) where it is one."""
+    hist = list(meta.get("history") or [])
+    if meta.get("snapshot"):
+        hist.append(meta["snapshot"])
+    return training_wall_s(hist)
+
+
 def training_chain(meta: dict) -> list[dict]:
     """A checkpoint's training and those it was fine-tuned from (``init_record``, which
     `epgsim train --init` stores), first trained first; a starting checkpoint recorded only by
@@ -216,16 +225,21 @@ def training_chain(meta: dict) -> list[dict]:
 def training_record(meta: dict) -> list[str]:
     """A checkpoint's training record (`epgsim train`'s metadata: the training loop's wall time
     per epoch, data loading not included) as a line and a markdown table; [] without one."""
-    hist, cfg = meta.get("history", []), meta.get("train_config", {})
+    hist, cfg = list(meta.get("history") or []), meta.get("train_config", {})
+    # its partial epoch, as a row of its own (the first snapshots of session 15 also kept it
+    # as the history's last entry)
+    if meta.get("snapshot") and (not hist or hist[-1] != meta["snapshot"]):
+        hist.append(meta["snapshot"])
     if not hist:
         return []
-    steps = sum(h.get("steps", 0) for h in hist)  # recorded since session 15
+    # recorded since session 15; a snapshot's own record gives its step count
+    steps = meta["snapshot"]["step"] if meta.get("snapshot") else sum(h.get("steps", 0) for h in hist)
     length = f"{len(hist)} epoch(s)" + (f", {steps} optimiser steps" if steps else "")
     if cfg.get("max_steps"):
         length += f" (max_steps {cfg['max_steps']})"
     extra = f"; plan-effect loss on the groups of `{meta['pair_data']['path']}`" if meta.get("pair_data") else ""
     md = [f"{meta['model_name']}, {meta['data']['train_windows']} training windows, {length}, "
-          f"{cfg.get('threads')} threads{extra}: {training_wall_s(hist) / 60:.1f} min of training loop "
+          f"{cfg.get('threads')} threads{extra}: {record_wall_s(meta) / 60:.1f} min of training loop "
           f"(`epgsim train`'s own clock, over every resumed run; best validation ADE {meta['val']['ade']:.4f} m).", "",
           "| epoch | train loss (with the weighted pair loss where it is on) | validation ADE | validation plan-effect error / true effect | lr after | wall s (cumulative per run) |",
           "|---|---|---|---|---|---|"]
@@ -235,7 +249,11 @@ def training_record(meta: dict) -> list[str]:
             return "-"
         return f"{h['val_plan_effect_error']:.3f} / {h['val_true_plan_effect']:.3f} m"
 
-    return md + [f"| {h['epoch']} | {h['train_loss']:.3f} | {h['val_ade']:.4f} | {effect(h)} | {h['lr']:g} | {h['wall_s']:.0f} |"
+    def num(h: dict, key: str, fmt: str) -> str:  # a snapshot's row has no epoch loss or rate
+        return format(h[key], fmt) if key in h else "-"
+
+    return md + [f"| {h['epoch']}{' (step ' + str(h['step']) + ', snapshot)' if 'step' in h else ''} | "
+                 f"{num(h, 'train_loss', '.3f')} | {h['val_ade']:.4f} | {effect(h)} | {num(h, 'lr', 'g')} | {h['wall_s']:.0f} |"
                  for h in hist]
 
 
@@ -248,10 +266,10 @@ def _training_section(out: dict) -> list[str]:
     if not chain:
         return []
     out["training_default"] = {
-        "wall_s": sum(training_wall_s(m["history"]) for m in chain), "val_ade": meta["val"]["ade"],
+        "wall_s": sum(record_wall_s(m) for m in chain), "val_ade": meta["val"]["ade"],
         "stages": [{"data": m["data"]["path"], "content_hash": m["data"]["content_hash"],
                     "train_windows": m["data"]["train_windows"], "epochs": len(m["history"]),
-                    "threads": m["train_config"].get("threads"), "wall_s": training_wall_s(m["history"]),
+                    "threads": m["train_config"].get("threads"), "wall_s": record_wall_s(m),
                     "train_config": m["train_config"], "history": m["history"]} for m in chain]}
     md = ["## Training the default checkpoint", "",
           f"{len(chain)} stage(s), {out['training_default']['wall_s'] / 60:.1f} min of training loop in all "

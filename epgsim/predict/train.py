@@ -71,7 +71,8 @@ class TrainConfig(BaseModel):
     max_steps: int | None = Field(None, ge=1)
     #: every this many optimiser steps, also write the weights of that moment, with their own
     #: validation, to ``OUT.step<N>.pt`` (`snapshot_path`): the training's path in one run, each
-    #: snapshot the checkpoint that ``max_steps: N`` would end with (the same weights; tested)
+    #: snapshot the weights that a ``max_steps: N`` run ends its training with (its ``.state``;
+    #: its checkpoint too where the last epoch is its best, as in a one-epoch run; tested)
     snapshot_every: int | None = Field(None, ge=1)
 
 
@@ -245,6 +246,7 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
     if not val_w:
         val_w = train_w[-max(1, len(train_w) // 10):]
     fingerprint = data_fingerprint(data)
+    pair_fingerprint = None if cfg.pair_data is None else data_fingerprint(cfg.pair_data)
     model, mcfg = build_model(cfg)
     if init is not None:
         from epgsim.predict.checkpoint import CheckpointError, load, resolve
@@ -308,7 +310,7 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
     train_groups = decision_groups(pair_w) if cfg.pair_loss_weight > 0 else []
     if cfg.pair_loss_weight > 0 and not train_groups:
         raise UserError(f"{pair_source}: pair_loss_weight > 0 needs decision groups (counterfactual branches "
-                        f"of one decision, generation.branches_per_decision >= 1); the training split has none")
+                        f"of one decision, generation.branches_per_decision >= 1); its training split has none")
     val_groups = decision_groups(pair_val_w)
     bad = 0
     t0 = time.perf_counter()
@@ -325,7 +327,9 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
             entry["val_plan_effect_error"], entry["val_true_plan_effect"] = validation_plan_effect(model, pair_val_w, val_groups)
         # the wall time of a run with ``max_steps: step`` (its own validation, not the earlier snapshots')
         entry["wall_s"] = round(time.perf_counter() - t0 - snapshot_s, 1)
-        meta = _meta(cfg, data, fingerprint, windows, train_w, val_w, ade, history + [entry], bad, init_info)
+        # ``history`` keeps the finished epochs only; the snapshot's own record is beside it
+        # (`epgsim.evaluate.accuracy.record_wall_s` counts both)
+        meta = _meta(cfg, data, fingerprint, pair_fingerprint, windows, train_w, val_w, ade, history, bad, init_info)
         meta["snapshot"] = entry
         path = snapshot_path(out, steps)
         checkpoint.save(path, model, mcfg, meta)
@@ -383,25 +387,25 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
         else:
             stale += 1
-        meta = _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad, init_info)
+        meta = _meta(cfg, data, fingerprint, pair_fingerprint, windows, train_w, val_w, best, history, bad, init_info)
         current = {k: v.detach().clone() for k, v in model.state_dict().items()}
         model.load_state_dict(best_state)
         checkpoint.save(out, model, mcfg, meta)
         model.load_state_dict(current)
         _save_state(state_path, model, opt, sched, gen, epoch + 1, best, best_state, stale, history, fingerprint, cfg)
     model.load_state_dict(best_state)
-    return _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad, init_info)
+    return _meta(cfg, data, fingerprint, pair_fingerprint, windows, train_w, val_w, best, history, bad, init_info)
 
 
 #: what a fine-tune keeps of its starting checkpoint's metadata (``init_record``)
-INIT_RECORD_KEYS = ("model_name", "init", "init_record", "train_config", "data", "val", "history")
+INIT_RECORD_KEYS = ("model_name", "init", "init_record", "train_config", "data", "val", "history", "snapshot")
 
 
 def init_record(meta: dict) -> dict:
     return {k: meta.get(k) for k in INIT_RECORD_KEYS}
 
 
-def _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad, init_info=None) -> dict:
+def _meta(cfg, data, fingerprint, pair_fingerprint, windows, train_w, val_w, best, history, bad, init_info=None) -> dict:
     return {
         "model_name": cfg.model,
         "init": None if init_info is None else init_info["path"],
@@ -409,7 +413,7 @@ def _meta(cfg, data, fingerprint, windows, train_w, val_w, best, history, bad, i
         "train_config": cfg.model_dump(mode="json"),
         "data": {"path": str(data), "content_hash": fingerprint, "windows": len(windows),
                  "train_windows": len(train_w), "val_windows": len(val_w)},
-        "pair_data": None if cfg.pair_data is None else {"path": cfg.pair_data, "content_hash": data_fingerprint(cfg.pair_data)},
+        "pair_data": None if pair_fingerprint is None else {"path": cfg.pair_data, "content_hash": pair_fingerprint},
         "val": {"ade": best},
         "history": history,
         "non_finite_batches": bad,

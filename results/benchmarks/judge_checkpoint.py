@@ -40,7 +40,7 @@ def closed_loop(root: Path) -> dict:
 
 
 def main(d: str, new: str, ckpt: str) -> None:
-    from epgsim.evaluate.accuracy import training_chain, training_wall_s
+    from epgsim.evaluate.accuracy import record_wall_s, training_chain
     from epgsim.predict.checkpoint import load as load_checkpoint
 
     D, NEW = Path(d), new
@@ -48,7 +48,7 @@ def main(d: str, new: str, ckpt: str) -> None:
     ngs = load(D / "eval_ngsim.json")["models"]
     new_cl, old_cl = closed_loop(D / "seeds"), closed_loop(Path(__file__).parent.parent / "seeds_default")
     _, _, meta = load_checkpoint(ckpt)  # a fine-tune: its starting checkpoints' training counts too
-    minutes = sum(training_wall_s(m["history"]) for m in training_chain(meta)) / 60
+    minutes = sum(record_wall_s(m) for m in training_chain(meta)) / 60
     rows = [
         ("a", "ADE planned, behind the ego [m]", syn[NEW]["planned_behind"]["ade"], syn[OLD]["planned_behind"]["ade"],
          syn[NEW]["planned_behind"]["ade"] < syn[OLD]["planned_behind"]["ade"], "lower than the default's"),

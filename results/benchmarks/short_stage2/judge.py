@@ -28,7 +28,7 @@ def load(p):
 
 
 def main(D: Path = D, stem: str = "gs2", last: int = 552) -> None:
-    from epgsim.evaluate.accuracy import training_wall_s
+    from epgsim.evaluate.accuracy import record_wall_s
     from epgsim.predict.checkpoint import load as load_checkpoint
 
     syn, ngs = load(D / "eval_synthetic.json")["models"], load(D / "eval_ngsim.json")["models"]
@@ -44,7 +44,7 @@ def main(D: Path = D, stem: str = "gs2", last: int = 552) -> None:
         step = int(n[1:])
         path = MODELS / f"{stem}.step{step:06d}.pt" if step != last else MODELS / f"{stem}.pt"
         meta = load_checkpoint(path)[2]
-        minutes = STAGE1_MIN + training_wall_s(meta["history"]) / 60
+        minutes = STAGE1_MIN + record_wall_s(meta) / 60
         m, g = syn[n], ngs[n]
         ok = {"a": m["planned_behind"]["ade"] < old["planned_behind"]["ade"],
               "b": m["ade"] / cv["ade"] <= 0.500,
