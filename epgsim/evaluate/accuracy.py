@@ -226,9 +226,7 @@ def training_record(meta: dict) -> list[str]:
     """A checkpoint's training record (`epgsim train`'s metadata: the training loop's wall time
     per epoch, data loading not included) as a line and a markdown table; [] without one."""
     hist, cfg = list(meta.get("history") or []), meta.get("train_config", {})
-    # its partial epoch, as a row of its own (the first snapshots of session 15 also kept it
-    # as the history's last entry)
-    if meta.get("snapshot") and (not hist or hist[-1] != meta["snapshot"]):
+    if meta.get("snapshot"):  # its partial epoch, as a row of its own
         hist.append(meta["snapshot"])
     if not hist:
         return []

@@ -316,7 +316,6 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
     t0 = time.perf_counter()
     steps = sum(int(h.get("steps", 0)) for h in history)  # optimiser steps before this run (resume)
     snapshot_s = 0.0  # wall time spent validating snapshots: not part of a run that stops there
-    snapshots: list[dict] = []
 
     def snapshot() -> None:
         nonlocal snapshot_s
@@ -333,7 +332,6 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         meta["snapshot"] = entry
         path = snapshot_path(out, steps)
         checkpoint.save(path, model, mcfg, meta)
-        snapshots.append({**entry, "path": str(path)})
         snapshot_s += time.perf_counter() - t1
         log(f"step {steps}: validation ADE {ade:.3f} m; wrote {path}")
 
@@ -378,7 +376,7 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
                       f"of {entry['val_true_plan_effect']:.3f} m")
         # the epoch's validations included, the snapshots' not (`snapshot`)
         entry["wall_s"] = round(time.perf_counter() - t0 - snapshot_s, 1)
-        if snapshots:
+        if snapshot_s:
             entry["snapshot_validation_s"] = round(snapshot_s, 1)
         history.append(entry)
         log(f"epoch {epoch + 1}: train loss {run_loss / max(n, 1):.3f} m, validation ADE {val:.3f} m{effect}")
