@@ -222,7 +222,7 @@ def test_planning_graph_branch_sees_only_the_final_point_direction():
     assert torch.equal(out[0, 1:], out[1, 1:])
 
 
-def test_each_category_has_its_own_decoder():
+def test_each_category_has_its_own_decoder(monkeypatch):
     cats = [0, 0, 1, 2, 1, 0, 2]
     w = collate([scene(7, 7, categories=cats)])
     m = model_for(ModelConfig(hidden=16))
@@ -261,6 +261,14 @@ def test_each_category_has_its_own_decoder():
                 np.testing.assert_allclose(out[idx].numpy(),
                                            mg.decoders[g](rows[idx], p0[idx], v0[idx], guide[idx]).numpy(),
                                            atol=1e-4, rtol=1e-5)
+    # rows cut into chunks of 2 (each category over several chunks, its last one padded) give
+    # the same rollout as one chunk per category
+    with torch.no_grad():
+        whole = mg.decoders(rows, p0, v0, group, guide)
+        monkeypatch.setattr(type(mg.decoders), "MIN_CHUNK_ROWS", 2)
+        chunked = mg.decoders(rows, p0, v0, group, guide)
+    np.testing.assert_allclose(chunked.numpy(), whole.numpy(), atol=1e-4, rtol=1e-5)
+    assert torch.all(chunked[group == -1] == 0) and not torch.equal(chunked[0], chunked[4])
 
 
 def test_k_plans_in_one_batch_equal_k_single_forwards():

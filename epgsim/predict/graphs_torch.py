@@ -106,7 +106,10 @@ def hop_operator(adjacency: torch.Tensor, n_hops: int) -> torch.Tensor:
     """(..., T, N, n_hops * N): ``[A, A^2, ...]`` side by side, A = `normalize_adjacency`, so
     that ``P @ Y`` with Y (..., T, n_hops * N, C) (hop k's features in rows k*N..k*N+N-1)
     sums the hops in one matmul."""
-    a = normalize_adjacency(adjacency)
+    # contiguous: the graphs come out of elementwise ops on transposed (N, T) inputs, which keep
+    # a permuted memory layout (T innermost), and a matmul on that layout copies every step's
+    # matrix before multiplying (about 20x slower at N = 30)
+    a = normalize_adjacency(adjacency).contiguous()
     hops = [a]
     for _ in range(n_hops - 1):
         hops.append(hops[-1] @ a)

@@ -155,14 +155,20 @@ class GroupedDecoders(nn.Module):
 
     Each decoder keeps its own parameters (``decoders[g]`` is category g's CS-GRU and its own
     `TrajectoryDecoder.forward` gives the same result); for speed their weights are stacked at
-    call time and the rows of each category are gathered into a (G, M) layout (M = size of the
-    largest group, shorter groups padded with dummy rows that are dropped again), so that every
-    GRU step is one batched matmul for all categories instead of one small call per category.
-    On a CPU this Python/op overhead, not arithmetic, is what costs (25 decoder steps).
+    call time and the rows are gathered into chunks of M rows, each chunk of one category (its
+    weights gathered per chunk; a category's last chunk padded with dummy rows that are dropped
+    again), so that every GRU step is one batched matmul for all categories instead of one
+    small call per category. On a CPU this Python/op overhead, not arithmetic, is what costs
+    (16 encoder and 25 decoder steps); chunks rather than one block per category padded to the
+    largest, because in traffic the cars outnumber the rest about 10 to 1.
 
     Shapes: rows (R, T, C), pos0 / vel0 (R, 2), group (R,) long -- the decoder of each row, -1
     for rows not to decode (they come out as zeros) -> (R, F, 2).
     """
+
+    #: the rows are cut into about TARGET_CHUNKS chunks of at least MIN_CHUNK_ROWS rows (`forward`)
+    TARGET_CHUNKS = 32
+    MIN_CHUNK_ROWS = 8
 
     def __init__(self, decoders: list[TrajectoryDecoder]):
         super().__init__()
@@ -180,8 +186,8 @@ class GroupedDecoders(nn.Module):
         cell = [d.cell for d in ds]
         st = torch.stack
         return dict(
-            e_wih=st([m.weight_ih_l0 for m in enc]).transpose(1, 2)[:, None],  # (G, 1, C, 3H)
-            e_bih=st([m.bias_ih_l0 for m in enc])[:, None, None],  # (G, 1, 1, 3H)
+            e_wih=st([m.weight_ih_l0 for m in enc]).transpose(1, 2),  # (G, C, 3H)
+            e_bih=st([m.bias_ih_l0 for m in enc])[:, None],  # (G, 1, 3H)
             e_whh=st([m.weight_hh_l0 for m in enc]).transpose(1, 2),  # (G, H, 3H)
             e_bhh=st([m.bias_hh_l0 for m in enc])[:, None],  # (G, 1, 3H)
             c_wih=st([m.weight_ih for m in cell]).transpose(1, 2),
@@ -198,24 +204,42 @@ class GroupedDecoders(nn.Module):
         n_steps, dt = first.future_steps, first.dt_s
         out = rows.new_zeros(rows.shape[0], n_steps, 2)
         members = [(group == g).nonzero(as_tuple=True)[0] for g in range(len(self.members))]
-        m = max(int(idx.numel()) for idx in members)
-        if m == 0:
+        total = sum(int(idx.numel()) for idx in members)
+        if total == 0:
             return out
-        gather = torch.zeros(len(members), m, dtype=torch.long, device=rows.device)
-        keep = torch.zeros(len(members), m, dtype=torch.bool, device=rows.device)
+        # rows in chunks of `size`, each chunk of one category (the last of a category padded
+        # with dummy rows, dropped again): chunk c runs with its category's weights, so a step
+        # is still one batched matmul, and the padding is < size rows per category instead of
+        # every category padded to the largest (cars: ~90% of the rows of a real scene)
+        size = max(self.MIN_CHUNK_ROWS, -(-total // self.TARGET_CHUNKS))
+        gathers, keeps, owner = [], [], []
         for g, idx in enumerate(members):
-            gather[g, :idx.numel()] = idx
-            keep[g, :idx.numel()] = True
-        w = self._stacked()
+            n_chunks = -(-int(idx.numel()) // size)
+            if n_chunks == 0:
+                continue
+            padded = idx.new_zeros(n_chunks * size)
+            padded[:idx.numel()] = idx
+            ok = torch.zeros(n_chunks * size, dtype=torch.bool, device=rows.device)
+            ok[:idx.numel()] = True
+            gathers.append(padded.view(n_chunks, size))
+            keeps.append(ok.view(n_chunks, size))
+            owner += [g] * n_chunks
+        gather, keep = torch.cat(gathers), torch.cat(keeps)  # (G', M): G' chunks of M = size rows
+        owner = torch.tensor(owner, device=rows.device)
+        m = size
+        w = {name: t[owner] for name, t in self._stacked().items()}  # each chunk's category's weights
         x, p0, v0 = rows[gather], pos0[gather], vel0[gather]  # (G, M, T, C), (G, M, 2)
         guided = first.guided
         if guided:
             gd = guide[gather]  # (G, M, F, 2)
 
-        gi = x @ w["e_wih"] + w["e_bih"]  # (G, M, T, 3H): input gates of every step at once
-        h = x.new_zeros(x.shape[0], m, w["e_whh"].shape[1])
-        # unbind, not gi[:, :, t]: each indexing's backward would zero-fill a copy of all of gi
-        for gi_t in gi.unbind(2):
+        # input gates of every step at once, as one (G, T M, C) @ (G, C, 3H) product: a 4-D
+        # matmul against (G, 1, C, 3H) weights would first copy the weights M times
+        g, t = x.shape[0], x.shape[2]
+        gi = torch.baddbmm(w["e_bih"], x.transpose(1, 2).reshape(g, t * m, -1), w["e_wih"]).view(g, t, m, -1)
+        h = x.new_zeros(g, m, w["e_whh"].shape[1])
+        # unbind, not gi[:, t]: each indexing's backward would zero-fill a copy of all of gi
+        for gi_t in gi.unbind(1):
             h = _gru_update(gi_t, torch.baddbmm(w["e_bhh"], h, w["e_whh"]), h)
         # Decoder step as ONE matmul: [p, v, h] @ W -> (pre-activation r|z, input part of n,
         # hidden part of n), with the input scaling and the head's 10 m/s folded into the
