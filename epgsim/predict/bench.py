@@ -40,7 +40,7 @@ def measure(model: torch.nn.Module, n_agents: int = 30, n_calls: int = 50, warmu
     h, hv, cat, am, plans = synthetic_scene(n_agents, max(ks))
     times: dict[int, list[float]] = {k: [] for k in ks}
     model.eval()
-    with torch.no_grad():
+    with torch.inference_mode():  # as `epgsim.predict.base.TorchPredictor` calls the model
         for i in range(warmup + n_calls):
             for k in ks:
                 t0 = time.perf_counter()

@@ -201,7 +201,7 @@ def validation_plan_effect(model, windows: list, groups: list) -> tuple[float, f
     return r["error_m"], r["true_m"]
 
 
-@torch.no_grad()
+@torch.inference_mode()
 def validation_ade(model, windows: list, batch_size: int) -> float:
     """ADE [m] of the non-ego agents over ``windows`` (mean over valid points). The windows go in
     batches sorted by their number of agents, each padded to its own largest scene (as
@@ -377,7 +377,7 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         # the epoch's validations included, the snapshots' not (`snapshot`)
         entry["wall_s"] = round(time.perf_counter() - t0 - snapshot_s, 1)
         if snapshot_s:
-            entry["snapshot_validation_s"] = round(snapshot_s, 1)
+            entry["snapshot_validation_s"] = round(snapshot_s, 3)
         history.append(entry)
         log(f"epoch {epoch + 1}: train loss {run_loss / max(n, 1):.3f} m, validation ADE {val:.3f} m{effect}")
         if val < best - 1e-6:
