@@ -581,14 +581,16 @@ def bench_reload(file: str, seeds: str, seconds: float, every_s: float, json_out
 @bench.command("predict")
 @click.option("--checkpoint", default="default", show_default=True)
 @click.option("--calls", type=click.IntRange(5, 10000), default=60, show_default=True)
+@click.option("--repeats", type=click.IntRange(1, 20), default=5, show_default=True,
+              help="whole grids measured one after the other; ms = the median of the runs' medians")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), default="results/bench/predict.json", show_default=True)
-def bench_predict(checkpoint: str, calls: int, json_out: str) -> int:
+def bench_predict(checkpoint: str, calls: int, repeats: int, json_out: str) -> int:
     """Milliseconds per predictor call, K = 1, 3, 5, 10 plans for N = 10, 30, 60 agents."""
     from epgsim.bench import cpu_ticks, steal_fraction
     from epgsim.predict.bench import bench_predict as run
 
     before = cpu_ticks()
-    result = run(checkpoint, calls=calls)
+    result = run(checkpoint, calls=calls, repeats=repeats)
     result["host_cpu_steal_fraction"] = steal_fraction(before, cpu_ticks())
     for n, row in result["ms"].items():
         click.echo(f"N={n:>3}: " + "  ".join(f"K={k} {v:6.2f} ms" for k, v in row.items()))

@@ -19,3 +19,15 @@ def test_bench_noise_same_seed_is_exact_and_another_seed_is_not(tmp_path):
     other = bench_noise(path, seeds=(3,), every_s=5.0, log=lambda _: None)
     assert other["true_plan_effect_mean_m"] == same["true_plan_effect_mean_m"]  # the same first play
     assert other["keep_moved_by_noise_mean_m"] > 0.0
+
+
+def test_bench_predict_repeats_give_the_median_of_the_runs(monkeypatch):
+    """``ms`` is the median over the repeats of each run's median, cell by cell; the K=5 / K=1
+    ratio the median of the runs' ratios. Timings replaced by a scripted sequence."""
+    import epgsim.predict.bench as B
+
+    runs = iter([{1: 10.0, 5: 30.0}, {1: 12.0, 5: 18.0}, {1: 11.0, 5: 21.0}])
+    monkeypatch.setattr(B, "measure", lambda model, n, calls, ks: next(runs))
+    out = B.bench_predict("no-such-checkpoint", calls=5, agents=(30,), ks=(1, 5), repeats=3)
+    assert out["ms"] == {"30": {"1": 11.0, "5": 21.0}} and len(out["runs_ms"]) == 3
+    assert out["k5_over_k1_at_n30"] == round(21.0 / 11.0, 3)  # ratios 3, 1.5 and 1.909...

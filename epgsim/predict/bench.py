@@ -51,9 +51,14 @@ def measure(model: torch.nn.Module, n_agents: int = 30, n_calls: int = 50, warmu
 
 
 def bench_predict(checkpoint: str = "default", threads: int = 2, calls: int = 60,
-                  agents: tuple[int, ...] = (10, 30, 60), ks: tuple[int, ...] = (1, 3, 5, 10)) -> dict:
+                  agents: tuple[int, ...] = (10, 30, 60), ks: tuple[int, ...] = (1, 3, 5, 10),
+                  repeats: int = 1) -> dict:
     """`epgsim bench predict`: ms per call for N agents and K plans in one batch (JSON
-    ``ms.<N>.<K>``), CPU, ``threads`` threads, median of ``calls`` calls after warm-up."""
+    ``ms.<N>.<K>``), CPU, ``threads`` threads, median of ``calls`` calls after warm-up. With
+    ``repeats`` > 1 the whole grid is measured that many times, one after the other: ``ms`` is
+    then the median over the runs of each run's median (each run in ``runs_ms``), and the
+    K=5 / K=1 ratio the median of the runs' ratios (a run's K values are interleaved, so its
+    ratio is the paired one)."""
     from epgsim.predict import checkpoint as ck
 
     torch.set_num_threads(threads)
@@ -65,11 +70,17 @@ def bench_predict(checkpoint: str = "default", threads: int = 2, calls: int = 60
         torch.manual_seed(0)
         cfg = ModelConfig()
         model, source = EPGMGCN(cfg), "untrained default ModelConfig (no checkpoint file)"
-    out = {"threads": threads, "calls": calls, "model": source, "hidden": cfg.hidden, "ms": {}}
-    for n in agents:
-        ms = measure(model, n, calls, ks=ks)
-        out["ms"][str(n)] = {str(k): round(v, 3) for k, v in ms.items()}
-    r = out["ms"]["30"] if "30" in out["ms"] else None
-    if r and "5" in r and "1" in r:
-        out["k5_over_k1_at_n30"] = round(r["5"] / r["1"], 3)
+    out = {"threads": threads, "calls": calls, "repeats": repeats, "model": source, "hidden": cfg.hidden, "ms": {}}
+    runs = []
+    for _ in range(repeats):
+        run = {}
+        for n in agents:
+            ms = measure(model, n, calls, ks=ks)
+            run[str(n)] = {str(k): round(v, 3) for k, v in ms.items()}
+        runs.append(run)
+    out["ms"] = {n: {k: round(float(np.median([r[n][k] for r in runs])), 3) for k in row} for n, row in runs[0].items()}
+    if repeats > 1:
+        out["runs_ms"] = runs
+    if "30" in out["ms"] and {"1", "5"} <= set(out["ms"]["30"]):
+        out["k5_over_k1_at_n30"] = round(float(np.median([r["30"]["5"] / r["30"]["1"] for r in runs])), 3)
     return out

@@ -3,7 +3,8 @@
 This host's speed drifts by tens of percent within minutes, so two `epgsim bench predict` runs
 taken one after the other do not compare. Here one worker process per version (a git worktree
 of OLD, and the working tree) loads the same checkpoint and synthetic scene
-(`epgsim.predict.bench.synthetic_scene`); the parent asks them for one timed call at a time,
+(`epgsim.predict.bench.synthetic_scene`) and calls the model as its version's
+`TorchPredictor` does (under ``no_grad`` or ``inference_mode``); the parent asks them for one timed call at a time,
 alternating the versions (and the K values) call by call, so that both see the same host.
 Only one worker computes at a time. Output: medians per version, and the median of the
 per-round ratios new / old.
@@ -28,6 +29,10 @@ torch.set_num_threads(int(sys.argv[2]))
 from epgsim.predict import checkpoint as ck
 from epgsim.predict.bench import synthetic_scene
 model, _, _ = ck.load(ck.resolve(sys.argv[1])); model.eval()
+# the model called as this version's own predictor calls it (no_grad before session 16)
+import inspect
+from epgsim.predict.base import TorchPredictor
+grad_mode = torch.inference_mode if "inference_mode" in inspect.getsource(TorchPredictor.predict) else torch.no_grad
 scenes = {}
 for line in sys.stdin:
     n, k = map(int, line.split())
@@ -39,7 +44,7 @@ for line in sys.stdin:
             cat[0, n - max(1, n // 30):] = 2
             scenes[n] = scenes[n][:2] + (cat,) + scenes[n][3:]
     h, hv, cat, am, plans = scenes[n]
-    with torch.no_grad():
+    with grad_mode():
         t0 = time.perf_counter(); model(h, hv, cat, am, plans[:, :k]); dt = time.perf_counter() - t0
     print(1e3 * dt, flush=True)
 """
