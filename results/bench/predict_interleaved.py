@@ -10,6 +10,7 @@ Only one worker computes at a time. Output: medians per version, and the median 
 per-round ratios new / old.
 
     .venv/bin/python results/bench/predict_interleaved.py OLD_COMMIT [--calls 400] [--categories mostly_cars] [--json OUT]
+    .venv/bin/python results/bench/predict_interleaved.py OLD_COMMIT --train DATA [--batch 128] --calls 60
 """
 
 from __future__ import annotations
@@ -49,6 +50,27 @@ for line in sys.stdin:
     print(1e3 * dt, flush=True)
 """
 
+#: ``--train DATA``: one optimiser step (forward, backward, Adam) on a batch of DATA's windows
+TRAIN_WORKER = r"""
+import itertools, sys, time, torch
+torch.set_num_threads(int(sys.argv[2]))
+from epgsim.data.dataset import collate_windows, open_windows
+from epgsim.predict import checkpoint as ck
+from epgsim.predict.train import batch_loss
+model, _, _ = ck.load(ck.resolve(sys.argv[1])); model.train()
+opt = torch.optim.Adam(model.parameters(), lr=1e-6)
+windows = open_windows(sys.argv[3], verify=False)[:int(sys.argv[4]) * 8]
+batches = itertools.cycle([{k: torch.as_tensor(v) for k, v in collate_windows(windows[i:i + int(sys.argv[4])]).items()}
+                           for i in range(0, len(windows), int(sys.argv[4]))])
+for line in sys.stdin:
+    b = next(batches)
+    t0 = time.perf_counter()
+    opt.zero_grad()
+    batch_loss(model, b).backward()
+    opt.step()
+    print(1e3 * (time.perf_counter() - t0), flush=True)
+"""
+
 
 def main() -> None:
     ap = argparse.ArgumentParser()
@@ -61,18 +83,23 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--categories", choices=("uniform", "mostly_cars"), default="uniform",
                     help="uniform: `synthetic_scene`'s (`epgsim bench predict`); mostly_cars: the rest cars")
+    ap.add_argument("--train", metavar="DATA", default=None,
+                    help="time training steps instead: batches of --batch windows of DATA (8 of them, in turn)")
+    ap.add_argument("--batch", type=int, default=128)
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     root = Path(__file__).resolve().parents[2]
     ckpt = str(Path(a.checkpoint).resolve()) if a.checkpoint else str(root / "epgsim/checkpoints/default.pt")
-    ks = [int(k) for k in a.ks.split(",")]
+    ks = [0] if a.train else [int(k) for k in a.ks.split(",")]  # K 0: a training step
     wt = tempfile.mkdtemp(prefix="epgsim-pil-")
     subprocess.run(["git", "-C", str(root), "worktree", "add", "-f", wt, a.old], check=True, capture_output=True)
     try:
         workers = {}
         for name, src in (("old", wt), ("new", str(root))):
             env = dict(os.environ, PYTHONPATH=src)
-            workers[name] = subprocess.Popen([sys.executable, "-c", WORKER, ckpt, str(a.threads), a.categories], cwd=src, env=env,
+            argv = ([TRAIN_WORKER, ckpt, str(a.threads), str(Path(a.train).resolve()), str(a.batch)] if a.train
+                    else [WORKER, ckpt, str(a.threads), a.categories])
+            workers[name] = subprocess.Popen([sys.executable, "-c", *argv], cwd=src, env=env,
                                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
 
         def call(name: str, k: int) -> float:
@@ -94,9 +121,11 @@ def main() -> None:
             w.wait()
     finally:
         subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", wt], capture_output=True)
-    out = {"what": "ms per EPG-MGCN call, two code versions interleaved call by call on one host",
-           "old": a.old, "new": "working tree", "checkpoint": ckpt, "agents": a.agents, "categories": a.categories, "calls": a.calls,
-           "threads": a.threads, "median_ms": {}, "median_round_ratio_new_over_old": {}}
+    what = (f"ms per training step (batch {a.batch} of {a.train}), K '0'" if a.train else "ms per EPG-MGCN call")
+    out = {"what": what + ", two code versions interleaved call by call on one host",
+           "old": a.old, "new": "working tree", "checkpoint": ckpt, "calls": a.calls, "threads": a.threads,
+           **({"train_data": a.train, "batch": a.batch} if a.train else {"agents": a.agents, "categories": a.categories}),
+           "median_ms": {}, "median_round_ratio_new_over_old": {}}
     for k in ks:
         for v in ("old", "new"):
             out["median_ms"].setdefault(v, {})[str(k)] = round(statistics.median(times[v, k]), 3)
