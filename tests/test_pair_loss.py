@@ -1,5 +1,6 @@
 """The plan-effect (pair) loss: decision groups, the loss on a hand-built batch, training."""
 
+import shutil
 from dataclasses import replace
 
 import numpy as np
@@ -162,3 +163,13 @@ def test_pair_data_draws_the_groups_from_another_dataset(tmp_path):
         train(cfg.model_copy(update={"pair_data": grouped, "pair_loss_weight": 0.0}), plain, str(tmp_path / "d.pt"), **quiet)
     with pytest.raises(UserError, match="decision groups"):
         train(cfg.model_copy(update={"pair_data": plain}), grouped, str(tmp_path / "e.pt"), **quiet)
+    # resume checks the pair data by content: the same path with other windows is refused
+    (tmp_path / "moved").mkdir()
+    copy = str(tmp_path / "moved" / "g.npz")
+    shutil.copy(grouped, copy)
+    one = cfg.model_copy(update={"pair_data": copy, "epochs": 1})
+    train(one, plain, str(tmp_path / "f.pt"), **quiet)
+    train(one.model_copy(update={"epochs": 2}), plain, str(tmp_path / "f.pt"), resume=True, **quiet)  # unchanged: fine
+    shutil.copy(plain, copy)  # now without groups, at the same path
+    with pytest.raises(UserError, match="pair_data: .* other windows"):
+        train(one.model_copy(update={"epochs": 3}), plain, str(tmp_path / "f.pt"), resume=True, **quiet)

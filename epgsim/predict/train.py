@@ -292,6 +292,11 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         if st["data"] != fingerprint or {k: v for k, v in theirs.items() if k != "epochs"} != same:
             raise UserError(f"{state_path}: was trained on other data or with another config "
                             f"(only epochs may change on resume); start afresh")
+        # the pair data by content too (the config holds only its path); a state written before
+        # its hash was kept has no "pair_data" entry and is checked by path alone
+        if "pair_data" in st and st["pair_data"] != pair_fingerprint:
+            raise UserError(f"{state_path}: pair_data: {cfg.pair_data} holds other windows than the run "
+                            f"being resumed was trained with; start afresh")
         start_epoch, best, stale, history = st["epoch"], st["best"], st["stale"], st["history"]
         best_state = st["best_model"]
         log(f"resuming after epoch {start_epoch} (best validation ADE {best:.3f} m)")
@@ -390,7 +395,8 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         model.load_state_dict(best_state)
         checkpoint.save(out, model, mcfg, meta)
         model.load_state_dict(current)
-        _save_state(state_path, model, opt, sched, gen, epoch + 1, best, best_state, stale, history, fingerprint, cfg)
+        _save_state(state_path, model, opt, sched, gen, epoch + 1, best, best_state, stale, history, fingerprint, cfg,
+                    pair_fingerprint)
     model.load_state_dict(best_state)
     return _meta(cfg, data, fingerprint, pair_fingerprint, windows, train_w, val_w, best, history, bad, init_info)
 
@@ -418,10 +424,11 @@ def _meta(cfg, data, fingerprint, pair_fingerprint, windows, train_w, val_w, bes
     }
 
 
-def _save_state(path: Path, model, opt, sched, gen, epoch, best, best_state, stale, history, fingerprint, cfg) -> None:
+def _save_state(path: Path, model, opt, sched, gen, epoch, best, best_state, stale, history, fingerprint, cfg,
+                pair_fingerprint: str | None = None) -> None:
     tmp = path.with_name(path.name + ".tmp")
     torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                 "generator": gen.get_state(), "torch_rng": torch.get_rng_state(), "epoch": epoch, "best": best,
                 "best_model": best_state, "stale": stale, "history": history, "data": fingerprint,
-                "train_config": cfg.model_dump(mode="json")}, tmp)
+                "pair_data": pair_fingerprint, "train_config": cfg.model_dump(mode="json")}, tmp)
     os.replace(tmp, path)
