@@ -26,8 +26,13 @@ def test_bench_predict_repeats_give_the_median_of_the_runs(monkeypatch):
     ratio the median of the runs' ratios. Timings replaced by a scripted sequence."""
     import epgsim.predict.bench as B
 
-    runs = iter([{1: 10.0, 5: 30.0}, {1: 12.0, 5: 18.0}, {1: 11.0, 5: 21.0}])
+    import torch
+
+    runs = iter([{1: 10.0, 5: 20.0}, {1: 12.0, 5: 36.0}, {1: 11.0, 5: 11.0}])
     monkeypatch.setattr(B, "measure", lambda model, n, calls, ks: next(runs))
-    out = B.bench_predict("no-such-checkpoint", calls=5, agents=(30,), ks=(1, 5), repeats=3)
-    assert out["ms"] == {"30": {"1": 11.0, "5": 21.0}} and len(out["runs_ms"]) == 3
-    assert out["k5_over_k1_at_n30"] == round(21.0 / 11.0, 3)  # ratios 3, 1.5 and 1.909...
+    monkeypatch.setattr(torch, "set_num_threads", lambda n: None)  # leave the test process's alone
+    with torch.random.fork_rng():  # the untrained model's seed, not the other tests'
+        out = B.bench_predict("no-such-checkpoint", calls=5, agents=(30,), ks=(1, 5), repeats=3)
+    assert out["ms"] == {"30": {"1": 11.0, "5": 20.0}} and len(out["runs_ms"]) == 3
+    # the median of the runs' ratios (2, 3, 1), not the ratio of the medians (20 / 11)
+    assert out["k5_over_k1_at_n30"] == 2.0

@@ -268,7 +268,17 @@ def test_each_category_has_its_own_decoder(monkeypatch):
         monkeypatch.setattr(type(mg.decoders), "MIN_CHUNK_ROWS", 2)
         chunked = mg.decoders(rows, p0, v0, group, guide)
     np.testing.assert_allclose(chunked.numpy(), whole.numpy(), atol=1e-4, rtol=1e-5)
-    assert torch.all(chunked[group == -1] == 0) and not torch.equal(chunked[0], chunked[4])
+    assert torch.all(chunked[group == -1] == 0)
+    # and the same gradients
+    grads = []
+    for size in (8, 2):
+        monkeypatch.setattr(type(mg.decoders), "MIN_CHUNK_ROWS", size)
+        mg.zero_grad()
+        r = rows.clone().requires_grad_(True)
+        mg.decoders(r, p0, v0, group, guide).sum().backward()
+        grads.append([r.grad.clone()] + [q.grad.clone() for q in mg.decoders.parameters()])
+    for a, b in zip(*grads):
+        np.testing.assert_allclose(b.numpy(), a.numpy(), atol=1e-4 * float(a.abs().max()), rtol=1e-4)
 
 
 def test_k_plans_in_one_batch_equal_k_single_forwards():

@@ -166,7 +166,9 @@ class GroupedDecoders(nn.Module):
     for rows not to decode (they come out as zeros) -> (R, F, 2).
     """
 
-    #: the rows are cut into about TARGET_CHUNKS chunks of at least MIN_CHUNK_ROWS rows (`forward`)
+    #: the chunks' size (`forward`): total rows / TARGET_CHUNKS, at least MIN_CHUNK_ROWS, so there
+    #: are at most TARGET_CHUNKS + (number of categories) chunks; below 256 rows (a predictor's
+    #: call: K plans x N agents) the size is simply 8
     TARGET_CHUNKS = 32
     MIN_CHUNK_ROWS = 8
 
@@ -186,7 +188,7 @@ class GroupedDecoders(nn.Module):
         cell = [d.cell for d in ds]
         st = torch.stack
         return dict(
-            e_wih=st([m.weight_ih_l0 for m in enc]).transpose(1, 2),  # (G, C, 3H)
+            e_wih=st([m.weight_ih_l0 for m in enc]).transpose(1, 2),  # (G categories, channels, 3H)
             e_bih=st([m.bias_ih_l0 for m in enc])[:, None],  # (G, 1, 3H)
             e_whh=st([m.weight_hh_l0 for m in enc]).transpose(1, 2),  # (G, H, 3H)
             e_bhh=st([m.bias_hh_l0 for m in enc])[:, None],  # (G, 1, 3H)
@@ -210,10 +212,11 @@ class GroupedDecoders(nn.Module):
         # rows in chunks of `size`, each chunk of one category (the last of a category padded
         # with dummy rows, dropped again): chunk c runs with its category's weights, so a step
         # is still one batched matmul, and the padding is < size rows per category instead of
-        # every category padded to the largest (cars: ~90% of the rows of a real scene)
+        # every category padded to the largest (cars: ~90% of the rows of a real scene). C
+        # chunks of M rows below: C takes the place of a category axis in every shape
         size = max(self.MIN_CHUNK_ROWS, -(-total // self.TARGET_CHUNKS))
         gathers, keeps, owner = [], [], []
-        for g, idx in enumerate(members):
+        for cat, idx in enumerate(members):
             n_chunks = -(-int(idx.numel()) // size)
             if n_chunks == 0:
                 continue
@@ -223,21 +226,23 @@ class GroupedDecoders(nn.Module):
             ok[:idx.numel()] = True
             gathers.append(padded.view(n_chunks, size))
             keeps.append(ok.view(n_chunks, size))
-            owner += [g] * n_chunks
-        gather, keep = torch.cat(gathers), torch.cat(keeps)  # (G', M): G' chunks of M = size rows
+            owner += [cat] * n_chunks
+        gather, keep = torch.cat(gathers), torch.cat(keeps)  # (C, M): C chunks of M = size rows
         owner = torch.tensor(owner, device=rows.device)
         m = size
         w = {name: t[owner] for name, t in self._stacked().items()}  # each chunk's category's weights
-        x, p0, v0 = rows[gather], pos0[gather], vel0[gather]  # (G, M, T, C), (G, M, 2)
+        x, p0, v0 = rows[gather], pos0[gather], vel0[gather]  # (C, M, T, channels), (C, M, 2)
         guided = first.guided
         if guided:
-            gd = guide[gather]  # (G, M, F, 2)
+            gd = guide[gather]  # (C, M, F, 2)
 
-        # input gates of every step at once, as one (G, T M, C) @ (G, C, 3H) product: a 4-D
-        # matmul against (G, 1, C, 3H) weights would first copy the weights M times
-        g, t = x.shape[0], x.shape[2]
-        gi = torch.baddbmm(w["e_bih"], x.transpose(1, 2).reshape(g, t * m, -1), w["e_wih"]).view(g, t, m, -1)
-        h = x.new_zeros(g, m, w["e_whh"].shape[1])
+        # input gates of every step at once, as one (C, T M, channels) @ (C, channels, 3H)
+        # product: a 4-D matmul against (C, 1, channels, 3H) weights would first copy the
+        # weights M times
+        n_chunks, t = x.shape[0], x.shape[2]
+        gi = torch.baddbmm(w["e_bih"], x.transpose(1, 2).reshape(n_chunks, t * m, -1),
+                           w["e_wih"]).view(n_chunks, t, m, -1)
+        h = x.new_zeros(n_chunks, m, w["e_whh"].shape[1])
         # unbind, not gi[:, t]: each indexing's backward would zero-fill a copy of all of gi
         for gi_t in gi.unbind(1):
             h = _gru_update(gi_t, torch.baddbmm(w["e_bhh"], h, w["e_whh"]), h)
@@ -249,13 +254,13 @@ class GroupedDecoders(nn.Module):
         scale = torch.tensor([1 / POS_SCALE_M, ls / POS_SCALE_M, 1 / VEL_SCALE_MPS, ls / VEL_SCALE_MPS]
                              + [1 / POS_SCALE_M, ls / POS_SCALE_M] * guided,
                              dtype=x.dtype, device=x.device)[:, None]
-        w_x, w_h = w["c_wih"] * scale, w["c_whh"]  # (G, 4, 3H), (G, H, 3H)
+        w_x, w_h = w["c_wih"] * scale, w["c_whh"]  # (C, 4, 3H), (C, H, 3H)
         zeros_x = w_x.new_zeros(w_x.shape[0], w_x.shape[1], hid)
         zeros_h = w_h.new_zeros(w_h.shape[0], hid, hid)
         w_step = torch.cat([
             torch.cat([w_x[..., :2 * hid], w_x[..., 2 * hid:], zeros_x], -1),
             torch.cat([w_h[..., :2 * hid], zeros_h, w_h[..., 2 * hid:]], -1),
-        ], 1)  # (G, 4 + H, 4H); (G, 6 + H, 4H) guided
+        ], 1)  # (C, 4 + H, 4H); (C, 6 + H, 4H) guided
         b_i, b_h = w["c_bih"], w["c_bhh"]
         b_step = torch.cat([b_i[..., :2 * hid] + b_h[..., :2 * hid], b_i[..., 2 * hid:],
                             b_h[..., 2 * hid:]], -1)
@@ -272,5 +277,5 @@ class GroupedDecoders(nn.Module):
             v = torch.baddbmm(v_b, h, h_w)  # v0 + 10 m/s * head(h)
             p = torch.add(p, v, alpha=dt)
             traj.append(p)
-        traj = torch.stack(traj, dim=2)  # (G, M, F, 2)
+        traj = torch.stack(traj, dim=2)  # (C, M, F, 2)
         return out.index_copy(0, gather[keep], traj[keep])

@@ -10,7 +10,7 @@ Only one worker computes at a time. Output: medians per version, and the median 
 per-round ratios new / old.
 
     .venv/bin/python results/bench/predict_interleaved.py OLD_COMMIT [--calls 400] [--categories mostly_cars] [--json OUT]
-    .venv/bin/python results/bench/predict_interleaved.py OLD_COMMIT --train DATA [--batch 128] --calls 60
+    .venv/bin/python results/bench/predict_interleaved.py OLD_COMMIT --train DATA [--batch 128] --calls 80 --warmup 4
 """
 
 from __future__ import annotations
@@ -57,6 +57,7 @@ torch.set_num_threads(int(sys.argv[2]))
 from epgsim.data.dataset import collate_windows, open_windows
 from epgsim.predict import checkpoint as ck
 from epgsim.predict.train import batch_loss
+torch.use_deterministic_algorithms(True)  # as `epgsim train` runs
 model, _, _ = ck.load(ck.resolve(sys.argv[1])); model.train()
 opt = torch.optim.Adam(model.parameters(), lr=1e-6)
 windows = open_windows(sys.argv[3], verify=False)[:int(sys.argv[4]) * 8]
@@ -93,10 +94,12 @@ def main() -> None:
     ks = [0] if a.train else [int(k) for k in a.ks.split(",")]  # K 0: a training step
     wt = tempfile.mkdtemp(prefix="epgsim-pil-")
     subprocess.run(["git", "-C", str(root), "worktree", "add", "-f", wt, a.old], check=True, capture_output=True)
+    workers: dict[str, subprocess.Popen] = {}
     try:
-        workers = {}
         for name, src in (("old", wt), ("new", str(root))):
-            env = dict(os.environ, PYTHONPATH=src)
+            # PASSIVE: a worker's OpenMP threads sleep, rather than spin, once its call is done,
+            # so that they do not take the cores from the other worker's call
+            env = dict(os.environ, PYTHONPATH=src, OMP_WAIT_POLICY="PASSIVE")
             argv = ([TRAIN_WORKER, ckpt, str(a.threads), str(Path(a.train).resolve()), str(a.batch)] if a.train
                     else [WORKER, ckpt, str(a.threads), a.categories])
             workers[name] = subprocess.Popen([sys.executable, "-c", *argv], cwd=src, env=env,
@@ -120,11 +123,16 @@ def main() -> None:
             w.stdin.close()
             w.wait()
     finally:
+        for w in workers.values():
+            if w.poll() is None:
+                w.kill()
         subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", wt], capture_output=True)
     what = (f"ms per training step (batch {a.batch} of {a.train}), K '0'" if a.train else "ms per EPG-MGCN call")
     out = {"what": what + ", two code versions interleaved call by call on one host",
-           "old": a.old, "new": "working tree", "checkpoint": ckpt, "calls": a.calls, "threads": a.threads,
-           **({"train_data": a.train, "batch": a.batch} if a.train else {"agents": a.agents, "categories": a.categories}),
+           "old": a.old, "new": "working tree", "checkpoint": ckpt, "calls": a.calls, "warmup": a.warmup,
+           "threads": a.threads, "env": {"OMP_WAIT_POLICY": "PASSIVE"},
+           **({"train_data": a.train, "batch": a.batch} if a.train
+              else {"agents": a.agents, "categories": a.categories, "ks": ks}),
            "median_ms": {}, "median_round_ratio_new_over_old": {}}
     for k in ks:
         for v in ("old", "new"):
