@@ -97,9 +97,12 @@ def main() -> None:
     workers: dict[str, subprocess.Popen] = {}
     try:
         for name, src in (("old", wt), ("new", str(root))):
-            # PASSIVE: a worker's OpenMP threads sleep, rather than spin, once its call is done,
-            # so that they do not take the cores from the other worker's call
-            env = dict(os.environ, PYTHONPATH=src, OMP_WAIT_POLICY="PASSIVE")
+            # OpenMP's default wait policy, as `epgsim bench predict` and the predictor run: a
+            # worker's threads spin a little after each call, which can slow the other worker's
+            # next call, so the absolute ms are not `bench predict`'s; the ratios are the result
+            # (OMP_WAIT_POLICY=PASSIVE, tried, puts a thread wake-up before each of a call's
+            # ~900 ops instead: not how the predictor runs)
+            env = dict(os.environ, PYTHONPATH=src)
             argv = ([TRAIN_WORKER, ckpt, str(a.threads), str(Path(a.train).resolve()), str(a.batch)] if a.train
                     else [WORKER, ckpt, str(a.threads), a.categories])
             workers[name] = subprocess.Popen([sys.executable, "-c", *argv], cwd=src, env=env,
@@ -130,7 +133,7 @@ def main() -> None:
     what = (f"ms per training step (batch {a.batch} of {a.train}), K '0'" if a.train else "ms per EPG-MGCN call")
     out = {"what": what + ", two code versions interleaved call by call on one host",
            "old": a.old, "new": "working tree", "checkpoint": ckpt, "calls": a.calls, "warmup": a.warmup,
-           "threads": a.threads, "env": {"OMP_WAIT_POLICY": "PASSIVE"},
+           "threads": a.threads,
            **({"train_data": a.train, "batch": a.batch} if a.train
               else {"agents": a.agents, "categories": a.categories, "ks": ks}),
            "median_ms": {}, "median_round_ratio_new_over_old": {}}

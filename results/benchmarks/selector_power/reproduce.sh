@@ -19,3 +19,9 @@ done
 # the paired design (plan.txt's addition): both checkpoints judged at the same states, seeds 151-160
 .venv/bin/python $P/paired.py results/benchmarks/guided_lateral/guided_lat10.pt 151,152,153,154,155,156,157,158,159,160 \
   > $P/paired_guided_151-160.txt
+# session 16 (plan_session16.txt): the shipped default of session 15 on the same seeds
+$E seeds scenarios/us101_onramp.yaml --seeds $S --out data/power_glp
+.venv/bin/python $P/analyse.py default=data/power_default guided=data/power_guided glp=data/power_glp > $P/analysis_session16.txt
+.venv/bin/python results/benchmarks/closed_loop_events.py data/power_glp > $P/events_glp.txt
+.venv/bin/python results/benchmarks/safety_all_states.py data/power_glp > $P/safety_all_states_glp.txt
+cp data/power_glp/selectors.json $P/selectors_glp.json
