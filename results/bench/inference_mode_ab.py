@@ -10,10 +10,9 @@ import argparse
 import json
 import statistics
 import time
-from pathlib import Path
-
 import torch
 
+from epgsim.atomic import write_json
 from epgsim.predict import checkpoint as ck
 from epgsim.predict.bench import synthetic_scene
 
@@ -43,10 +42,9 @@ def main() -> None:
            "median_ms": {m: round(statistics.median(v), 3) for m, v in times.items()},
            "median_round_ratio_inference_over_no_grad": round(statistics.median(
                i / n for n, i in zip(times["no_grad"], times["inference_mode"])), 3)}
-    text = json.dumps(out, indent=1)
-    print(text)
+    print(json.dumps(out, indent=1))
     if a.json:
-        Path(a.json).write_text(text + "\n")
+        write_json(a.json, out)  # whole or not at all (epgsim.atomic)
 
 
 if __name__ == "__main__":
