@@ -24,9 +24,9 @@ def test_bench_noise_same_seed_is_exact_and_another_seed_is_not(tmp_path):
 def test_bench_predict_repeats_give_the_median_of_the_runs(monkeypatch):
     """``ms`` is the median over the repeats of each run's median, cell by cell; the K=5 / K=1
     ratio the median of the runs' ratios. Timings replaced by a scripted sequence."""
-    import epgsim.predict.bench as B
-
     import torch
+
+    import epgsim.predict.bench as B
 
     runs = iter([{1: 10.0, 5: 20.0}, {1: 12.0, 5: 36.0}, {1: 11.0, 5: 11.0}])
     monkeypatch.setattr(B, "measure", lambda model, n, calls, ks: next(runs))
