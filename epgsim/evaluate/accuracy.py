@@ -189,13 +189,15 @@ def training_wall_s(history: list[dict]) -> float:
     return sum(a["wall_s"] for a, b in zip(history, history[1:]) if b["wall_s"] < a["wall_s"]) + history[-1]["wall_s"]
 
 
+def record_rows(meta: dict) -> list[dict]:
+    """One checkpoint's training record: its finished epochs, then, for a snapshot
+    (``snapshot_every``), its partial epoch (its ``snapshot`` record)."""
+    return list(meta.get("history") or []) + ([meta["snapshot"]] if meta.get("snapshot") else [])
+
+
 def record_wall_s(meta: dict) -> float:
-    """Wall seconds of one checkpoint's training (`training_wall_s` of its epochs), with the
-    partial epoch of a snapshot (``snapshot_every``: its ``snapshot`` record) where it is one."""
-    hist = list(meta.get("history") or [])
-    if meta.get("snapshot"):
-        hist.append(meta["snapshot"])
-    return training_wall_s(hist)
+    """Wall seconds of one checkpoint's training (`training_wall_s` of `record_rows`)."""
+    return training_wall_s(record_rows(meta))
 
 
 def training_chain(meta: dict) -> list[dict]:
@@ -225,9 +227,7 @@ def training_chain(meta: dict) -> list[dict]:
 def training_record(meta: dict) -> list[str]:
     """A checkpoint's training record (`epgsim train`'s metadata: the training loop's wall time
     per epoch, data loading not included) as a line and a markdown table; [] without one."""
-    hist, cfg = list(meta.get("history") or []), meta.get("train_config", {})
-    if meta.get("snapshot"):  # its partial epoch, as a row of its own
-        hist.append(meta["snapshot"])
+    hist, cfg = record_rows(meta), meta.get("train_config", {})  # a snapshot's partial epoch: a row of its own
     if not hist:
         return []
     # recorded since session 15; a snapshot's own record gives its step count

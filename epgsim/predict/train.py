@@ -425,7 +425,7 @@ def _meta(cfg, data, fingerprint, pair_fingerprint, windows, train_w, val_w, bes
 
 
 def _save_state(path: Path, model, opt, sched, gen, epoch, best, best_state, stale, history, fingerprint, cfg,
-                pair_fingerprint: str | None = None) -> None:
+                pair_fingerprint: str | None) -> None:
     tmp = path.with_name(path.name + ".tmp")
     torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                 "generator": gen.get_state(), "torch_rng": torch.get_rng_state(), "epoch": epoch, "best": best,

@@ -142,10 +142,11 @@ def main() -> None:
             out["median_ms"].setdefault(v, {})[str(k)] = round(statistics.median(times[v, k]), 3)
         out["median_round_ratio_new_over_old"][str(k)] = round(statistics.median(
             n / o for o, n in zip(times["old", k], times["new", k])), 3)
-    text = json.dumps(out, indent=1)
-    print(text)
+    print(json.dumps(out, indent=1))
     if a.json:
-        Path(a.json).write_text(text + "\n")
+        from epgsim.atomic import write_json  # the installed (editable) package
+
+        write_json(a.json, out)
 
 
 if __name__ == "__main__":
