@@ -181,6 +181,7 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
         click.echo(f"counterfactual {name:<9} ADE {c['ade']:.2f} m  FDE {c['fde']:.2f} m  plan-effect error "
                    f"{c['plan_effect_error']:.2f} m (true effect {c['true_plan_effect']:.2f} m; behind the ego "
                    f"{c['plan_effect_error_behind']:.2f} of {c['true_plan_effect_behind']:.2f} m)")
+    click.echo(R.counterfactual_by_plan_table(summ["counterfactual"]))
     click.echo(f"{len(result.decisions)} decisions in {wall:.1f} s wall; largest ego path deviation "
                f"{summ['ego_path_max_deviation_m']:.2e} m; wrote {out_dir}")
     return 0

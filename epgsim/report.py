@@ -5,8 +5,9 @@ summary.json keys: ``selectors.<name>.{collisions, ttc_violations, ttc_violation
 comfort, regret, regret_score, decisions}``; ``regret_all_states.{decisions, <selector>.{differs,
 regret, regret_score}}`` (`regret_all_states`: every selector judged at every recorded state);
 ``counterfactual.<predictor>.{ade, fde,
-ade_by_category, plan_effect_error, plan_effect_error_behind, true_plan_effect,
-true_plan_effect_behind}``; ``ego_path_max_deviation_m``.
+plan_effect_error, plan_effect_error_behind, true_plan_effect, true_plan_effect_behind,
+ade_by_category, fde_by_category, plan_effect_by_category, by_plan}`` (`counterfactual_errors`);
+``ego_path_max_deviation_m``.
 """
 
 from __future__ import annotations
@@ -67,46 +68,79 @@ def selector_outcomes(result: RunResult) -> dict:
 
 
 def counterfactual_errors(decisions: list[Decision]) -> dict:
-    """Per predictor: ADE/FDE of predicted against true futures over every plan of every
-    decision, and the plan-effect error (predicted minus true difference to `keep`)."""
+    """Per predictor, over the neighbours (agent 0, the ego, is its plan) of every plan of every
+    decision: the counterfactual error, predicted against true futures (``ade``, ``fde`` [m]),
+    and the plan-effect error, |(predicted k - predicted keep) - (true k - true keep)| [m] at
+    every step where both futures are valid, with the true effect |true k - true keep| beside
+    it; "behind": neighbours with local x < 0 at the decision.
+
+    Keys: ``ade, fde, plan_effect_error, true_plan_effect, plan_effect_error_behind,
+    true_plan_effect_behind``; ``ade_by_category.<cat>``, ``fde_by_category.<cat>``;
+    ``plan_effect_by_category.<cat>.{error, true_effect, error_behind, true_effect_behind}``;
+    ``by_plan.<plan>.{ade, fde}`` and, for plans other than ``keep``, the four plan-effect keys.
+    Means are over the points (neighbour steps) they pool; NaN where there are none."""
     names = list(decisions[0].predicted) if decisions else []
-    out = {}
-    for name in names:
-        errs, fde, cats, eff_err, eff_true, behind_err, behind_true = [], [], [], [], [], [], []
-        for d in decisions:
-            v = d.true_valid.copy()
-            v[:, 0] = False
-            err = np.linalg.norm(d.predicted[name] - d.true, axis=-1)
-            errs.append(err[v])
-            last = v[..., -1]
-            fde.append(err[..., -1][last])
-            cats.append(np.broadcast_to(d.window.category[None, :, None], v.shape)[v])
-            kk = d.plan_names.index("keep")
-            behind = d.window.history[:, -1, 0] < 0
-            for k in range(len(d.plan_names)):
-                if k == kk:
-                    continue
-                both = v[k] & v[kk]
-                dp = d.predicted[name][k] - d.predicted[name][kk]
-                dt = d.true[k] - d.true[kk]
-                e = np.linalg.norm(dp - dt, axis=-1)
-                m = np.linalg.norm(dt, axis=-1)
-                eff_err.append(e[both])
-                eff_true.append(m[both])
-                bb = both & behind[:, None]
-                behind_err.append(e[bb])
-                behind_true.append(m[bb])
-        cat_all, err_all = np.concatenate(cats), np.concatenate(errs)
-        mean = lambda parts: float(np.concatenate(parts).mean()) if parts and np.concatenate(parts).size else float("nan")  # noqa: E731
-        out[name] = {
-            "ade": float(err_all.mean()) if err_all.size else float("nan"),
-            "fde": mean(fde),
-            "ade_by_category": {CATEGORY_NAMES[c]: float(err_all[cat_all == c].mean()) for c in range(3) if (cat_all == c).any()},
-            "plan_effect_error": mean(eff_err),
-            "true_plan_effect": mean(eff_true),
-            "plan_effect_error_behind": mean(behind_err),
-            "true_plan_effect_behind": mean(behind_true),
-        }
+    return {name: _counterfactual_errors_of(decisions, name) for name in names}
+
+
+#: the plan-effect keys' names inside ``plan_effect_by_category.<cat>``
+_CATEGORY_KEYS = {"plan_effect_error": "error", "true_plan_effect": "true_effect",
+                  "plan_effect_error_behind": "error_behind", "true_plan_effect_behind": "true_effect_behind"}
+
+
+def _counterfactual_errors_of(decisions: list[Decision], name: str) -> dict:
+    # flat arrays, one entry per point, with the point's plan, category and side as tags
+    ade: dict[str, list] = {"e": [], "plan": [], "cat": []}
+    fde: dict[str, list] = {"e": [], "plan": [], "cat": []}
+    eff: dict[str, list] = {"e": [], "true": [], "plan": [], "cat": [], "behind": []}
+    for d in decisions:
+        v = d.true_valid.copy()
+        v[:, 0] = False
+        pred = d.predicted[name]
+        err = np.linalg.norm(pred - d.true, axis=-1)  # (K, N, F)
+        cat = np.broadcast_to(d.window.category[None, :, None].astype(int), v.shape)
+        plan = np.broadcast_to(np.array(d.plan_names, dtype=object)[:, None, None], v.shape)
+        last = v[..., -1]
+        for part, m, sl in ((ade, v, np.s_[...]), (fde, last, np.s_[..., -1])):
+            part["e"].append(err[sl][m])
+            part["cat"].append(cat[sl][m])
+            part["plan"].append(plan[sl][m])
+        kk = d.plan_names.index("keep")
+        behind = d.window.history[:, -1, 0] < 0
+        for k in range(len(d.plan_names)):
+            if k == kk:
+                continue
+            both = v[k] & v[kk]
+            dt = d.true[k] - d.true[kk]
+            eff["e"].append(np.linalg.norm(pred[k] - pred[kk] - dt, axis=-1)[both])
+            eff["true"].append(np.linalg.norm(dt, axis=-1)[both])
+            eff["cat"].append(cat[k][both])
+            eff["plan"].append(plan[k][both])
+            eff["behind"].append(np.broadcast_to(behind[:, None], both.shape)[both])
+    flat = lambda part: {k: np.concatenate(x) if x else np.zeros(0) for k, x in part.items()}  # noqa: E731
+    ade, fde, eff = flat(ade), flat(fde), flat(eff)
+    mean = lambda x, m=None: float(x[m].mean()) if (x.size if m is None else m.any()) else float("nan")  # noqa: E731
+
+    def effect(m):
+        mb = m & eff["behind"].astype(bool)
+        return {"plan_effect_error": mean(eff["e"], m), "true_plan_effect": mean(eff["true"], m),
+                "plan_effect_error_behind": mean(eff["e"], mb), "true_plan_effect_behind": mean(eff["true"], mb)}
+
+    every = np.ones(eff["e"].shape, bool)
+    out = {"ade": mean(ade["e"]), "fde": mean(fde["e"]), **effect(every)}
+    present = sorted(set(ade["cat"].tolist()))
+    out["ade_by_category"] = {CATEGORY_NAMES[c]: mean(ade["e"], ade["cat"] == c) for c in present}
+    out["fde_by_category"] = {CATEGORY_NAMES[c]: mean(fde["e"], fde["cat"] == c) for c in present if (fde["cat"] == c).any()}
+    out["plan_effect_by_category"] = {
+        CATEGORY_NAMES[c]: {_CATEGORY_KEYS[k]: x for k, x in effect(eff["cat"] == c).items()}
+        for c in present if (eff["cat"] == c).any()}
+    plans = list(dict.fromkeys(p for d in decisions for p in d.plan_names))
+    out["by_plan"] = {}
+    for p in plans:
+        row = {"ade": mean(ade["e"], ade["plan"] == p), "fde": mean(fde["e"], fde["plan"] == p)}
+        if p != "keep":
+            row.update(effect(eff["plan"] == p))
+        out["by_plan"][p] = row
     return out
 
 
@@ -213,6 +247,11 @@ def aggregate_summaries(summaries: list[dict]) -> dict:
             "fde": float(np.mean([c[p]["fde"] for c in with_cf])),
             "plan_effect_share": _share(with_cf, p, ""),
             "plan_effect_share_behind": _share(with_cf, p, "_behind"),
+            # the same shares per category and per plan, over the runs that have them
+            "plan_effect_share_by_category": _shares_of(
+                [c[p].get("plan_effect_by_category", {}) for c in with_cf], "error", "true_effect"),
+            "plan_effect_share_by_plan": _shares_of(
+                [c[p].get("by_plan", {}) for c in with_cf], "plan_effect_error", "true_plan_effect"),
         } for p in with_cf[0]}
     for s in summaries:
         out["per_run"].append({"seed": s["seed"], **{sel: {"ttc_violations": o["ttc_violations"],
@@ -228,12 +267,46 @@ def _share(runs: list[dict], predictor: str, part: str) -> float:
     return err / true if true > 0 else float("nan")
 
 
+def _shares_of(runs: list[dict], err_key: str, true_key: str) -> dict:
+    """``{part: {"all": share, "behind": share}}`` for each part (a category, a plan) of the runs'
+    dicts, as `_share`: the runs' mean errors summed over their mean true effects summed, runs
+    without that part or with NaN means left out."""
+    out = {}
+    for part in dict.fromkeys(k for r in runs for k in r):
+        rows = [r[part] for r in runs if part in r and err_key in r[part]]
+        shares = {}
+        for side, sfx in (("all", ""), ("behind", "_behind")):
+            pairs = [(r[err_key + sfx], r[true_key + sfx]) for r in rows if r[true_key + sfx] == r[true_key + sfx]]
+            true = sum(t for _, t in pairs)
+            shares[side] = sum(e for e, _ in pairs) / true if true > 0 else float("nan")
+        if rows:
+            out[part] = shares
+    return out
+
+
 def counterfactual_table(cf: dict) -> str:
     """`aggregate_summaries`' counterfactual errors, one row per predictor."""
     lines = [f"{'predictor':<12}{'ADE m':>8}{'FDE m':>8}{'plan-effect error / effect':>28}{'behind the ego':>16}"]
     for p, c in cf.items():
         lines.append(f"{p:<12}{c['ade']:>8.3f}{c['fde']:>8.3f}{c['plan_effect_share']:>28.3f}"
                      f"{c['plan_effect_share_behind']:>16.3f}")
+    return "\n".join(lines)
+
+
+def counterfactual_by_plan_table(cf: dict) -> str:
+    """One run's `counterfactual_errors` per plan: each predictor's ADE [m], and its plan-effect
+    error over the true effect behind the ego (``-`` for keep, the reference)."""
+    preds = list(cf)
+    plans = list(dict.fromkeys(p for c in cf.values() for p in c.get("by_plan", {})))
+    lines = [f"{'plan':<18}" + "".join(f"{p + ' ADE m':>16}{'effect err. behind':>20}" for p in preds)]
+    for plan in plans:
+        cells = []
+        for p in preds:
+            r = cf[p]["by_plan"][plan]
+            t = r.get("true_plan_effect_behind", float("nan"))
+            share = r["plan_effect_error_behind"] / t if t == t and t > 0 else float("nan")
+            cells.append(f"{r['ade']:>16.2f}" + (f"{share:>20.2f}" if share == share else f"{'-':>20}"))
+        lines.append(f"{plan:<18}" + "".join(cells))
     return "\n".join(lines)
 
 

@@ -79,6 +79,10 @@ def test_run_and_compare_smoke(tmp_path):
         assert sel["progress_m"] > 0
     assert s["selectors"]["oracle"]["regret"] == 0.0
     assert set(s["counterfactual"]) == {"epg_mgcn", "cv"} and s["counterfactual"]["cv"]["ade"] > 0
+    for c in s["counterfactual"].values():
+        assert c["fde"] > c["ade"] > 0 and set(c["by_plan"]) == {"keep", "decelerate", "change_left"}
+        assert "plan_effect_error" not in c["by_plan"]["keep"] and "plan_effect_error" in c["by_plan"]["decelerate"]
+        assert "car" in c["plan_effect_by_category"] and "car" in c["fde_by_category"]
     assert s["ego_path_max_deviation_m"] < 0.3
     rows = list(csv.DictReader((out / "decisions.csv").open()))
     assert len(rows) == 3 * s["decisions"] and {r["plan"] for r in rows} == {"keep", "decelerate", "change_left"}
@@ -302,7 +306,23 @@ def test_aggregate_summaries_over_seeds():
     agg = aggregate_summaries([{**a, "counterfactual": cf(1.0, 0.5, 1.0, 1.0, 2.0)},
                                {**b, "counterfactual": cf(2.0, 0.1, 1.0, 0.2, 0.4)}])
     assert agg["counterfactual"]["m"] == {"ade": 1.5, "fde": 3.0, "plan_effect_share": pytest.approx(0.3),
-                                          "plan_effect_share_behind": pytest.approx(0.5)}
+                                          "plan_effect_share_behind": pytest.approx(0.5),
+                                          "plan_effect_share_by_category": {}, "plan_effect_share_by_plan": {}}
+    # per category and per plan the same way, a part missing from a run or NaN there left out
+    nan = float("nan")
+    eff = lambda e, t, eb, tb: {"plan_effect_error": e, "true_plan_effect": t,  # noqa: E731
+                                "plan_effect_error_behind": eb, "true_plan_effect_behind": tb}
+    one, two = cf(1.0, 0.5, 1.0, 1.0, 2.0), cf(2.0, 0.1, 1.0, 0.2, 0.4)
+    one["m"]["plan_effect_by_category"] = {"car": {"error": 0.5, "true_effect": 1.0, "error_behind": 1.0, "true_effect_behind": 2.0},
+                                           "truck": {"error": 0.3, "true_effect": 0.1, "error_behind": nan, "true_effect_behind": nan}}
+    two["m"]["plan_effect_by_category"] = {"car": {"error": 0.1, "true_effect": 1.0, "error_behind": 0.2, "true_effect_behind": 0.4}}
+    one["m"]["by_plan"] = {"keep": {"ade": 1.0, "fde": 2.0}, "decelerate": {"ade": 1.0, "fde": 2.0, **eff(0.5, 1.0, 1.0, 2.0)}}
+    two["m"]["by_plan"] = {"keep": {"ade": 2.0, "fde": 4.0}, "decelerate": {"ade": 2.0, "fde": 4.0, **eff(0.3, 0.5, nan, nan)}}
+    c = aggregate_summaries([{**a, "counterfactual": one}, {**b, "counterfactual": two}])["counterfactual"]["m"]
+    assert c["plan_effect_share_by_category"]["car"] == {"all": pytest.approx(0.3), "behind": pytest.approx(0.5)}
+    assert c["plan_effect_share_by_category"]["truck"]["all"] == pytest.approx(3.0)
+    assert np.isnan(c["plan_effect_share_by_category"]["truck"]["behind"])
+    assert c["plan_effect_share_by_plan"] == {"decelerate": {"all": pytest.approx(0.8 / 1.5), "behind": pytest.approx(0.5)}}
     with pytest.raises(ValueError):
         aggregate_summaries([])
 
@@ -403,3 +423,41 @@ def test_the_scenarios_soft_ttc_margin_scores_every_source(monkeypatch):
     finally:
         backend.close()
     assert seen == [4.0] * (2 * len(d.plan_names))  # every plan, on the predicted and the true futures
+
+
+def test_braking_makes_the_follower_brake_truly_and_in_the_trained_forecast():
+    """Issue 5's scripted scene: on the small dense on-ramp road (seed 3, 3 s of `keep`), a
+    follower 26 m behind the ego in its lane. One counterfactual step plays keep and
+    decelerate (-2 m/s^2) for real and predicts both with the shipped checkpoint: the
+    follower's true position at 5 s falls back when the ego brakes, and the trained forecast
+    moves it back as well, by a like amount; constant velocity, blind to the plan, does not."""
+    from backend_checks import TINY_ONRAMP
+
+    from epgsim.branches import make_runner
+    from epgsim.cli import _predictors
+    from epgsim.loop import counterfactual_step, run_backend
+    from epgsim.sim import KEEP
+
+    sc = parse_scenario({**TINY_ONRAMP, "plans": [{"name": "keep", "kind": "keep"},
+                                                  {"name": "decelerate", "kind": "decelerate", "accel_mps2": -2.0}]})
+    backend, runner = run_backend(sc), make_runner(1, sc.backend)
+    try:
+        first = runner.reset(backend, 3)
+        scenes, live = [first.result()], first.handle()
+        scenes.extend(runner.advance(live, [KEEP] * 15).result())
+        d = counterfactual_step(live, scenes, sc, load_planner(None, sc), "library", _predictors(sc), runner=runner)
+    finally:
+        runner.close()
+        backend.close()
+    w = d.window
+    behind = np.flatnonzero((w.lane == w.lane[0]) & (w.history[:, -1, 0] < 0) & w.history_valid[:, -1])
+    f = behind[np.argmax(w.history[behind, -1, 0])]  # the nearest follower (agent 0, the ego, is at x = 0)
+    assert -30 < w.history[f, -1, 0] < -20 and d.true_valid[:, f, -1].all()
+    keep, dec = d.plan_names.index("keep"), d.plan_names.index("decelerate")
+    back = lambda xy: xy[keep, f, -1, 0] - xy[dec, f, -1, 0]  # noqa: E731  [m] further back under decelerate
+    assert back(d.true) > 5.0
+    assert back(d.predicted["epg_mgcn"]) > 0.5 * back(d.true)
+    # and the forecast's reaction grows over the horizon, as the true one does
+    mid = lambda xy: xy[keep, f, 12, 0] - xy[dec, f, 12, 0]  # noqa: E731  at 2.6 s
+    assert 0 < mid(d.predicted["epg_mgcn"]) < back(d.predicted["epg_mgcn"]) and 0 < mid(d.true) < back(d.true)
+    assert back(d.predicted["cv"]) == 0.0
