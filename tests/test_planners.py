@@ -41,6 +41,11 @@ def test_flags():
     left_edge = EgoState(x_m=0.0, y_m=ROAD.lane_center_y(0), speed_mps=20.0, lane=0)
     assert realise(Plan.of("change_left"), left_edge, ROAD, LIM).leaves_road
     assert realise(Plan.of("decelerate", accel_mps2=-6.0), EGO, ROAD, LIM).breaks_comfort
+    # the path against nuPlan's bounds: a 3 s lane change at 20 m/s peaks at 2.3 m/s^2 across
+    # the road (bound 4.89), a 1.5 s one at 8.9 m/s^2; hard braking within the limits is comfortable
+    assert not realise(Plan.of("change_left"), EGO, ROAD, LIM).breaks_comfort
+    assert realise(Plan.of("change_left", lane_change_s=1.5), EGO, ROAD, LIM).breaks_comfort
+    assert not realise(Plan.of("decelerate", accel_mps2=-4.0), EGO, ROAD, LIM).breaks_comfort
 
 
 def test_random_plan_deterministic_and_diverse():
