@@ -393,3 +393,36 @@ def test_snapshots_are_the_checkpoints_that_max_steps_ends_with(tmp_path):
     a, c = current(tmp_path / "a.pt"), current(tmp_path / "c.pt")
     assert all(torch.equal(a[k], c[k]) for k in c)
     assert not all(torch.equal(a[k], b[k]) for k in b)
+
+
+def test_step_decay_early_stopping_nan_guard_and_resume_checks(tmp_path, monkeypatch):
+    """The training loop's schedule, stop, guard and resume checks on the tiny dataset."""
+    from epgsim.errors import UserError
+    from epgsim.predict import train as T
+
+    data = tiny_dataset(tmp_path)
+    quiet = dict(progress=False, log=lambda s: None)
+    base = TrainConfig(epochs=3, batch_size=16, hidden=8, lr=3e-3, val_fraction=0.34, patience=5, lr_milestones=(1, 2),
+                       lr_gamma=0.5)
+    # step decay: x0.5 after epochs 1 and 2 (each entry records the rate the next epoch uses)
+    h = train(base, str(data), str(tmp_path / "a.pt"), **quiet)["history"]
+    assert [e["lr"] for e in h] == pytest.approx([1.5e-3, 7.5e-4, 7.5e-4])
+    # early stopping: at a rate too small to move the validation ADE, patience 1 stops after epoch 2
+    h = train(base.model_copy(update={"lr": 1e-12, "epochs": 6, "patience": 1}), str(data), str(tmp_path / "b.pt"),
+              **quiet)["history"]
+    assert len(h) == 2
+    # resume refuses other data, and a run without a state
+    other = tmp_path / "other"
+    other.mkdir()
+    write_shard(other / "o.npz", [straight_window([10.0, 12.0, 14.0], scene=f"o{i}") for i in range(8)], {"test": True})
+    with pytest.raises(UserError, match="other data or with another config"):
+        train(base, str(other / "o.npz"), str(tmp_path / "a.pt"), resume=True, **quiet)
+    with pytest.raises(UserError, match="no training state"):
+        train(base, str(data), str(tmp_path / "none.pt"), resume=True, **quiet)
+    # NaN guard: non-finite losses are skipped, up to max_bad_batches, then one clear error; the
+    # checkpoint already at the path is left as it was
+    before = (tmp_path / "a.pt").read_bytes()
+    monkeypatch.setattr(T, "batch_loss", lambda model, b, w=1.0: model.parameters().__next__().sum() * float("nan"))
+    with pytest.raises(UserError, match="training diverged: 3 non-finite losses"):
+        train(base.model_copy(update={"max_bad_batches": 2}), str(data), str(tmp_path / "a.pt"), **quiet)
+    assert (tmp_path / "a.pt").read_bytes() == before
