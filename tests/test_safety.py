@@ -394,3 +394,22 @@ def test_sat_extents_and_projections_at_30_degrees():
                     for bj, h in zip(box, size / 2.0)) for k in range(4)]
         np.testing.assert_allclose(R, want, rtol=0, atol=1e-12)
         np.testing.assert_allclose(p, ax @ d, rtol=0, atol=1e-12)
+
+
+def test_head_on_gap_closing():
+    """An oncoming car: 50 m apart centre to centre, each at 10 m/s towards the other. The gap
+    (45 m bumper to bumper) closes at 20 m/s: TTC 2.25 s, contact at 2.25 s, the first
+    overlapping step at 2.4 s (timeline step 12); its heading is taken from its motion (pi)."""
+    e, o = scene(0.0, 10.0, 50.0, -10.0)
+    v = np.ones((1, F + 1), bool)
+    gap = S.gap_profile(e, CAR, o, CAR[None], v)
+    ttc = S.ttc_profile(e, CAR, o, CAR[None], v)
+    assert gap[0, 0] == pytest.approx(45.0, abs=1e-6)
+    assert gap[0, 5] == pytest.approx(25.0, abs=1e-6)  # 1 s later
+    assert ttc[0, 0] == pytest.approx(2.25, abs=1e-6) and ttc[0, 5] == pytest.approx(1.25, abs=1e-6)
+    assert S.collision(e, CAR, o, CAR[None], v) == (True, 12, 0)
+    out = S.plan_safety(e[1:], CAR, o[:, 1:], CAR[None], v[:, 1:], ego_xy0=e[0], others_xy0=o[:, 0])
+    assert out["collided"] and out["collision_time_s"] == pytest.approx(2.4) and out["ttc_violation"]
+    # the same two cars 3.7 m apart across the road pass each other: no gap, no TTC, no contact
+    e, o = scene(0.0, 10.0, 50.0, -10.0, other_y0=3.7)
+    assert S.min_ttc(e, CAR, o, CAR[None], v) == math.inf and not S.collision(e, CAR, o, CAR[None], v)[0]
