@@ -41,7 +41,9 @@ def selector_outcomes(result: RunResult) -> dict:
         e = int(np.flatnonzero(tk.ids == tk.ego_id)[0])
         ego_xy = tk.xy[:, e]
         others = [c for c in range(tk.n_vehicles) if c != e]
-        pairs = {tuple(p) for s in scenes for p in s.collisions.tolist() if s.ego_id in p}
+        # one per other vehicle the ego touched, however many steps and in whichever order the
+        # backend names the pair
+        pairs = {tuple(sorted(p)) for s in scenes for p in s.collisions.tolist() if s.ego_id in p}
         mine = [d for d in result.decisions if sel in d.selectors]
         ttc_v, avoidable, lost, differs = 0, 0, [], 0
         for d in mine:

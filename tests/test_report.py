@@ -72,3 +72,44 @@ def test_counterfactual_errors_per_plan_and_category_exact():
     table = counterfactual_by_plan_table({"m": c})
     assert table.splitlines()[1].split() == ["keep", "0.25", "-"]
     assert table.splitlines()[2].split() == ["decelerate", "0.10", "0.50"]
+
+
+def test_selector_outcomes_exact():
+    """Two selectors' main lines of 11 steps (2 s) and three decisions. keep drives at 10 m/s
+    behind a car 30 m ahead at 10 m/s (gap 25 m) and records a collision of its ego with car 7
+    in two steps (one pair) and one of two other cars (not the ego's); oracle drives at 12 m/s
+    behind the same car (the gap shrinks to 21 m)."""
+    from epgsim.report import selector_outcomes
+    from epgsim.sim.base import Scene
+
+    def scenes(v_ego, hits):
+        out = []
+        for k in range(11):
+            t = 0.2 * k
+            out.append(Scene(t=t, ids=np.array([0, 7]), category=np.zeros(2, np.int8),
+                             xy=np.array([[v_ego * t, 1.85], [30.0 + 10.0 * t, 1.85]]),
+                             velocity=np.array([[v_ego, 0.0], [10.0, 0.0]]), heading=np.zeros(2),
+                             size=np.array([[5.0, 2.0], [5.0, 2.0]]), lane=np.zeros(2, np.int16),
+                             collisions=np.array(hits.get(k, np.zeros((0, 2))), np.int64).reshape(-1, 2)))
+        return out
+
+    def dec(sels, true_scores, true_ttc, collided=(False, False)):
+        safety = [{"min_ttc_s": t, "collided": c} for t, c in zip(true_ttc, collided)]
+        return SimpleNamespace(selectors=sels, plan_names=("keep", "decelerate"), safety={"true": safety},
+                               scores={"true": np.array(true_scores)},
+                               chosen={s: ("keep" if s == "keep" else "decelerate") for s in sels})
+
+    ds = [dec(("keep", "oracle"), [0.2, 0.9], [0.5, 3.0]),  # keep: a TTC violation a safe plan avoided
+          dec(("keep",), [0.4, 0.6], [0.8, 0.7]),  # keep: a violation no plan avoided
+          dec(("oracle",), [0.1, 0.3], [2.0, 4.0])]
+    run = SimpleNamespace(decisions=ds, trajectories={"keep": scenes(10.0, {3: [[0, 7]], 4: [[7, 0]], 5: [[3, 7]]}),
+                                                      "oracle": scenes(12.0, {})})
+    o = selector_outcomes(run)
+    k, best = o["keep"], o["oracle"]
+    assert (k["collisions"], k["ttc_violations"], k["ttc_violations_avoidable"], k["decisions"]) == (1, 2, 1, 2)
+    assert k["min_gap_m"] == pytest.approx(25.0) and k["progress_m"] == pytest.approx(20.0)
+    # keep's choices lost 0.7 and 0.2 of true score against the oracle's
+    assert k["regret"] == 1.0 and k["regret_score"] == pytest.approx(0.45)
+    assert (best["collisions"], best["ttc_violations"], best["regret"], best["regret_score"]) == (0, 0, 0.0, 0.0)
+    assert best["min_gap_m"] == pytest.approx(21.0) and best["progress_m"] == pytest.approx(24.0)
+    assert best["comfort"]["comfortable"] and best["comfort"]["lon_acc_max"] == pytest.approx(0.0, abs=1e-9)
