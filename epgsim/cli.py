@@ -595,6 +595,9 @@ def bench_predict(checkpoint: str, calls: int, repeats: int, json_out: str) -> i
     result["host_cpu_steal_fraction"] = steal_fraction(before, cpu_ticks())
     for n, row in result["ms"].items():
         click.echo(f"N={n:>3}: " + "  ".join(f"K={k} {v:6.2f} ms" for k, v in row.items()))
+    c = result["predictor_call_n30_k5"]
+    click.echo(f"N= 30, K=5, the whole predictor call (numpy in and out): {c['call_ms']:.2f} ms "
+               f"(its forward alone {c['forward_ms']:.2f} ms, in the same loop)")
     if result["host_cpu_steal_fraction"]:
         click.echo(f"the host took {100 * result['host_cpu_steal_fraction']:.0f}% of the CPU time meanwhile (steal)")
     write_json(json_out, result)

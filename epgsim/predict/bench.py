@@ -50,11 +50,39 @@ def measure(model: torch.nn.Module, n_agents: int = 30, n_calls: int = 50, warmu
     return {k: 1e3 * float(np.median(v)) for k, v in times.items()}
 
 
+def measure_call(model: torch.nn.Module, n_agents: int = 30, k: int = 5, n_calls: int = 50,
+                 warmup: int = 10) -> dict[str, float]:
+    """The whole predictor call as the closed loop makes it (`TorchPredictor.predict`: one
+    window's numpy arrays in, the K futures as float64 numpy out) against the model's forward
+    alone on the same scene, interleaved call by call: median ``call_ms`` and ``forward_ms``."""
+    from epgsim.predict.base import TorchPredictor
+
+    h, hv, cat, am, plans = synthetic_scene(n_agents, k)
+    window = {"history": h[0].numpy().astype(np.float64), "history_valid": hv[0].numpy(),
+              "category": cat[0].numpy(), "agent_mask": am[0].numpy()}
+    plans_np = plans[0].numpy().astype(np.float64)
+    predictor = TorchPredictor(model)
+    times: dict[str, list[float]] = {"call_ms": [], "forward_ms": []}
+    with torch.inference_mode():
+        for i in range(warmup + n_calls):
+            t0 = time.perf_counter()
+            predictor.predict(window, plans_np)
+            t1 = time.perf_counter()
+            model(h, hv, cat, am, plans)
+            t2 = time.perf_counter()
+            if i >= warmup:
+                times["call_ms"].append(t1 - t0)
+                times["forward_ms"].append(t2 - t1)
+    return {key: 1e3 * float(np.median(v)) for key, v in times.items()}
+
+
 def bench_predict(checkpoint: str = "default", threads: int = 2, calls: int = 60,
                   agents: tuple[int, ...] = (10, 30, 60), ks: tuple[int, ...] = (1, 3, 5, 10),
                   repeats: int = 1) -> dict:
     """`epgsim bench predict`: ms per call for N agents and K plans in one batch (JSON
-    ``ms.<N>.<K>``), CPU, ``threads`` threads, median of ``calls`` calls after warm-up. With
+    ``ms.<N>.<K>``: the model's forward on torch tensors), CPU, ``threads`` threads, median of
+    ``calls`` calls after warm-up; ``predictor_call_n30_k5``: `measure_call`, the whole numpy-in,
+    numpy-out call at N = 30, K = 5, beside the forward in the same loop. With
     ``repeats`` > 1 the whole grid is measured that many times, one after the other: ``ms`` is
     then the median over the runs of each run's median (each run in ``runs_ms``), and the
     K=5 / K=1 ratio the median of the runs' ratios (a run's K values are interleaved, so its
@@ -71,16 +99,22 @@ def bench_predict(checkpoint: str = "default", threads: int = 2, calls: int = 60
         cfg = ModelConfig()
         model, source = EPGMGCN(cfg), "untrained default ModelConfig (no checkpoint file)"
     out = {"threads": threads, "calls": calls, "repeats": repeats, "model": source, "hidden": cfg.hidden, "ms": {}}
-    runs = []
+    runs, call_runs = [], []
     for _ in range(repeats):
         run = {}
         for n in agents:
             ms = measure(model, n, calls, ks=ks)
             run[str(n)] = {str(k): round(v, 3) for k, v in ms.items()}
         runs.append(run)
+        call_runs.append({key: round(v, 3) for key, v in measure_call(model, 30, 5, calls).items()})
     out["ms"] = {n: {k: round(float(np.median([r[n][k] for r in runs])), 3) for k in row} for n, row in runs[0].items()}
     if repeats > 1:
         out["runs_ms"] = runs
+    # N = 30, K = 5: the whole `TorchPredictor.predict` call beside the forward that ``ms`` times
+    out["predictor_call_n30_k5"] = {key: round(float(np.median([r[key] for r in call_runs])), 3)
+                                    for key in ("call_ms", "forward_ms")}
+    if repeats > 1:
+        out["predictor_call_n30_k5"]["runs"] = call_runs
     if "30" in out["ms"] and {"1", "5"} <= set(out["ms"]["30"]):
         out["k5_over_k1_at_n30"] = round(float(np.median([r["30"]["5"] / r["30"]["1"] for r in runs])), 3)
     return out
