@@ -107,6 +107,18 @@ def test_train_lowers_loss_checkpoint_round_trip_and_resume(tmp_path):
     model, _, extra = ck.load(out)
     assert extra["data"]["content_hash"] == meta["data"]["content_hash"]
     assert extra["val"]["ade"] == min(e["val_ade"] for e in h)
+    # with the best epoch's 5 s errors, as `epgsim eval` computes them from the checkpoint on
+    # the validation split
+    from epgsim.data.dataset import open_windows, split_by_episode
+    from epgsim.evaluate.prediction import evaluate, torch_predictor
+
+    best = min(h, key=lambda e: e["val_ade"])
+    assert extra["val"]["fde_5s"] == best["val_fde_5s"] and extra["val"]["rmse_5s"] == best["val_rmse_5s"]
+    _, val_w = split_by_episode(open_windows(str(data)), cfg.val_fraction, cfg.seed)
+    ev = evaluate({"m": torch_predictor(model)}, val_w)["models"]["m"]
+    assert extra["val"]["ade"] == pytest.approx(ev["ade"], rel=1e-5)
+    assert extra["val"]["fde_5s"] == pytest.approx(ev["fde_s"]["5"], rel=1e-5)
+    assert extra["val"]["rmse_5s"] == pytest.approx(ev["rmse_s"]["5"], rel=1e-5)
     # determinism: same seed, same weights
     out2 = tmp_path / "m2.pt"
     train(cfg, str(data), str(out2), progress=False, log=lambda s: None)

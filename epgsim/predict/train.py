@@ -201,16 +201,22 @@ def validation_plan_effect(model, windows: list, groups: list) -> tuple[float, f
     return r["error_m"], r["true_m"]
 
 
-@torch.inference_mode()
 def validation_ade(model, windows: list, batch_size: int) -> float:
-    """ADE [m] of the non-ego agents over ``windows`` (mean over valid points). The windows go in
-    batches sorted by their number of agents, each padded to its own largest scene (as
-    `epgsim.evaluate.prediction.predict_all`: the same result, a fraction of the padding)."""
+    """ADE [m] of the non-ego agents over ``windows`` (`validation_metrics`)."""
+    return validation_metrics(model, windows, batch_size)["ade"]
+
+
+@torch.inference_mode()
+def validation_metrics(model, windows: list, batch_size: int) -> dict[str, float]:
+    """Of the non-ego agents over ``windows``: ``ade`` [m] (mean over valid points), ``fde_5s``
+    and ``rmse_5s`` [m] (mean and root mean square error at 5 s, over agents valid there). The
+    windows go in batches sorted by their number of agents, each padded to its own largest scene
+    (as `epgsim.evaluate.prediction.predict_all`: the same result, a fraction of the padding)."""
     from epgsim.data.dataset import collate_windows
 
     model.eval()
     windows = sorted(windows, key=lambda w: w.n_agents)
-    total, count = 0.0, 0
+    total, count, last, last_sq, n_last = 0.0, 0, 0.0, 0.0, 0
     for i in range(0, len(windows), batch_size):
         b = collate_windows(windows[i:i + batch_size])
         pred = _forward(model, b)
@@ -219,8 +225,12 @@ def validation_ade(model, windows: list, batch_size: int) -> float:
         err = torch.linalg.vector_norm(pred - b["future"], dim=-1)
         total += float(err[m].sum())
         count += int(m.sum())
+        e5 = err[..., -1][m[..., -1]].double()
+        last += float(e5.sum())
+        last_sq += float((e5 * e5).sum())
+        n_last += int(e5.numel())
     model.train()
-    return total / max(count, 1)
+    return {"ade": total / max(count, 1), "fde_5s": last / max(n_last, 1), "rmse_5s": (last_sq / max(n_last, 1)) ** 0.5}
 
 
 def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress: bool = True,
@@ -325,8 +335,9 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
     def snapshot() -> None:
         nonlocal snapshot_s
         t1 = time.perf_counter()
-        ade = validation_ade(model, val_w, 512)
-        entry = {"step": steps, "epoch": epoch + 1, "val_ade": ade}
+        vm = validation_metrics(model, val_w, 512)
+        ade = vm["ade"]
+        entry = {"step": steps, "epoch": epoch + 1, "val_ade": ade, "val_fde_5s": vm["fde_5s"], "val_rmse_5s": vm["rmse_5s"]}
         if val_groups:
             entry["val_plan_effect_error"], entry["val_true_plan_effect"] = validation_plan_effect(model, pair_val_w, val_groups)
         # the wall time of a run with ``max_steps: step`` (its own validation, not the earlier snapshots')
@@ -335,6 +346,7 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         # (`epgsim.evaluate.accuracy.record_wall_s` counts both)
         meta = _meta(cfg, data, fingerprint, pair_fingerprint, windows, train_w, val_w, ade, history, bad, init_info)
         meta["snapshot"] = entry
+        meta["val"] = vm  # the snapshot's own weights'
         path = snapshot_path(out, steps)
         checkpoint.save(path, model, mcfg, meta)
         snapshot_s += time.perf_counter() - t1
@@ -370,10 +382,11 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
                 snapshot()
         bar.close()
         sched.step()
-        val = validation_ade(model, val_w, 512)
+        vm = validation_metrics(model, val_w, 512)
+        val = vm["ade"]
         # train_loss: the optimised loss, the ADE loss plus the weighted pair loss where it is on
-        entry = {"epoch": epoch + 1, "train_loss": run_loss / max(n, 1), "val_ade": val, "lr": opt.param_groups[0]["lr"],
-                 "steps": n}
+        entry = {"epoch": epoch + 1, "train_loss": run_loss / max(n, 1), "val_ade": val, "val_fde_5s": vm["fde_5s"],
+                 "val_rmse_5s": vm["rmse_5s"], "lr": opt.param_groups[0]["lr"], "steps": n}
         effect = ""
         if val_groups:
             entry["val_plan_effect_error"], entry["val_true_plan_effect"] = validation_plan_effect(model, pair_val_w, val_groups)
@@ -418,10 +431,20 @@ def _meta(cfg, data, fingerprint, pair_fingerprint, windows, train_w, val_w, bes
         "data": {"path": str(data), "content_hash": fingerprint, "windows": len(windows),
                  "train_windows": len(train_w), "val_windows": len(val_w)},
         "pair_data": None if pair_fingerprint is None else {"path": cfg.pair_data, "content_hash": pair_fingerprint},
-        "val": {"ade": best},
+        "val": _best_val(best, history),
         "history": history,
         "non_finite_batches": bad,
     }
+
+
+def _best_val(best: float, history: list[dict]) -> dict:
+    """The checkpoint's validation metrics: ``ade`` (the best epoch's, which the checkpoint
+    holds), with that epoch's ``fde_5s`` and ``rmse_5s`` where its history row has them (rows
+    written before session 17 have the ADE only)."""
+    out = {"ade": best}
+    row = next((h for h in history if h.get("val_ade") == best), {})
+    out.update({k: row[f"val_{k}"] for k in ("fde_5s", "rmse_5s") if f"val_{k}" in row})
+    return out
 
 
 def _save_state(path: Path, model, opt, sched, gen, epoch, best, best_state, stale, history, fingerprint, cfg,
