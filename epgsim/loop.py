@@ -375,9 +375,20 @@ def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local
                                       others_xy0=to_local(near.xy.reshape(-1, 2), window.origin, window.heading_rad))
     safety = {**predicted_safety, "true": true_safety}
     scores = _scores(safety, ttc_soft_s)
-    flags = [{"leaves_road": p.leaves_road, "breaks_comfort": p.breaks_comfort} for p in plans]
+    flags = plan_flags(plans, comforts)
     return Decision(window.t_s, selectors, window, names, plans_local, flags, true, true_valid, predicted, safety,
                     scores, events, deviation, {p.name: p.commands for p in plans})
+
+
+def plan_flags(plans, comforts: list[dict]) -> list[dict]:
+    """Per plan: ``leaves_road`` (the planner's flag: a lane change beyond the mainline, not
+    executed) and ``breaks_comfort``: the planner's flag (the library's: an acceleration outside
+    the ego's limits, clipped to them) or the plan's path, from the ego's position now, outside
+    one of nuPlan's comfort bounds (``comforts``: `safety.plan_comfort`, which also enters the
+    plan's score; e.g. a lane change in 1.5 s at 20 m/s, its lateral acceleration near 9 m/s^2).
+    The plans are played as realised: the flags inform (decisions.csv), the score judges."""
+    return [{"leaves_road": bool(p.leaves_road), "breaks_comfort": bool(p.breaks_comfort or not c["comfortable"])}
+            for p, c in zip(plans, comforts)]
 
 
 def choose(decision: Decision, selector: str) -> str:

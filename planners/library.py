@@ -12,7 +12,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from epgsim.evaluate.safety import comfort
 from epgsim.sim.base import STEP_S, EgoCommand, Scene
 from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry, leader_gap_of, step_ego
 
@@ -72,12 +71,7 @@ class EgoPlan:
 
     Shapes: future (25, 2) [m] world-frame centre at t + 0.2 s ... t + 5 s; speed (25,) [m/s].
     ``leaves_road``: a lane change beyond the mainline was asked for (not executed);
-    ``breaks_comfort``: the plan asks for an acceleration outside the ego's limits (it is
-    clipped to them), or its path, from the ego's position now, breaks one of nuPlan's comfort
-    bounds (`epgsim.evaluate.safety.comfort`: longitudinal acceleration and jerk, jerk, lateral
-    acceleration, yaw rate and yaw acceleration; e.g. a lane change in 1.5 s at 20 m/s, whose
-    lateral acceleration peaks near 9 m/s^2). The plan is still played as realised: the flag
-    informs (decisions.csv), the score judges (`epgsim.scoring`, on the driven futures).
+    ``breaks_comfort``: the plan's acceleration lies outside the comfort limits (clipped).
     """
 
     plan: Plan
@@ -120,9 +114,8 @@ def realise(plan: Plan, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
         speed[k] = state.speed_mps
     target = ego.lane - plan.lane_change
     leaves = plan.lane_change != 0 and not 0 <= target < road.n_lanes
-    clipped = not -limits.decel_max_mps2 <= plan.accel_mps2 <= limits.accel_max_mps2
-    path = np.vstack([[ego.x_m, ego.y_m], xy])
-    return EgoPlan(plan, xy, speed, tuple(cmds), leaves, clipped or not comfort(path, STEP_S)["comfortable"])
+    comfort = not -limits.decel_max_mps2 <= plan.accel_mps2 <= limits.accel_max_mps2
+    return EgoPlan(plan, xy, speed, tuple(cmds), leaves, comfort)
 
 
 def random_plan(rng: np.random.Generator, kinds: tuple[str, ...] | None = None) -> Plan:

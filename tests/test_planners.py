@@ -41,11 +41,19 @@ def test_flags():
     left_edge = EgoState(x_m=0.0, y_m=ROAD.lane_center_y(0), speed_mps=20.0, lane=0)
     assert realise(Plan.of("change_left"), left_edge, ROAD, LIM).leaves_road
     assert realise(Plan.of("decelerate", accel_mps2=-6.0), EGO, ROAD, LIM).breaks_comfort
-    # the path against nuPlan's bounds: a 3 s lane change at 20 m/s peaks at 2.3 m/s^2 across
-    # the road (bound 4.89), a 1.5 s one at 8.9 m/s^2; hard braking within the limits is comfortable
-    assert not realise(Plan.of("change_left"), EGO, ROAD, LIM).breaks_comfort
-    assert realise(Plan.of("change_left", lane_change_s=1.5), EGO, ROAD, LIM).breaks_comfort
-    assert not realise(Plan.of("decelerate", accel_mps2=-4.0), EGO, ROAD, LIM).breaks_comfort
+
+    # the closed loop's flag also checks the path against nuPlan's bounds: a 3 s lane change at
+    # 20 m/s peaks at 2.3 m/s^2 across the road (bound 4.89), a 1.5 s one at 8.9 m/s^2; braking
+    # at -4 m/s^2 is within both the ego's limits and the bounds, at -6 it is clipped
+    from epgsim.evaluate.safety import plan_comfort
+    from epgsim.loop import plan_flags
+
+    plans = [realise(p, EGO, ROAD, LIM) for p in (Plan.of("change_left"), Plan.of("change_left", lane_change_s=1.5),
+                                                  Plan.of("decelerate", accel_mps2=-4.0),
+                                                  Plan.of("decelerate", accel_mps2=-6.0))]
+    comforts = plan_comfort(np.stack([p.future for p in plans]), np.array([EGO.x_m, EGO.y_m]), 0.2)
+    assert [f["breaks_comfort"] for f in plan_flags(plans, comforts)] == [False, True, False, True]
+    assert comforts[1]["lat_acc_max"] == pytest.approx(8.9, abs=0.05)
 
 
 def test_random_plan_deterministic_and_diverse():
