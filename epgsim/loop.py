@@ -339,7 +339,7 @@ def _scores(safety: dict[str, list[dict]], ttc_soft_s: float | None = None) -> d
 
 def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local: np.ndarray,
                 predicted: dict[str, np.ndarray], predicted_safety: dict[str, list[dict]],
-                futures: list[list[Scene]], selectors: tuple[str, ...], comforts: list[dict] | None = None,
+                futures: list[list[Scene]], selectors: tuple[str, ...], comforts: list[dict],
                 ttc_soft_s: float | None = None) -> Decision:
     names = tuple(p.name for p in plans)
     K, N = len(plans), window.n_agents

@@ -80,7 +80,9 @@ def counterfactual_errors(decisions: list[Decision]) -> dict:
     true_plan_effect_behind``; ``ade_by_category.<cat>``, ``fde_by_category.<cat>``;
     ``plan_effect_by_category.<cat>.{error, true_effect, error_behind, true_effect_behind}``;
     ``by_plan.<plan>.{ade, fde}`` and, for plans other than ``keep``, the four plan-effect keys.
-    Means are over the points (neighbour steps) they pool; NaN where there are none."""
+    Means are over the points (neighbour steps) they pool. A category without points is left
+    out of its dict; a plan of the decisions is always in ``by_plan``, NaN where it has no points
+    (as the overall keys are)."""
     names = list(decisions[0].predicted) if decisions else []
     return {name: _counterfactual_errors_of(decisions, name) for name in names}
 
@@ -264,9 +266,12 @@ def aggregate_summaries(summaries: list[dict]) -> dict:
 
 
 def _share(runs: list[dict], predictor: str, part: str) -> float:
-    err = sum(r[predictor][f"plan_effect_error{part}"] for r in runs)
-    true = sum(r[predictor][f"true_plan_effect{part}"] for r in runs)
-    return err / true if true > 0 else float("nan")
+    """Sum over the runs of each run's mean plan-effect error over the sum of its mean true
+    effect; runs where it is NaN (no such neighbour in the run) are left out, as in `_shares_of`."""
+    pairs = [(r[predictor][f"plan_effect_error{part}"], r[predictor][f"true_plan_effect{part}"]) for r in runs]
+    pairs = [(e, t) for e, t in pairs if t == t]
+    true = sum(t for _, t in pairs)
+    return sum(e for e, _ in pairs) / true if true > 0 else float("nan")
 
 
 def _shares_of(runs: list[dict], err_key: str, true_key: str) -> dict:
@@ -297,17 +302,19 @@ def counterfactual_table(cf: dict) -> str:
 
 def counterfactual_by_plan_table(cf: dict) -> str:
     """One run's `counterfactual_errors` per plan: each predictor's ADE [m], and its plan-effect
-    error over the true effect behind the ego (``-`` for keep, the reference)."""
+    error over the true effect behind the ego (a ratio; ``ref`` for keep, the reference; ``-``
+    where no neighbour behind had a true effect)."""
     preds = list(cf)
     plans = list(dict.fromkeys(p for c in cf.values() for p in c.get("by_plan", {})))
-    lines = [f"{'plan':<18}" + "".join(f"{p + ' ADE m':>16}{'effect err. behind':>20}" for p in preds)]
+    lines = [f"{'plan':<18}" + "".join(f"{p + ' ADE m':>16}{'effect err./effect, behind':>28}" for p in preds)]
     for plan in plans:
         cells = []
         for p in preds:
-            r = cf[p]["by_plan"][plan]
+            r = cf[p].get("by_plan", {}).get(plan, {})
             t = r.get("true_plan_effect_behind", float("nan"))
             share = r["plan_effect_error_behind"] / t if t == t and t > 0 else float("nan")
-            cells.append(f"{r['ade']:>16.2f}" + (f"{share:>20.2f}" if share == share else f"{'-':>20}"))
+            text = "ref" if plan == "keep" else (f"{share:.2f}" if share == share else "-")
+            cells.append(f"{r.get('ade', float('nan')):>16.2f}{text:>28}")
         lines.append(f"{plan:<18}" + "".join(cells))
     return "\n".join(lines)
 

@@ -70,7 +70,7 @@ def test_counterfactual_errors_per_plan_and_category_exact():
     from epgsim.report import counterfactual_by_plan_table
 
     table = counterfactual_by_plan_table({"m": c})
-    assert table.splitlines()[1].split() == ["keep", "0.25", "-"]
+    assert table.splitlines()[1].split() == ["keep", "0.25", "ref"]
     assert table.splitlines()[2].split() == ["decelerate", "0.10", "0.50"]
 
 

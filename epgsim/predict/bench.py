@@ -54,7 +54,8 @@ def measure_call(model: torch.nn.Module, n_agents: int = 30, k: int = 5, n_calls
                  warmup: int = 10) -> dict[str, float]:
     """The whole predictor call as the closed loop makes it (`TorchPredictor.predict`: one
     window's numpy arrays in, the K futures as float64 numpy out) against the model's forward
-    alone on the same scene, interleaved call by call: median ``call_ms`` and ``forward_ms``."""
+    alone on the same scene, interleaved call by call (which goes first alternates, so neither
+    always finds the other's warm caches): median ``call_ms`` and ``forward_ms``."""
     from epgsim.predict.base import TorchPredictor
 
     h, hv, cat, am, plans = synthetic_scene(n_agents, k)
@@ -64,15 +65,13 @@ def measure_call(model: torch.nn.Module, n_agents: int = 30, k: int = 5, n_calls
     predictor = TorchPredictor(model)
     times: dict[str, list[float]] = {"call_ms": [], "forward_ms": []}
     with torch.inference_mode():
+        calls = {"call_ms": lambda: predictor.predict(window, plans_np), "forward_ms": lambda: model(h, hv, cat, am, plans)}
         for i in range(warmup + n_calls):
-            t0 = time.perf_counter()
-            predictor.predict(window, plans_np)
-            t1 = time.perf_counter()
-            model(h, hv, cat, am, plans)
-            t2 = time.perf_counter()
-            if i >= warmup:
-                times["call_ms"].append(t1 - t0)
-                times["forward_ms"].append(t2 - t1)
+            for key in (("call_ms", "forward_ms") if i % 2 == 0 else ("forward_ms", "call_ms")):
+                t0 = time.perf_counter()
+                calls[key]()
+                if i >= warmup:
+                    times[key].append(time.perf_counter() - t0)
     return {key: 1e3 * float(np.median(v)) for key, v in times.items()}
 
 

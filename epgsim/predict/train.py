@@ -21,6 +21,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from epgsim.errors import UserError
+from epgsim.evaluate.metrics import STEPS_PER_S
 
 #: epg_mgcn_plan_decoder: EPG-MGCN plus epgsim's plan-reading decoders (`ModelConfig.use_plan_decoder`)
 #: epg_mgcn_plan_kind: EPG-MGCN whose plan encoder reads the plan's kind (`ModelConfig.use_plan_kind`)
@@ -209,7 +210,8 @@ def validation_ade(model, windows: list, batch_size: int) -> float:
 @torch.inference_mode()
 def validation_metrics(model, windows: list, batch_size: int) -> dict[str, float]:
     """Of the non-ego agents over ``windows``: ``ade`` [m] (mean over valid points), ``fde_5s``
-    and ``rmse_5s`` [m] (mean and root mean square error at 5 s, over agents valid there). The
+    and ``rmse_5s`` [m] (mean and root mean square error at 5 s, step 25 of the future as in
+    `epgsim.evaluate.metrics`, over agents valid there; NaN where none is). The
     windows go in batches sorted by their number of agents, each padded to its own largest scene
     (as `epgsim.evaluate.prediction.predict_all`: the same result, a fraction of the padding)."""
     from epgsim.data.dataset import collate_windows
@@ -217,6 +219,7 @@ def validation_metrics(model, windows: list, batch_size: int) -> dict[str, float
     model.eval()
     windows = sorted(windows, key=lambda w: w.n_agents)
     total, count, last, last_sq, n_last = 0.0, 0, 0.0, 0.0, 0
+    k5 = 5 * STEPS_PER_S - 1
     for i in range(0, len(windows), batch_size):
         b = collate_windows(windows[i:i + batch_size])
         pred = _forward(model, b)
@@ -225,12 +228,14 @@ def validation_metrics(model, windows: list, batch_size: int) -> dict[str, float
         err = torch.linalg.vector_norm(pred - b["future"], dim=-1)
         total += float(err[m].sum())
         count += int(m.sum())
-        e5 = err[..., -1][m[..., -1]].double()
+        e5 = err[..., k5][m[..., k5]].double()
         last += float(e5.sum())
         last_sq += float((e5 * e5).sum())
         n_last += int(e5.numel())
     model.train()
-    return {"ade": total / max(count, 1), "fde_5s": last / max(n_last, 1), "rmse_5s": (last_sq / max(n_last, 1)) ** 0.5}
+    nan = math.nan
+    at5 = {"fde_5s": last / n_last, "rmse_5s": (last_sq / n_last) ** 0.5} if n_last else {"fde_5s": nan, "rmse_5s": nan}
+    return {"ade": total / max(count, 1), **at5}
 
 
 def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress: bool = True,
