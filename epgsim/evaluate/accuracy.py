@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROWS = ("cv", "vlstm", "no_plan", "epg_mgcn", "epg_mgcn_pair_lib", "epg_mgcn_pair_b5", "epg_mgcn_v3data", "epg_mgcn_v2data",
-        "epg_mgcn_finetuned")
+ROWS = ("cv", "vlstm", "vlstm_finetuned", "no_plan", "no_plan_finetuned", "epg_mgcn", "epg_mgcn_pair_lib", "epg_mgcn_pair_b5",
+        "epg_mgcn_v3data", "epg_mgcn_v2data", "epg_mgcn_finetuned")
 ABLATIONS = {"A1": "G^D", "A2": "+G^V", "A3": "+G^P", "A4": "+G^C", "A5": "+planning-guided prediction",
              "A6": "+category-specific GRU (full)"}
 
@@ -90,6 +90,10 @@ SECTIONS = (
      "Synthetic test set, v3 data (us101_onramp, seeds never used in training): the shipped models"),
     ("ngsim_default", ("eval_ngsim_v3.json", "eval_ngsim_default.json"),
      "Real NGSIM US-101 excerpts, test half (5 distinct scenes): the shipped models"),
+    ("ngsim_finetuned", ("ngsim_finetune_baselines/eval_ngsim.json",),
+     "Real NGSIM US-101 test half: the baselines and the shipped default, zero-shot and fine-tuned on the "
+     "other half (session 17; V-LSTM retrained with session 8's command, its v3 checkpoint not kept; "
+     "ngsim_finetune_baselines/reproduce.sh)"),
     ("synthetic_v3", ("eval_synthetic_v3.json",),
      "Synthetic test set, v3 data: the v3 models (the default of sessions 7-9 as epg_mgcn)"),
     ("ngsim_v3", ("eval_ngsim_v3.json",), "Real NGSIM US-101 test half: the v3 models (the default of sessions 7-9 as epg_mgcn)"),
@@ -122,7 +126,13 @@ def table(d: Path) -> None:
           "its epoch on the five-branch data, `epg_mgcn_v3data` the default of sessions 7-9 (v3 data, one branch",
           "per decision), `epg_mgcn_v2data` that of sessions 1-6. In the shipped sections no_plan is trained",
           "through the two stages of the sessions-10-14 default (results/benchmarks/same_data/) and vlstm on",
-          "the v3 data; in the v3 sections both baselines are the v3 data's.", ""]
+          "the v3 data; in the v3 sections both baselines are the v3 data's.", "",
+          "The real US-101 excerpts (`../shared/data/ngsim_us101_dev`) are split by file (`python -m",
+          "epgsim.evaluate.accuracy split-ngsim`): the distinct files (by content hash) in name order, alternately",
+          "to the fine-tune half (the 1st, 3rd, ...) and the test half; no scene is in both. Zero-shot rows are",
+          "trained on synthetic data only; fine-tuned rows start from their zero-shot checkpoint and train on",
+          "the fine-tune half (`--init`, results/benchmarks/train.yaml's settings, 6 epochs, early-stopped on",
+          "10% of its windows).", ""]
     for key, names, title in SECTIONS:
         rep = _merged(d, names)
         if rep is None:
@@ -163,6 +173,21 @@ def table(d: Path) -> None:
                f"neighbours' two futures differ by {ps['all_m']:.3f} m on average (ADE between them; "
                f"{ps['all_n']} neighbours), {ps['behind_m']:.3f} m behind the ego ({ps['behind_n']}), "
                f"{ps['behind_same_lane_m']:.3f} m behind it in its lane ({ps['behind_same_lane_n']}).", ""]
+    f = d / "ablation_ngsim" / "eval_ablation_ngsim.json"
+    if f.is_file():
+        rep = json.loads(f.read_text())
+        rows = {a: {"zero_shot": _row(rep["models"][a]), "finetuned": _row(rep["models"][f"{a}_finetuned"])}
+                for a in ABLATIONS if a in rep["models"] and f"{a}_finetuned" in rep["models"]}
+        out["ablation_ngsim"] = {"windows": rep["windows"], "models": rows}
+        md += ["## Ablation on the real NGSIM US-101 test half (v3 rows retrained in session 17; "
+               "ablation_ngsim/reproduce.sh)", "",
+               f"`ablation_ngsim/eval_ablation_ngsim.json`: {rep['windows']} windows; zero-shot, and fine-tuned on the "
+               "other half as the default was.", "",
+               "| row | components | ADE zero-shot | RMSE@5s zero-shot | ADE fine-tuned | RMSE@5s fine-tuned |",
+               "|---|---|---|---|---|---|"]
+        md += [f"| {a} | {ABLATIONS[a]} | {r['zero_shot']['ade']:.3f} | {r['zero_shot']['rmse_s']['5']:.3f} | "
+               f"{r['finetuned']['ade']:.3f} | {r['finetuned']['rmse_s']['5']:.3f} |" for a, r in rows.items()]
+        md.append("")
     for key, label in (("ablation_v3", "v3"), ("ablation", "v2")):
         f = d / f"eval_{key}.json"
         if not f.is_file():
