@@ -179,14 +179,24 @@ def table(d: Path) -> None:
         rows = {a: {"zero_shot": _row(rep["models"][a]), "finetuned": _row(rep["models"][f"{a}_finetuned"])}
                 for a in ABLATIONS if a in rep["models"] and f"{a}_finetuned" in rep["models"]}
         out["ablation_ngsim"] = {"windows": rep["windows"], "models": rows}
+        # the same rows on the v3 synthetic test set, and session 8's checkpoints there (reproduction)
+        v3 = {}
+        for tag, name in (("retrained", "ablation_ngsim/eval_ablation_v3_retrained.json"), ("session8", "eval_ablation_v3.json")):
+            if (d / name).is_file():
+                v3[tag] = json.loads((d / name).read_text())["models"]
+        syn = lambda tag, a: f"{v3[tag][a]['ade']:.3f}" if a in v3.get(tag, {}) else "-"  # noqa: E731
         md += ["## Ablation on the real NGSIM US-101 test half (v3 rows retrained in session 17; "
                "ablation_ngsim/reproduce.sh)", "",
                f"`ablation_ngsim/eval_ablation_ngsim.json`: {rep['windows']} windows; zero-shot, and fine-tuned on the "
-               "other half as the default was.", "",
-               "| row | components | ADE zero-shot | RMSE@5s zero-shot | ADE fine-tuned | RMSE@5s fine-tuned |",
-               "|---|---|---|---|---|---|"]
+               "other half as the default was. The last two columns: the same retrained rows on the v3 synthetic test "
+               "set (`ablation_ngsim/eval_ablation_v3_retrained.json`), and session 8's checkpoints of the same command "
+               "there (`eval_ablation_v3.json`).", "",
+               "| row | components | ADE zero-shot | RMSE@5s zero-shot | ADE fine-tuned | RMSE@5s fine-tuned "
+               "| v3 synthetic ADE | session 8's |",
+               "|---|---|---|---|---|---|---|---|"]
         md += [f"| {a} | {ABLATIONS[a]} | {r['zero_shot']['ade']:.3f} | {r['zero_shot']['rmse_s']['5']:.3f} | "
-               f"{r['finetuned']['ade']:.3f} | {r['finetuned']['rmse_s']['5']:.3f} |" for a, r in rows.items()]
+               f"{r['finetuned']['ade']:.3f} | {r['finetuned']['rmse_s']['5']:.3f} | {syn('retrained', a)} | "
+               f"{syn('session8', a)} |" for a, r in rows.items()]
         md.append("")
     for key, label in (("ablation_v3", "v3"), ("ablation", "v2")):
         f = d / f"eval_{key}.json"
