@@ -226,7 +226,7 @@ def bench_branch_tail(scenario: str | Path, seeds: tuple[int, ...] = (101, 102),
     draws alone (SUMO draws per lane, front to back, so a removed vehicle shifts those behind it)."""
     import numpy as np
 
-    from epgsim.branches import BranchRunner
+    from epgsim.branching import BranchRunner
     from epgsim.loop import FAR_AHEAD_M, start_counterfactual_step
     from epgsim.evaluate.scoring import best_plan
     from planners.base import load_planner
@@ -326,7 +326,7 @@ def bench_noise(scenario: str | Path, seeds: tuple[int, ...] = (101, 102, 103), 
     expected effect, about 1/sqrt(2) of it (for Gaussian noise exactly)."""
     import numpy as np
 
-    from epgsim.branches import BranchRunner
+    from epgsim.branching import BranchRunner
     from epgsim.loop import start_counterfactual_step
     from planners.base import load_planner
 
@@ -401,14 +401,14 @@ def _lateral_stats(scenes) -> tuple[int, int, float]:
 
 def bench_reload(scenario: str | Path, seeds: tuple[int, ...] = (101, 102), seconds: float = 30.0,
                  every_s: float = 1.0, log: Callable[[str], None] = print) -> dict:
-    """Why `epgsim run` branches by fork (`epgsim.nodes`): the run world's traffic, the ego
+    """Why `epgsim run` branches by fork (`epgsim.branching.nodes`): the run world's traffic, the ego
     keeping, played without interruption in a node and, in this process, with a save and
     reload (`SumoBackend.rebase`) every ``every_s``, as a closed loop on state files does at
     every decision. SUMO restarts a lane change under way after a reload (eclipse-sumo/sumo
     #2380): counted are the other vehicles' lane switches and lateral moves over 0.3 m in one
     0.2 s step in the vehicles the Scenes hold (within 100 m of the ego)."""
     from epgsim.loop import run_backend
-    from epgsim.nodes import NodeRunner
+    from epgsim.branching.nodes import NodeRunner
 
     sc = load_scenario(scenario)
     n = round(seconds / STEP_S)

@@ -251,7 +251,7 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
             workers: int | None) -> int:
     """The what-if at one moment: drive with `keep` until --at, then predict and play every plan."""
     from epgsim import report as R
-    from epgsim.branches import make_runner
+    from epgsim.branching import make_runner
     from epgsim.loop import counterfactual_step, run_backend
     from epgsim.sim import KEEP, STEP_S
     from planners.base import load_planner
@@ -268,7 +268,7 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
     try:
         first = runner.reset(backend, seed)
         scenes = [first.result()]
-        live = first.handle()  # SUMO: a live simulation in another process (`epgsim.nodes`)
+        live = first.handle()  # SUMO: a live simulation in another process (`epgsim.branching.nodes`)
         n = round(at_s / STEP_S)
         if n:
             scenes.extend(runner.advance(live, [KEEP] * n).result())
@@ -383,7 +383,7 @@ def train(data, config_file, out, model, epochs, max_windows, seed, resume, init
 def eval_cmd(checkpoints, data, json_out, plots, max_windows) -> int:
     """ADE, FDE and RMSE at 1-5 s of the checkpoint(s) and constant velocity, side by side."""
     from epgsim.data.dataset import open_windows
-    from epgsim.evaluate.prediction import cv_predictor, evaluate, format_table, plot_error_vs_horizon, torch_predictor
+    from epgsim.predict.evaluation import cv_predictor, evaluate, format_table, plot_error_vs_horizon, torch_predictor
     from epgsim.predict import checkpoint as ck
     from epgsim.predict.train import subsample
 

@@ -24,26 +24,20 @@ from typing import Callable
 
 import numpy as np
 
-from epgsim.branches import BranchRunner, make_runner
+from epgsim.branching import BranchRunner, make_runner
 from epgsim.data.tracks import Tracks
 from epgsim.data.windows import N_FUTURE, N_HISTORY, Window, neighbours, to_local
 from epgsim.evaluate import safety as S
 from epgsim.evaluate.braking import apply_bounds, braking_bounds
 from epgsim.evaluate.entrants import far_lane_entrants
 from epgsim.evaluate.scoring import best_plan, plan_score
+from epgsim.perception import PERCEPTION_RADIUS_M, SAFETY_RADIUS_M, perceived_traffic
 from epgsim.scenario import Scenario
 from epgsim.sim import KEEP, STEP_S, Scene, make_backend
 from planners.base import Planner, check_plans, takes_traffic
 from planners.library import EgoPlan
 
 SELECTORS = ("epg_mgcn", "cv", "keep", "oracle")
-SAFETY_RADIUS_M = 60.0  # true safety is judged against every vehicle this close to the ego at t0
-#: what the ego perceives [m along the road, ahead and behind]: the planner's traffic and the
-#: vehicles of the predicted safety check. The predictors see only their window (+/-27.4 m, the
-#: paper's +/-90 ft); a perceived vehicle outside it is extrapolated at constant velocity.
-#: Without it a slow leader 30-60 m ahead is invisible to the plan and its predicted safety,
-#: and an ego at 17 m/s closes 30 m on a stopped car in under 2 s.
-PERCEPTION_RADIUS_M = SAFETY_RADIUS_M
 #: the world of `epgsim run` / `epgsim compare` (SUMO): vehicles this far [m] behind the ego are
 #: taken out (`SumoBackend.prune_behind_m`). A vehicle 300 m behind would need 55 m/s more
 #: than the ego to reach the 27 m neighbourhood within the 5 s horizon; in the default scenario
@@ -54,7 +48,7 @@ SCENE_RADIUS_M = SAFETY_RADIUS_M + 40.0
 #: the run world's branch tails: after the replanning period (the part of a branch that the
 #: main line may go on from), a counterfactual branch takes out the vehicles whose front bumper
 #: is this far [m] ahead of where the ego was at the decision (`SumoBackend.far_ahead_m`,
-#: `epgsim.branches.play`'s ``narrow_at``). Vehicles only move forward, and in the 5 s horizon
+#: `epgsim.branching.play`'s ``narrow_at``). Vehicles only move forward, and in the 5 s horizon
 #: an ego below 46 m/s ends less than 230 m on, with its Scene reaching 120 m further: no
 #: vehicle taken out could have been in a Scene of the branch. It saves about two thirds of the
 #: tail's SUMO steps (most of the ~400 vehicles are the queue ahead at the bottleneck). Every
@@ -71,21 +65,8 @@ def run_backend(scenario: Scenario):
     far ahead in the tails of the counterfactual branches (`FAR_AHEAD_M`), Scenes of the
     vehicles within 100 m of the ego."""
     backend = make_backend(scenario, collisions="ego")
-    if hasattr(backend, "prune_behind_m"):
-        backend.prune_behind_m = PRUNE_BEHIND_M
-        backend.far_ahead_m = FAR_AHEAD_M
-        backend.scene_radius_m = SCENE_RADIUS_M
+    backend.configure_closed_loop(PRUNE_BEHIND_M, FAR_AHEAD_M, SCENE_RADIUS_M)
     return backend
-
-def perceived_traffic(scene: Scene, radius_m: float = PERCEPTION_RADIUS_M) -> Scene:
-    """The vehicles within ``radius_m`` along the road of the ego in ``scene`` (world frame,
-    the ego not among them: ``ego_id`` -1), as a planner's ``traffic`` (`planners.base.Planner`)."""
-    e = scene.ego_index
-    near = (np.abs(scene.xy[:, 0] - scene.xy[e, 0]) <= radius_m) & (scene.ids != scene.ego_id)
-    return Scene(t=scene.t, ids=scene.ids[near], category=scene.category[near], xy=scene.xy[near],
-                 velocity=scene.velocity[near], heading=scene.heading[near], size=scene.size[near],
-                 lane=scene.lane[near], ego_id=-1)
-
 
 @dataclass(frozen=True)
 class OutsideWindow:
@@ -197,7 +178,7 @@ class PendingStep:
             except Exception:  # the branch itself failed: nothing to discard
                 continue
             if snap is not None:
-                (snap.discard if hasattr(snap, "discard") else snap.close)()
+                snap.discard()
         self._pending.clear()
 
 
@@ -229,8 +210,7 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
         try:
             for _ in plans:
                 handles.append(backend.branch())
-                if hasattr(handles[-1], "scene_radius_m"):
-                    handles[-1].scene_radius_m = SCENE_RADIUS_M
+                handles[-1].configure_closed_loop(PRUNE_BEHIND_M, FAR_AHEAD_M, SCENE_RADIUS_M)
             played = runner.submit_group(handles, [p.commands for p in plans],
                                          [snapshot_at if n in keep_state else None for n in names],
                                          narrow_at=snapshot_at)
@@ -410,16 +390,8 @@ class _Group:
 
 def _continue_from(backend, snap, last: bool):
     """The handle of a group that goes on from ``snap`` (a snapshot of one of ``backend``'s
-    branches). SUMO: ``backend`` (or, while other groups still need it, a sibling) adopts the
-    snapshot, so the work directory's lifetime stays with the handles that own it."""
-    if hasattr(backend, "adopt"):
-        h = backend if last else backend.branch()
-        h.adopt(snap)
-        snap.close()
-        return h
-    if last:
-        backend.close()
-    return snap
+    branches): `Backend.continue_from`."""
+    return backend.continue_from(snap, last)
 
 
 @dataclass
@@ -444,8 +416,8 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
     the workers busy. Decisions come out in time order, the oracle's group first at each time.
 
     predictors: by name, or a function that loads them (called while another process warms the
-    traffic up). workers: simulation jobs at once (`epgsim.branches.make_runner`; on SUMO the
-    world lives in forked node processes, `epgsim.nodes`). The result does not depend on it.
+    traffic up). workers: simulation jobs at once (`epgsim.branching.make_runner`; on SUMO the
+    world lives in forked node processes, `epgsim.branching.nodes`). The result does not depend on it.
     The world is `run_backend`'s.
     """
     decisions: list[Decision] = []

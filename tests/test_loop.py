@@ -433,7 +433,7 @@ def test_braking_makes_the_follower_brake_truly_and_in_the_trained_forecast():
     moves it back as well, by a like amount; constant velocity, blind to the plan, does not."""
     from backend_checks import TINY_ONRAMP
 
-    from epgsim.branches import make_runner
+    from epgsim.branching import make_runner
     from epgsim.cli import _predictors
     from epgsim.loop import counterfactual_step, run_backend
     from epgsim.sim import KEEP

@@ -1,11 +1,11 @@
-"""Live simulation nodes (`epgsim.nodes`): branches by fork are exact, a main line that goes on
+"""Live simulation nodes (`epgsim.branching.nodes`): branches by fork are exact, a main line that goes on
 through branch continuations is one uninterrupted simulation (lane changes under way and all),
 and a failing branch is reported with nothing left running."""
 
 import numpy as np
 import pytest
 
-from epgsim import nodes
+from epgsim.branching import nodes
 from epgsim.scenario import parse_scenario
 from epgsim.sim.base import EgoCommand, KEEP
 from epgsim.sim.sumo import SumoBackend

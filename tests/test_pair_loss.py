@@ -117,7 +117,7 @@ def test_eval_reports_the_offline_plan_effect():
     """`epgsim eval`'s plan_effect: agent 2 (behind the ego, x = -12 m) moves 2 m in the branch,
     agent 1 (ahead) not at all. CV ignores the plan: share 1; the truth: 0; a predictor of half
     the effect: 0.5."""
-    from epgsim.evaluate.prediction import cv_predictor, evaluate, format_table
+    from epgsim.predict.evaluation import cv_predictor, evaluate, format_table
 
     a = straight_window([20.0, 18.0, 22.0])
     ws = [a, twin(a, -2.0, agent=2), straight_window([15.0, 14.0, 16.0])]

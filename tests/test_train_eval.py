@@ -11,7 +11,7 @@ from epgsim.cli import main
 from epgsim.data.shards import write_shard
 from epgsim.data.windows import Window
 from epgsim.evaluate import metrics as M
-from epgsim.evaluate.prediction import cv_predictor, evaluate, torch_predictor
+from epgsim.predict.evaluation import cv_predictor, evaluate, torch_predictor
 from epgsim.predict import checkpoint as ck
 from epgsim.predict.train import TrainConfig, train
 
@@ -62,7 +62,7 @@ def test_eval_counts_errors_of_a_wrong_predictor():
 def test_predict_all_keeps_the_windows_order_across_scene_sizes():
     # windows of 3, 1 and 2 agents: predict_all batches them sorted by size, each padded to its
     # own largest scene; every row must come back where its window was
-    from epgsim.evaluate.prediction import predict_all
+    from epgsim.predict.evaluation import predict_all
 
     ws = [straight_window([20.0, 18.0, 22.0]), straight_window([15.0], cat=(0,)),
           straight_window([10.0, 12.5], cat=(0, 2), kind="planned")]
@@ -110,7 +110,7 @@ def test_train_lowers_loss_checkpoint_round_trip_and_resume(tmp_path):
     # with the best epoch's 5 s errors, as `epgsim eval` computes them from the checkpoint on
     # the validation split
     from epgsim.data.dataset import open_windows, split_by_episode
-    from epgsim.evaluate.prediction import evaluate, torch_predictor
+    from epgsim.predict.evaluation import evaluate, torch_predictor
 
     best = min(h, key=lambda e: e["val_ade"])
     assert extra["val"]["fde_5s"] == best["val_fde_5s"] and extra["val"]["rmse_5s"] == best["val_rmse_5s"]

@@ -17,7 +17,7 @@ An episode (deterministic in scenario and seed):
    per plan of the scenario's library, each realised as the closed loop realises its candidates,
    `_library_windows`). On SUMO a branch plays in a forked child of the live simulation
    (`play_branch`), never from a saved state: a reload restarts the other vehicles' lane
-   changes under way (`epgsim.nodes`), in the branch and in the main line alike;
+   changes under way (`epgsim.branching.nodes`), in the branch and in the main line alike;
 4. windows (`epgsim.data.windows`): the ego's at every frame of the main line (``planned`` when
    its 5 s future contains a drawn plan, else ``natural``), one per branch (``planned``), and
    ``natural`` windows of the other vehicles near the ego (any vehicle with a full window can
@@ -32,9 +32,10 @@ from typing import Sequence
 
 import numpy as np
 
-from epgsim.branches import _collect, fork_call
+from epgsim.branching.forking import collect, fork_call
 from epgsim.data.tracks import Tracks
 from epgsim.data.windows import N_FUTURE, N_HISTORY, Window, cut_windows
+from epgsim.perception import perceived_traffic
 from epgsim.scenario import Scenario
 from epgsim.sim import STEP_S, EgoCommand, Scene, make_backend
 from planners.library import KINDS, Plan, random_plan
@@ -149,8 +150,8 @@ def run_episode(scenario: Scenario, seed: int) -> list[Window]:
 
 
 def _forks(backend) -> bool:
-    """Whether this backend's branches play in forked children (SUMO where ``fork`` exists)."""
-    return getattr(backend, "name", None) == "sumo" and hasattr(os, "fork")
+    """Whether this backend's branches play in forked children (`Backend.forks_live`, where ``fork`` exists)."""
+    return backend.forks_live and hasattr(os, "fork")
 
 
 def play_branch(backend, commands: Sequence[EgoCommand]) -> list[Scene]:
@@ -164,7 +165,7 @@ def play_branch(backend, commands: Sequence[EgoCommand]) -> list[Scene]:
             return [b.step(c) for c in commands]
         finally:
             b.close()
-    return _collect(*fork_call(lambda _w: [backend.step(c) for c in commands]))
+    return collect(*fork_call(lambda _w: [backend.step(c) for c in commands]))
 
 
 def _branch_window(backend, scenes: list[Scene], rng, n_lanes: int, scene_id: str) -> list[Window]:
@@ -181,7 +182,6 @@ def _library_windows(backend, scenes: list[Scene], s: Scenario, scene_id: str) -
     """One planned window per plan of the scenario's library, all with the main line's history:
     each plan realised from the ego's state with the perceived traffic and played on its own
     branch for 5 s, exactly as `epgsim.loop` plays its candidate plans."""
-    from epgsim.loop import perceived_traffic
     from planners.base import LibraryPlanner
 
     plans = LibraryPlanner(s).propose(None, backend.ego_state, backend.road_geometry, backend.limits,
@@ -235,7 +235,7 @@ def bare_episode(scenario: Scenario, seed: int) -> None:
             if k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps:
                 for _ in range(branches_per_decision(s)):
                     if forks:  # as `play_branch` plays them
-                        _collect(*fork_call(lambda _w: [backend.bare_step() for _ in range(N_FUTURE)]))
+                        collect(*fork_call(lambda _w: [backend.bare_step() for _ in range(N_FUTURE)]))
                         continue
                     b = backend.branch()
                     for _ in range(N_FUTURE):

@@ -34,7 +34,7 @@ import numpy as np
 
 from epgsim.atomic import write_text
 from epgsim.data.tracks import Tracks
-from epgsim.sim.base import Category
+from epgsim.core import STEP_S, Category
 
 #: metres per foot (exact)
 FT = 0.3048
@@ -190,7 +190,7 @@ def iter_ngsim_files(path: str | os.PathLike) -> Iterator[Path]:
 
 
 def read_ngsim_csv(path_or_paths: str | os.PathLike | Iterable[str | os.PathLike],
-                   target_dt_s: float | None = 0.2, n_lanes: int | None = None,
+                   target_dt_s: float | None = STEP_S, n_lanes: int | None = None,
                    lane_width_m: float = NGSIM_LANE_WIDTH_M, **kwargs) -> list[Tracks]:
     """Read NGSIM CSV files into one `Tracks` per file (a file is one scene).
 
@@ -209,7 +209,7 @@ def read_ngsim_csv(path_or_paths: str | os.PathLike | Iterable[str | os.PathLike
     return out
 
 
-def read_ngsim_file(path: str | os.PathLike, target_dt_s: float | None = 0.2,
+def read_ngsim_file(path: str | os.PathLike, target_dt_s: float | None = STEP_S,
                     n_lanes: int | None = None, lane_width_m: float = NGSIM_LANE_WIDTH_M,
                     heading_window_s: float = 0.4, min_heading_speed_mps: float = 1.0) -> Tracks:
     """One NGSIM CSV file -> `Tracks` in the world frame (metres, centres), ``ego_id = -1``.

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from epgsim.sim.base import Scene
+from epgsim.core import STEP_S, Scene
 
 
 @dataclass(frozen=True)
@@ -35,7 +35,7 @@ class Tracks:
     heading: np.ndarray
     lane: np.ndarray
     valid: np.ndarray
-    dt_s: float = 0.2
+    dt_s: float = STEP_S
     ego_id: int = 0
     collisions: int = 0
     teleports: int = 0
@@ -49,7 +49,7 @@ class Tracks:
         return int(self.ids.shape[0])
 
     @classmethod
-    def from_scenes(cls, scenes: list[Scene], dt_s: float = 0.2) -> "Tracks":
+    def from_scenes(cls, scenes: list[Scene], dt_s: float = STEP_S) -> "Tracks":
         if not scenes:
             raise ValueError("no scenes to stack")
         all_ids = np.unique(np.concatenate([s.ids for s in scenes]))  # sorted: a Scene's columns by bisection

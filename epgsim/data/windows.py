@@ -20,12 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from epgsim.data.tracks import Tracks
-from epgsim.sim.base import STEP_S
+from epgsim.core import N_FUTURE, N_HISTORY, STEP_S
 
-#: history points including the current one (3 s at 5 Hz)
-N_HISTORY = 16
-#: future points after the current one (5 s at 5 Hz)
-N_FUTURE = 25
 #: +/-90 ft
 NEIGHBOUR_LONGITUDINAL_M = 27.43
 WINDOW_KINDS = ("natural", "planned")

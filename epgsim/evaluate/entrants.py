@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from epgsim.sim.ego import min_jerk
+from epgsim.core import min_jerk
 
 
 def far_lane_entrants(plans_local: np.ndarray, xy0: np.ndarray, v0: np.ndarray, lane_width_m: float,

@@ -60,7 +60,8 @@ from __future__ import annotations
 
 import numpy as np
 
-DT_S = 0.2
+from epgsim.core import STEP_S
+
 TTC_THRESHOLD_S = 0.95  # nuPlan's time-to-collision bound
 TTC_HORIZON_S = 5.0
 STOPPED_MPS = 0.05  # nuPlan: no TTC while the ego is stopped
@@ -83,7 +84,7 @@ _EPS = 1e-9  # slack on the comfort bounds for floating-point noise
 # ----------------------------------------------------------------------------- kinematics
 
 
-def velocity(xy: np.ndarray, dt: float = DT_S, valid: np.ndarray | None = None) -> np.ndarray:
+def velocity(xy: np.ndarray, dt: float = STEP_S, valid: np.ndarray | None = None) -> np.ndarray:
     """(..., T, 2) [m/s] from (..., T, 2) positions: central differences, one-sided where only
     one neighbour is valid, NaN where neither is (or the point itself is invalid)."""
     xy = np.asarray(xy, float)
@@ -224,7 +225,7 @@ def _prep(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading, o
 
 
 def overlap_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading=None,
-                    others_heading=None, dt: float = DT_S) -> np.ndarray:
+                    others_heading=None, dt: float = STEP_S) -> np.ndarray:
     """(N, T) bool: agent i's footprint overlaps the ego's at step s (and i is valid there)."""
     e, es, o, os_, v, eh, oh = _prep(ego_xy, ego_size, others_xy, others_size, others_valid,
                                      ego_heading, others_heading, dt)
@@ -233,7 +234,7 @@ def overlap_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego_
 
 
 def collision(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading=None,
-              others_heading=None, dt: float = DT_S) -> tuple[bool, int, int]:
+              others_heading=None, dt: float = STEP_S) -> tuple[bool, int, int]:
     """(collided, first timeline step with an overlap or -1, index of the agent then or -1;
     the lowest index when several overlap at that step)."""
     hit = overlap_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading,
@@ -251,7 +252,7 @@ def _first_overlap(hit: np.ndarray) -> tuple[bool, int, int]:
 
 
 def at_fault_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading=None,
-                     others_heading=None, dt: float = DT_S, ego_vel=None, others_vel=None) -> np.ndarray:
+                     others_heading=None, dt: float = STEP_S, ego_vel=None, others_vel=None) -> np.ndarray:
     """(N, T) bool: an overlap with agent i STARTS at step s and the ego is at fault for it.
 
     In the spirit of nuPlan's at-fault collisions, with the road axes (x along the road): never
@@ -306,7 +307,7 @@ def _lateral_contact(pen_lon: np.ndarray, pen_lat: np.ndarray, valid: np.ndarray
 
 
 def ttc_profile(ego_xy, ego_size, others_xy, others_size, others_valid, ego_heading=None,
-                others_heading=None, dt: float = DT_S, ego_vel=None, others_vel=None,
+                others_heading=None, dt: float = STEP_S, ego_vel=None, others_vel=None,
                 horizon_s: float = TTC_HORIZON_S, front_only: bool = True) -> np.ndarray:
     """(N, T) [s] time to collision with agent i projected from step s (module docstring);
     inf where none within ``horizon_s``, where i is invalid, or (``front_only``) where i's
@@ -370,7 +371,7 @@ def _follower_decel(e, es, o, os_, v, dt: float) -> np.ndarray:
     return np.maximum(0.0, np.where(ok, -acc, -np.inf).max(axis=(-2, -1)))
 
 
-def gap_profile(ego_xy, ego_size, others_xy, others_size, others_valid, dt: float = DT_S) -> np.ndarray:
+def gap_profile(ego_xy, ego_size, others_xy, others_size, others_valid, dt: float = STEP_S) -> np.ndarray:
     """(N, T) [m] bumper-to-bumper gap |dx| - (l_ego + l_i) / 2 to agent i in the ego's corridor
     (|dy| < (w_ego + w_i) / 2), ahead or behind; inf where i is out of the corridor or invalid."""
     e, es, o, os_, v, _, _ = _prep(ego_xy, ego_size, others_xy, others_size, others_valid,
@@ -378,13 +379,13 @@ def gap_profile(ego_xy, ego_size, others_xy, others_size, others_valid, dt: floa
     return _gaps(e, es, o, os_, v)
 
 
-def min_gap(ego_xy, ego_size, others_xy, others_size, others_valid, dt: float = DT_S) -> float:
+def min_gap(ego_xy, ego_size, others_xy, others_size, others_valid, dt: float = STEP_S) -> float:
     """Smallest entry of `gap_profile` [m] (negative: footprints overlap); inf when none."""
     g = gap_profile(ego_xy, ego_size, others_xy, others_size, others_valid, dt)
     return float(g.min()) if g.size else float("inf")
 
 
-def max_follower_decel(ego_xy, ego_size, others_xy, others_size, others_valid, dt: float = DT_S) -> float:
+def max_follower_decel(ego_xy, ego_size, others_xy, others_size, others_valid, dt: float = STEP_S) -> float:
     """Largest deceleration [m/s^2, >= 0] of any agent behind the ego (centre dx < 0) in its
     corridor: minus the second difference of the agent's x at interior steps where it and both
     neighbours are valid. 0 when there is no follower or none brakes."""
@@ -401,7 +402,7 @@ def progress(ego_xy, ego_xy0=None) -> float:
     return float(ego_xy[-1, 0] - x0)
 
 
-def comfort(ego_xy, dt: float = DT_S, ego_heading=None, window: int = JERK_WINDOW) -> dict:
+def comfort(ego_xy, dt: float = STEP_S, ego_heading=None, window: int = JERK_WINDOW) -> dict:
     """Comfort of the ego path (T, 2) (prepend the current position for the first step).
 
     Accelerations at the T - 2 interior steps (second differences), split along / across the
@@ -473,7 +474,7 @@ def _heading_on(heading, F: int, T: int, lead: tuple) -> np.ndarray | None:
 
 def plan_safety(ego_future, ego_size, others_future, others_size, others_valid, *,
                 ego_xy0=None, others_xy0=None, ego_v0=None, others_v0=None,
-                ego_heading=None, others_heading=None, dt: float = DT_S,
+                ego_heading=None, others_heading=None, dt: float = STEP_S,
                 ttc_threshold_s: float = TTC_THRESHOLD_S, ttc_horizon_s: float = TTC_HORIZON_S) -> dict:
     """Every check of this module for one plan.
 
@@ -500,7 +501,7 @@ def plan_safety(ego_future, ego_size, others_future, others_size, others_valid, 
         ttc_threshold_s=ttc_threshold_s, ttc_horizon_s=ttc_horizon_s)[0]
 
 
-def plan_comfort(ego_future, ego_xy0=None, dt: float = DT_S) -> list[dict]:
+def plan_comfort(ego_future, ego_xy0=None, dt: float = STEP_S) -> list[dict]:
     """`comfort` of each of K plans (K, F, 2), on `plan_safety_batch`'s timeline (``ego_xy0``,
     the current position, prepended when given; headings from the motion): its ``comfort``."""
     ego_future = np.asarray(ego_future, float)
@@ -512,7 +513,7 @@ def plan_comfort(ego_future, ego_xy0=None, dt: float = DT_S) -> list[dict]:
 
 def plan_safety_batch(ego_future, ego_size, others_future, others_size, others_valid, *,
                       ego_xy0=None, others_xy0=None, ego_v0=None, others_v0=None,
-                      ego_heading=None, others_heading=None, dt: float = DT_S,
+                      ego_heading=None, others_heading=None, dt: float = STEP_S,
                       ttc_threshold_s: float = TTC_THRESHOLD_S, ttc_horizon_s: float = TTC_HORIZON_S,
                       ego_comfort: list[dict] | None = None) -> list[dict]:
     """`plan_safety` for K plans of one ego among the same N agents, in one vectorised pass

@@ -15,6 +15,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import torch
 
+from epgsim.core import N_FUTURE, STEP_S
 from epgsim.predict.baselines import CV_ACCEL_NOISE_MPS2, CV_POS_NOISE_M, constant_velocity_kalman
 
 WINDOW_INPUTS = ("history", "history_valid", "category")
@@ -57,7 +58,7 @@ def window_arrays(window) -> dict[str, np.ndarray]:
     return dict(history=history, history_valid=valid, category=category, agent_mask=mask)
 
 
-def as_plans(plans, future_steps: int = 25) -> np.ndarray:
+def as_plans(plans, future_steps: int = N_FUTURE) -> np.ndarray:
     """(K, F, 2) float64 from an array (K, F, 2), a single plan (F, 2) or a sequence of plans."""
     p = np.asarray(plans, dtype=float)
     if p.ndim == 2:
@@ -157,7 +158,7 @@ class ConstantVelocityPredictor:
     """The paper's CV baseline as a `Predictor` (`constant_velocity_kalman`); the same
     prediction for every plan, row 0 = the plan."""
 
-    def __init__(self, future_steps: int = 25, dt_s: float = 0.2,
+    def __init__(self, future_steps: int = N_FUTURE, dt_s: float = STEP_S,
                  accel_noise_mps2: float = CV_ACCEL_NOISE_MPS2, pos_noise_m: float = CV_POS_NOISE_M):
         self.future_steps, self.dt_s = future_steps, dt_s
         self.accel_noise_mps2, self.pos_noise_m = accel_noise_mps2, pos_noise_m

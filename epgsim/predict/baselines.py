@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from epgsim.core import N_FUTURE
 from epgsim.predict.layers import POS_SCALE_M, VEL_SCALE_MPS
 
 #: CV filter defaults: white-noise acceleration [m/s^2] and position noise [m] (1 sigma)
@@ -22,7 +23,7 @@ CV_ACCEL_NOISE_MPS2 = 1.0
 CV_POS_NOISE_M = 0.3
 
 
-def constant_velocity_kalman(history: np.ndarray, history_valid: np.ndarray, future_steps: int = 25,
+def constant_velocity_kalman(history: np.ndarray, history_valid: np.ndarray, future_steps: int = N_FUTURE,
                              dt_s: float = 0.2, accel_noise_mps2: float = CV_ACCEL_NOISE_MPS2,
                              pos_noise_m: float = CV_POS_NOISE_M) -> np.ndarray:
     """Constant-velocity Kalman filter over each agent's history, then CV extrapolation.
@@ -95,7 +96,7 @@ class VLSTMConfig:
 
     hidden: int = 64
     history_steps: int = 16
-    future_steps: int = 25
+    future_steps: int = N_FUTURE
     dt_s: float = 0.2
 
     def __post_init__(self) -> None:

@@ -52,7 +52,8 @@ from __future__ import annotations
 
 import numpy as np
 
-DT_S = 0.2
+from epgsim.core import STEP_S
+
 DISTANCE_THRESHOLD_M = 10.0
 PLAN_BETA_DEG = 20.0
 STOP_SPEED_MPS = 0.1
@@ -68,7 +69,7 @@ def node_valid(history_valid: np.ndarray, agent_mask: np.ndarray | None = None) 
     return v
 
 
-def moving_direction(history: np.ndarray, valid: np.ndarray, dt_s: float = DT_S,
+def moving_direction(history: np.ndarray, valid: np.ndarray, dt_s: float = STEP_S,
                      stop_speed_mps: float = STOP_SPEED_MPS) -> np.ndarray:
     """(..., N, T, 2) unit moving directions (module docstring: forward displacement, else
     backward, else / when stopped +x)."""
@@ -113,7 +114,7 @@ def distance_graph(history: np.ndarray, valid: np.ndarray,
 
 
 def visibility_graph(history: np.ndarray, valid: np.ndarray,
-                     directions: np.ndarray | None = None, dt_s: float = DT_S,
+                     directions: np.ndarray | None = None, dt_s: float = STEP_S,
                      stop_speed_mps: float = STOP_SPEED_MPS) -> np.ndarray:
     """Eqs. 5-6: (..., T, N, N), ``e_ij = cos(alpha_ij) / ||d_ij||`` if j is ahead of i.
 
@@ -129,7 +130,7 @@ def visibility_graph(history: np.ndarray, valid: np.ndarray,
 
 def planning_graph(history: np.ndarray, valid: np.ndarray, ego_plan: np.ndarray,
                    beta_deg: float = PLAN_BETA_DEG, directions: np.ndarray | None = None,
-                   dt_s: float = DT_S, stop_speed_mps: float = STOP_SPEED_MPS) -> np.ndarray:
+                   dt_s: float = STEP_S, stop_speed_mps: float = STOP_SPEED_MPS) -> np.ndarray:
     """Eqs. 7-8: (..., T, N, N) with nonzero entries only in column 0: ``E[..., t, i, 0] = 1``
     when agent i (i >= 1) moves within +/- ``beta_deg`` of the ego's planned final position.
 
@@ -178,7 +179,7 @@ def hop_matrices(normalized: np.ndarray, n_hops: int = 2) -> np.ndarray:
 def build_graphs(history: np.ndarray, history_valid: np.ndarray, category: np.ndarray,
                  ego_plan: np.ndarray, agent_mask: np.ndarray | None = None,
                  distance_threshold_m: float = DISTANCE_THRESHOLD_M,
-                 beta_deg: float = PLAN_BETA_DEG, dt_s: float = DT_S,
+                 beta_deg: float = PLAN_BETA_DEG, dt_s: float = STEP_S,
                  stop_speed_mps: float = STOP_SPEED_MPS) -> dict[str, np.ndarray]:
     """All four raw adjacencies {name: (..., T, N, N)} (un-normalised, zero diagonal)."""
     valid = node_valid(history_valid, agent_mask)

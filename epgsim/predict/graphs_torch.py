@@ -8,16 +8,16 @@ import math
 
 import torch
 
+from epgsim.core import STEP_S
 from epgsim.predict.graphs import (
     DISTANCE_THRESHOLD_M,
-    DT_S,
     MIN_DISTANCE_M,
     PLAN_BETA_DEG,
     STOP_SPEED_MPS,
 )
 
 
-def moving_direction(history: torch.Tensor, valid: torch.Tensor, dt_s: float = DT_S,
+def moving_direction(history: torch.Tensor, valid: torch.Tensor, dt_s: float = STEP_S,
                      stop_speed_mps: float = STOP_SPEED_MPS) -> torch.Tensor:
     """(..., N, T, 2) unit moving directions."""
     step = history[..., 1:, :] - history[..., :-1, :]

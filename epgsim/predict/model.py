@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from epgsim.core import N_FUTURE, N_HISTORY, STEP_S
 from epgsim.predict import graphs_torch as gt
 from epgsim.predict.layers import (
     POS_SCALE_M,
@@ -76,10 +77,10 @@ class ModelConfig:
     hidden: int = 32
     n_blocks: int = 2
     n_hops: int = 2
-    history_steps: int = 16
-    future_steps: int = 25
+    history_steps: int = N_HISTORY
+    future_steps: int = N_FUTURE
     n_categories: int = 3
-    dt_s: float = 0.2
+    dt_s: float = STEP_S
     distance_threshold_m: float = 10.0
     plan_beta_deg: float = 20.0
     stop_speed_mps: float = 0.1

@@ -194,8 +194,8 @@ def pair_loss(model, windows: list, groups: list, gen: torch.Generator, n: int) 
 def validation_plan_effect(model, windows: list, groups: list) -> tuple[float, float]:
     """(mean plan-effect error, mean true plan effect) [m] over the neighbours of every
     non-reference window of ``groups``: `epgsim eval`'s offline measure
-    (`epgsim.evaluate.prediction.plan_effect`, all neighbours)."""
-    from epgsim.evaluate.prediction import plan_effect, torch_predictor
+    (`epgsim.predict.evaluation.plan_effect`, all neighbours)."""
+    from epgsim.predict.evaluation import plan_effect, torch_predictor
 
     r = plan_effect({"m": torch_predictor(model)}, windows, groups)["m"]["all"]  # puts the model in eval mode
     model.train()
@@ -213,7 +213,7 @@ def validation_metrics(model, windows: list, batch_size: int) -> dict[str, float
     and ``rmse_5s`` [m] (mean and root mean square error at 5 s, step 25 of the future as in
     `epgsim.evaluate.metrics`, over agents valid there; NaN where none is). The
     windows go in batches sorted by their number of agents, each padded to its own largest scene
-    (as `epgsim.evaluate.prediction.predict_all`: the same result, a fraction of the padding)."""
+    (as `epgsim.predict.evaluation.predict_all`: the same result, a fraction of the padding)."""
     from epgsim.data.dataset import collate_windows
 
     model.eval()

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from epgsim.sim.base import STEP_S, EgoCommand, Scene
+from epgsim.core import STEP_S, EgoCommand, Scene, min_jerk
 
 
 @dataclass(frozen=True)
@@ -47,13 +47,6 @@ class RoadGeometry:
         """Lane index from lateral position; ``n_lanes`` for the area right of the mainline."""
         lane = np.floor(self.n_lanes - np.asarray(y, dtype=float) / self.lane_width_m)
         return np.clip(lane, 0, self.n_lanes).astype(np.int16)
-
-
-def min_jerk(u):
-    """The minimum-jerk blend s(u) = 10 u^3 - 15 u^4 + 6 u^5 on u clipped to [0, 1] (a float or
-    an array): the ego's lane-change profile, and the entrants' of `epgsim.evaluate.entrants`."""
-    u = np.clip(u, 0.0, 1.0)
-    return u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
 
 
 def _quintic(tau: float) -> tuple[float, float]:

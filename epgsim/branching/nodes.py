@@ -16,7 +16,7 @@ the world's work directory:
 - ``("advance", commands)``: step through the commands, answer the Scenes and the ego's state;
   the node stays.
 - ``("branches", commands per plan, snapshot_at per plan, narrow_at)``: play each plan in a
-  forked child, one after the other (`_play_branch`, like `epgsim.branches.play`); a child whose plan keeps a
+  forked child, one after the other (`_play_branch`, like `epgsim.branching.play`); a child whose plan keeps a
   snapshot forks, after ``snapshot_at`` steps, a new node of that state (the continuation the
   main line may go on from) before it plays the rest. Answers, per plan, its Scenes and
   (address, ego state) of its continuation node or None; then the node exits (its state lives
@@ -27,8 +27,8 @@ The first node is forked by a "root" process that `NodeRunner.reset` spawns: the
 traffic up, forks the node and then only reaps the processes of its tree (a child subreaper:
 the continuation nodes outlive the children that forked them). Nodes exit on their own when the
 process that started the run is gone. In this process a node is a `NodeHandle`; `NodeRunner`
-has the interface of `epgsim.branches.BranchRunner` and runs at most ``workers`` jobs at once.
-Linux only (``prctl``); elsewhere `epgsim.branches.make_runner` falls back to reloads.
+has the interface of `epgsim.branching.BranchRunner` and runs at most ``workers`` jobs at once.
+Linux only (``prctl``); elsewhere `epgsim.branching.make_runner` falls back to reloads.
 """
 
 from __future__ import annotations
@@ -48,8 +48,9 @@ from multiprocessing.connection import Client, Connection
 from pathlib import Path
 from typing import Sequence
 
-from epgsim.branches import BranchRunner, _collect, fork_call, one_thread_env
-from epgsim.sim.base import EgoCommand, Scene
+from epgsim.branching.forking import collect, fork_call, one_thread_env
+from epgsim.branching.runner import BranchRunner
+from epgsim.core import EgoCommand, Scene
 
 #: how often [s] an idle node checks that the process which started the run is still there
 POLL_S = 2.0
@@ -176,7 +177,7 @@ def _branches(handle, commands: Sequence[Sequence[EgoCommand]], snapshot_at: Seq
     results: list[tuple[list[Scene], tuple | None]] = []
     try:
         for cmds, at in zip(commands, snapshot_at):
-            results.append(_collect(*_fork_branch(handle, cmds, at, narrow_at, owner_pid)))
+            results.append(collect(*_fork_branch(handle, cmds, at, narrow_at, owner_pid)))
         return "ok", results
     except _Become:
         raise
@@ -189,7 +190,7 @@ def _branches(handle, commands: Sequence[Sequence[EgoCommand]], snapshot_at: Seq
 
 def _play_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None, narrow_at: int | None,
                  owner_pid: int, w: int, made: list[str]) -> tuple[list[Scene], tuple | None]:
-    """In a branch child: `epgsim.branches.play` on the live simulation, except that the
+    """In a branch child: `epgsim.branching.play` on the live simulation, except that the
     snapshot is a forked node (address, ego state; its address also appended to ``made``), and
     that the handle is never closed (this process leaves by ``os._exit``; its continuation goes
     on with it)."""
@@ -206,7 +207,7 @@ def _play_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None
 
 
 def _fork_branch(handle, commands, snapshot_at, narrow_at, owner_pid) -> tuple[int, int]:
-    """`_play_branch` in a forked child (`epgsim.branches.fork_call`); a continuation it forked
+    """`_play_branch` in a forked child (`epgsim.branching.fork_call`); a continuation it forked
     on the way is closed if the branch then fails, and unwinds past the child's reporting."""
 
     def play_here(w: int):
@@ -396,7 +397,7 @@ class _Branch:
 
 
 class NodeRunner(BranchRunner):
-    """`epgsim.branches.BranchRunner`'s interface on live nodes (SUMO, Linux): ``reset`` starts a
+    """`epgsim.branching.BranchRunner`'s interface on live nodes (SUMO, Linux): ``reset`` starts a
     run's process tree from a handle never reset (a `SumoBackend` of this process, which keeps
     owning the work directory) and its pending's ``handle()`` is the run's first `NodeHandle`;
     ``advance``, ``submit_group`` take `NodeHandle`s (and their `branch` tickets). At most

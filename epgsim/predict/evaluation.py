@@ -26,7 +26,7 @@ import numpy as np
 from epgsim.data.dataset import decision_groups, group_members
 from epgsim.data.windows import WINDOW_KINDS, Window, stack_windows
 from epgsim.evaluate import metrics as M
-from epgsim.sim.base import CATEGORY_NAMES
+from epgsim.core import CATEGORY_NAMES
 
 #: batch (stacked arrays) -> predictions (B, N, 25, 2) in the windows' local frame
 BatchPredictor = Callable[[dict], np.ndarray]

@@ -1,7 +1,7 @@
-"""Playing counterfactual branches: in this process, or in worker processes.
+"""Playing SUMO branches in worker processes that reload saved states: `ProcessBranchRunner`.
 
 `epgsim run` and `epgsim compare` on SUMO use neither: their world lives in forked node processes
-(`epgsim.nodes.NodeRunner`, same interface), because a reload from a state file restarts the
+(`epgsim.branching.nodes.NodeRunner`, same interface), because a reload from a state file restarts the
 other vehicles' lane changes under way. The runners here remain for highway-env (deep copies),
 for the benchmarks and tests of the reload world, and where ``fork`` is not available.
 
@@ -34,67 +34,15 @@ branches are submitted one by one.
 
 from __future__ import annotations
 
-import contextlib
 import multiprocessing
 import os
 import pickle
-import traceback
 from concurrent.futures import Future, ProcessPoolExecutor
-from typing import Protocol, Sequence
+from typing import Sequence
 
-from epgsim.sim.base import EgoCommand, Scene
-
-
-class Pending(Protocol):
-    def result(self) -> list[Scene]: ...
-
-    def snapshot(self): ...  # `submit` only: the handle after ``snapshot_at`` commands, or None
-
-
-def play(handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None,
-         narrow_at: int | None = None) -> tuple[list[Scene], object]:
-    """Step ``handle`` through ``commands`` and close it: its Scenes, and (``snapshot_at`` =
-    n) a handle of its state after n commands (`snapshot`), else None.
-
-    ``narrow_at`` = m: after m commands (and after the snapshot), the handle takes out the
-    vehicles far ahead of where the ego was at the start (``drop_far_ahead``, SUMO; nothing on
-    other backends): the rest of the branch is a tail nobody continues from, and every branch
-    of one state narrows at the same step to the same place, so their worlds stay alike."""
-    scenes, snap = [], None
-    try:
-        x0 = handle.ego_state.x_m if narrow_at is not None and hasattr(handle, "drop_far_ahead") else None
-        for i, c in enumerate(commands):
-            scenes.append(handle.step(c))
-            if snapshot_at == i + 1:
-                snap = snapshot(handle)
-            if x0 is not None and narrow_at == i + 1:
-                handle.drop_far_ahead(x0)
-        return scenes, snap
-    finally:
-        handle.close()
-
-
-def snapshot(handle):
-    """A new handle at ``handle``'s present state that leaves ``handle`` undisturbed."""
-    return handle.snapshot() if hasattr(handle, "snapshot") else handle.branch()
-
-
-_ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
-
-@contextlib.contextmanager
-def one_thread_env():
-    """`_ONE_THREAD` in the environment meanwhile (for the processes started in it), then as before."""
-    saved = {k: os.environ.get(k) for k in _ONE_THREAD}
-    os.environ.update(_ONE_THREAD)
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+from epgsim.branching.forking import collect, fork_call, one_thread_env
+from epgsim.branching.runner import BranchRunner, Pending, _advance, play
+from epgsim.core import EgoCommand, Scene
 
 
 def _warm() -> None:
@@ -117,51 +65,10 @@ def _play_pickled(handle_bytes: bytes, commands: Sequence[EgoCommand], snapshot_
     return _play_packed(pickle.loads(handle_bytes), commands, snapshot_at, narrow_at)
 
 
-def fork_call(fn, passthrough: tuple[type[BaseException], ...] = ()) -> tuple[int, int]:
-    """Run ``fn(w)`` in a forked child of this process (its memory, a loaded simulation
-    included, bit for bit): (the child's pid, the pipe its result comes through, for `_collect`).
-    ``w`` is the pipe's write end: a process the child forks in turn must close it, or the
-    reader waits for that one too. The child sends ("ok", result) or ("error", traceback) and
-    leaves without any cleanup (``os._exit``: no handle of its copy is closed); exceptions of a
-    ``passthrough`` type propagate instead (`epgsim.nodes`: a continuation forked on the way)."""
-    r, w = os.pipe()
-    pid = os.fork()
-    if pid == 0:
-        os.close(r)
-        code = 0
-        try:
-            out = ("ok", fn(w))
-        except passthrough:
-            raise
-        except BaseException:  # noqa: BLE001 - reported to the parent
-            out, code = ("error", traceback.format_exc()), 1
-        try:
-            with os.fdopen(w, "wb") as f:
-                pickle.dump(out, f, protocol=pickle.HIGHEST_PROTOCOL)
-        finally:
-            os._exit(code)
-    os.close(w)
-    return pid, r
-
-
 def _fork_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None,
                  narrow_at: int | None = None) -> tuple[int, int]:
     """Play a branch of ``handle``'s loaded simulation in a forked child (`fork_call`)."""
     return fork_call(lambda _w: _play_packed(handle, commands, snapshot_at, narrow_at))
-
-
-def _collect(pid: int, r: int) -> tuple[list[Scene], bytes | None]:
-    try:
-        with os.fdopen(r, "rb") as f:
-            data = f.read()
-    finally:
-        os.waitpid(pid, 0)
-    if not data:
-        raise RuntimeError("a forked branch process died without a result")
-    status, value = pickle.loads(data)
-    if status != "ok":
-        raise RuntimeError(f"a forked branch process failed:\n{value}")
-    return value
 
 
 def _play_forked(handle_bytes: bytes, commands: Sequence[Sequence[EgoCommand]],
@@ -175,7 +82,7 @@ def _play_forked(handle_bytes: bytes, commands: Sequence[Sequence[EgoCommand]],
     handle = pickle.loads(handle_bytes)
     try:
         handle.activate()
-        return [_collect(*_fork_branch(handle, c, at, narrow_at)) for c, at in zip(commands, snapshot_at)]
+        return [collect(*_fork_branch(handle, c, at, narrow_at)) for c, at in zip(commands, snapshot_at)]
     finally:
         handle.close()
 
@@ -186,13 +93,6 @@ def _reset_pickled(handle_bytes: bytes, seed: int) -> tuple[Scene, bytes]:
     payload = pickle.dumps(handle)
     handle.close()
     return scene, payload
-
-
-def _advance(handle, commands: Sequence[EgoCommand]) -> list[Scene]:
-    scenes = [handle.step(c) for c in commands]
-    if hasattr(handle, "rebase"):
-        handle.rebase()
-    return scenes
 
 
 def _advance_pickled(handle_bytes: bytes, commands: Sequence[EgoCommand]) -> tuple[list[Scene], bytes]:
@@ -223,22 +123,6 @@ class _Adopt:
         return self._handle
 
 
-class _Done:
-    def __init__(self, scenes: list[Scene], snap=None, handle=None):
-        self._scenes, self._snap, self._handle = scenes, snap, handle
-
-    def handle(self):
-        """`reset`: the handle that goes on (the one reset)."""
-        return self._handle
-
-    def result(self) -> list[Scene]:
-        return self._scenes
-
-    def snapshot(self):
-        """The handle of the state after ``snapshot_at`` commands (None if not asked for)."""
-        return self._snap
-
-
 class _Remote:
     """A branch playing in a worker; its snapshot comes back as a handle of this process.
     ``index``: the future gives a group's results (`_play_forked`), this branch's is that one."""
@@ -261,44 +145,6 @@ class _Remote:
         return self._get()[1]
 
 
-class BranchRunner:
-    """Plays each branch when it is submitted, in this process."""
-
-    workers = 1
-
-    def submit(self, handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None,
-               narrow_at: int | None = None) -> Pending:
-        return _Done(*play(handle, commands, snapshot_at, narrow_at))
-
-    def submit_group(self, handles: Sequence, commands: Sequence[Sequence[EgoCommand]],
-                     snapshot_at: Sequence[int | None], narrow_at: int | None = None) -> list[Pending]:
-        """`submit` for each (handle, commands, snapshot_at); the handles are fresh branches of
-        one handle (one state), which lets a runner play them together; all narrow (`play`)
-        at ``narrow_at``."""
-        if not len(handles) == len(commands) == len(snapshot_at):
-            raise ValueError("submit_group: one commands list and one snapshot_at per handle")
-        return [self.submit(h, c, s, narrow_at) for h, c, s in zip(handles, commands, snapshot_at)]
-
-    def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:
-        return _Done(_advance(handle, commands))
-
-    def reset(self, handle, seed: int) -> Pending:
-        """``handle.reset(seed)``; ``result()`` is its first Scene (the handle is then reset)."""
-        return _Done(handle.reset(seed), handle=handle)
-
-    def start(self) -> None:
-        """Get ready (worker processes start in the background)."""
-
-    def close(self) -> None:
-        pass
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
 class ProcessBranchRunner(BranchRunner):
     """Plays SUMO branches in ``workers`` spawned processes (started by `start` or the first submit)."""
 
@@ -310,7 +156,7 @@ class ProcessBranchRunner(BranchRunner):
 
     def submit(self, handle, commands: Sequence[EgoCommand], snapshot_at: int | None = None,
                narrow_at: int | None = None) -> Pending:
-        if getattr(handle, "name", None) != "sumo":  # deep copies are cheap: play them here
+        if not handle.forks_live:  # deep copies are cheap: play them here
             return super().submit(handle, commands, snapshot_at, narrow_at)
         payload = pickle.dumps(handle)  # now: the pool pickles its arguments later, in a thread
         handle.close()  # this process's copy; the worker plays (and closes) its own
@@ -334,14 +180,14 @@ class ProcessBranchRunner(BranchRunner):
         return [_Remote(future, i) for i in range(len(handles))]
 
     def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:
-        if getattr(handle, "name", None) != "sumo" or getattr(handle, "_log", None):
+        if not handle.forks_live or getattr(handle, "_log", None):
             return super().advance(handle, commands)  # not at its origin: cannot be sent
         return _Adopt(handle, self._executor().submit(_advance_pickled, pickle.dumps(handle), list(commands)))
 
     def reset(self, handle, seed: int) -> Pending:
         """The reset (the traffic's warm-up) in a worker, while this process goes on (loads the
         predictor); the handle adopts the worker's on ``result()``."""
-        if getattr(handle, "name", None) != "sumo":
+        if not handle.forks_live:
             return super().reset(handle, seed)
         return _Adopt(handle, self._executor().submit(_reset_pickled, pickle.dumps(handle), seed))
 
@@ -366,18 +212,3 @@ class ProcessBranchRunner(BranchRunner):
             self._pool = None
 
 
-def make_runner(workers: int | None, backend: str = "sumo") -> BranchRunner:
-    """The runner of the closed loop. SUMO: live simulations that branch by fork
-    (`epgsim.nodes.NodeRunner`, Linux), ``workers`` jobs at once (None: one per CPU core, at most
-    4); where that is not available, reloads of saved states (which restart the other vehicles'
-    lane changes under way, see `epgsim.nodes`) in ``workers`` processes (1: in this process).
-    Other backends (highway-env's deep copies) always play here."""
-    if backend != "sumo":
-        return BranchRunner()
-    if workers is None:
-        workers = min(4, os.cpu_count() or 1)
-    from epgsim import nodes
-
-    if nodes.supported():
-        return nodes.NodeRunner(workers)
-    return ProcessBranchRunner(workers) if workers >= 2 else BranchRunner()

@@ -1,0 +1,35 @@
+"""Branching a simulation: the runners that play counterfactual branches.
+
+- `runner`: `BranchRunner`, which plays each branch where it is (highway-env's deep copies,
+  or SUMO in one process), and the runner interface every runner has;
+- `nodes`: `NodeRunner`, live SUMO simulations in node processes that branch by ``fork``
+  (`epgsim run` and `epgsim compare` on SUMO: nothing is ever reloaded);
+- `processes`: `ProcessBranchRunner`, SUMO branches in worker processes that reload saved
+  states (benchmarks and tests of the reload world, and where ``fork`` is not available);
+- `forking`: running a function in a forked copy of the process.
+"""
+
+from __future__ import annotations
+
+import os
+
+from epgsim.branching import nodes
+from epgsim.branching.processes import ProcessBranchRunner
+from epgsim.branching.runner import BranchRunner, Pending, play, snapshot
+
+__all__ = ["BranchRunner", "Pending", "ProcessBranchRunner", "make_runner", "play", "snapshot"]
+
+
+def make_runner(workers: int | None, backend: str = "sumo") -> BranchRunner:
+    """The runner of the closed loop. SUMO: live simulations that branch by fork
+    (`epgsim.branching.nodes.NodeRunner`, Linux), ``workers`` jobs at once (None: one per CPU core, at most
+    4); where that is not available, reloads of saved states (which restart the other vehicles'
+    lane changes under way, see `epgsim.branching.nodes`) in ``workers`` processes (1: in this process).
+    Other backends (highway-env's deep copies) always play here."""
+    if backend != "sumo":
+        return BranchRunner()
+    if workers is None:
+        workers = min(4, os.cpu_count() or 1)
+    if nodes.supported():
+        return nodes.NodeRunner(workers)
+    return ProcessBranchRunner(workers) if workers >= 2 else BranchRunner()
