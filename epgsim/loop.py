@@ -19,7 +19,7 @@ the state and its counterfactual step; a group splits when its selectors choose 
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -119,7 +119,7 @@ class Decision:
     """One counterfactual step. Shapes: K plans, N window agents (agent 0 = ego), F = 25.
 
     plans_local (K, F, 2); true (K, N, F, 2) and true_valid (K, N, F); predicted[name]
-    (K, N, F, 2); safety[source][k] a dict (`epgsim.evaluate.safety.plan_safety`);
+    (K, N, F, 2); safety[source][k] a `epgsim.evaluate.safety.PlanSafety`;
     scores[source] (K,), source in predictors + "true"; chosen[selector] = plan name.
     """
 
@@ -128,7 +128,7 @@ class Decision:
     window: Window
     plan_names: tuple[str, ...]
     plans_local: np.ndarray
-    plan_flags: list[dict]
+    plan_flags: list[PlanFlags]
     true: np.ndarray
     true_valid: np.ndarray
     predicted: dict[str, np.ndarray]
@@ -247,7 +247,7 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
 def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[str, np.ndarray],
                       outside: OutsideWindow | None = None, comforts: list[dict] | None = None,
                       braking_check: bool = False,
-                      entrants: tuple[float, float] | None = None) -> dict[str, list[dict]]:
+                      entrants: tuple[float, float] | None = None) -> dict[str, list[S.PlanSafety]]:
     """Per predictor, the safety of every plan on its predicted futures: the window's agents
     as predicted (with ``braking_check``, the braking agents ahead held to their constant-
     deceleration bound, `epgsim.evaluate.braking`), then the perceived vehicles ``outside`` the
@@ -291,7 +291,7 @@ def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[s
     return out
 
 
-def _entrants_at_fault(rows: list[dict], plans_local: np.ndarray, ego_size: np.ndarray, ent: tuple,
+def _entrants_at_fault(rows: list[S.PlanSafety], plans_local: np.ndarray, ego_size: np.ndarray, ent: tuple,
                        sizes: np.ndarray, xy0: np.ndarray, comforts: list[dict] | None) -> None:
     """Make a plan that meets a far-lane entrant (`epgsim.evaluate.entrants`) an at-fault
     collision: in a simultaneous merge neither driver has the right of way, and which of two
@@ -300,19 +300,18 @@ def _entrants_at_fault(rows: list[dict], plans_local: np.ndarray, ego_size: np.n
     m = len(sizes) // 2
     hits = S.plan_safety_batch(plans_local, ego_size, ent[0], sizes[m:], ent[1], ego_xy0=np.zeros(2),
                                others_xy0=xy0[m:], dt=STEP_S, ego_comfort=comforts)
-    for row, hit, plan_valid in zip(rows, hits, ent[1]):
+    for k, (row, hit, plan_valid) in enumerate(zip(rows, hits, ent[1])):
         # a plan's copies exist from its first step on (at t0 each copy sits on its original,
         # which the plan's own safety already has): a hit counts only for a plan with copies
         # and after t0
-        if hit["collided"] and hit["collision_step"] > 0 and plan_valid.any() and not row["at_fault_collision"]:
-            row["at_fault_collision"] = True
-            row["at_fault_collision_time_s"] = hit["collision_time_s"]
+        if hit.collided and hit.collision_step > 0 and plan_valid.any() and not row.at_fault_collision:
+            rows[k] = replace(row, at_fault_collision=True, at_fault_collision_time_s=hit.collision_time_s)
 
 
-def _scores(safety: dict[str, list[dict]], ttc_soft_s: float | None = None) -> dict[str, np.ndarray]:
+def _scores(safety: dict[str, list[S.PlanSafety]], ttc_soft_s: float | None = None) -> dict[str, np.ndarray]:
     out = {}
     for src, rows in safety.items():
-        ref = max(r["progress_m"] for r in rows)
+        ref = max(r.progress_m for r in rows)
         out[src] = np.array([plan_score(r, ref, ttc_soft_s) for r in rows])
     return out
 
@@ -360,14 +359,25 @@ def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local
                     scores, events, deviation, {p.name: p.commands for p in plans})
 
 
-def plan_flags(plans, comforts: list[dict]) -> list[dict]:
+@dataclass(frozen=True)
+class PlanFlags:
+    """What a plan did not do as asked (`plan_flags`)."""
+
+    leaves_road: bool  # a lane change beyond the mainline, not executed
+    breaks_comfort: bool  # an acceleration clipped to the ego's limits, or a path outside nuPlan's comfort bounds
+
+    def to_dict(self) -> dict:
+        return {"leaves_road": self.leaves_road, "breaks_comfort": self.breaks_comfort}
+
+
+def plan_flags(plans, comforts: list[dict]) -> list[PlanFlags]:
     """Per plan: ``leaves_road`` (the planner's flag: a lane change beyond the mainline, not
     executed) and ``breaks_comfort``: the planner's flag (the library's: an acceleration outside
     the ego's limits, clipped to them) or the plan's path, from the ego's position now, outside
     one of nuPlan's comfort bounds (``comforts``: `safety.plan_comfort`, which also enters the
     plan's score; e.g. a lane change in 1.5 s at 20 m/s, its lateral acceleration near 9 m/s^2).
     The plans are played as realised: the flags inform (decisions.csv), the score judges."""
-    return [{"leaves_road": bool(p.leaves_road), "breaks_comfort": bool(p.breaks_comfort or not c["comfortable"])}
+    return [PlanFlags(leaves_road=bool(p.leaves_road), breaks_comfort=bool(p.breaks_comfort or not c["comfortable"]))
             for p, c in zip(plans, comforts)]
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import io
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -25,16 +26,42 @@ from epgsim.loop import Decision, RunResult, choose
 from epgsim.sim.base import CATEGORY_NAMES, STEP_S
 
 
-def chosen_violation(true_safety: list[dict], k: int) -> tuple[bool, bool]:
+def chosen_violation(true_safety: list[S.PlanSafety], k: int) -> tuple[bool, bool]:
     """(whether plan ``k``'s true branch violates the TTC bound, whether that was avoidable: some
     plan's true branch at the same decision has neither a TTC violation nor a collision).
-    ``true_safety``: one `plan_safety` dict per plan, on the true futures."""
-    violated = S.ttc_violation(true_safety[k]["min_ttc_s"])
-    safe_exists = any(not S.ttc_violation(r["min_ttc_s"]) and not r["collided"] for r in true_safety)
+    ``true_safety``: one `PlanSafety` per plan, on the true futures."""
+    violated = S.ttc_violation(true_safety[k].min_ttc_s)
+    safe_exists = any(not S.ttc_violation(r.min_ttc_s) and not r.collided for r in true_safety)
     return violated, violated and safe_exists
 
 
-def selector_outcomes(result: RunResult) -> dict:
+@dataclass(frozen=True)
+class SelectorOutcome:
+    """One selector's closed loop (`selector_outcomes`): collisions of its ego (one per other
+    vehicle touched), TTC violations of its chosen plans' true branches and how many of them
+    some plan avoided, the smallest bumper gap [m] and progress [m] of its main line, the main
+    line's comfort (`safety.comfort`), its regret against the oracle (the share of its
+    decisions where it chose otherwise) and the true score lost, and its number of decisions."""
+
+    collisions: int
+    ttc_violations: int
+    ttc_violations_avoidable: int
+    min_gap_m: float
+    progress_m: float
+    comfort: dict
+    regret: float
+    regret_score: float
+    decisions: int
+
+    def to_dict(self) -> dict:
+        """JSON-ready, the fields in their order (``comfort`` copied)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["comfort"] = dict(self.comfort)
+        return out
+
+
+def selector_outcomes(result: RunResult) -> dict[str, SelectorOutcome]:
+    """Every selector's `SelectorOutcome`, from its main line and its decisions."""
     out = {}
     for sel, scenes in result.trajectories.items():
         tk = Tracks.from_scenes(scenes, STEP_S)
@@ -55,17 +82,17 @@ def selector_outcomes(result: RunResult) -> dict:
             differs += int(other)
             lost.append(loss)
         gap = S.min_gap(ego_xy, tk.size[e], np.swapaxes(tk.xy[:, others], 0, 1), tk.size[others], tk.valid[:, others].T)
-        out[sel] = {
-            "collisions": len(pairs),
-            "ttc_violations": ttc_v,
-            "ttc_violations_avoidable": avoidable,
-            "min_gap_m": float(gap),
-            "progress_m": float(ego_xy[-1, 0] - ego_xy[0, 0]),
-            "comfort": S.comfort(ego_xy, STEP_S),
-            "regret": differs / max(len(mine), 1),
-            "regret_score": float(np.mean(lost)) if lost else 0.0,
-            "decisions": len(mine),
-        }
+        out[sel] = SelectorOutcome(
+            collisions=len(pairs),
+            ttc_violations=ttc_v,
+            ttc_violations_avoidable=avoidable,
+            min_gap_m=float(gap),
+            progress_m=float(ego_xy[-1, 0] - ego_xy[0, 0]),
+            comfort=S.comfort(ego_xy, STEP_S),
+            regret=differs / max(len(mine), 1),
+            regret_score=float(np.mean(lost)) if lost else 0.0,
+            decisions=len(mine),
+        )
     return out
 
 
@@ -201,7 +228,7 @@ def summary(result: RunResult, scenario_name: str, seed: int, wall_s: float) -> 
     return {
         "scenario": scenario_name, "seed": seed, "wall_s": round(wall_s, 2),
         "decisions": len(decisions),
-        "selectors": selector_outcomes(result),
+        "selectors": {sel: o.to_dict() for sel, o in selector_outcomes(result).items()},
         # every predictor of the run, the ``--predictor`` ones too, judged at every state
         "regret_all_states": regret_all_states(
             decisions, tuple(dict.fromkeys((*ALL_STATES, *(decisions[0].predicted if decisions else ()))))),
@@ -331,12 +358,12 @@ def write_decisions_csv(decisions: list[Decision], path: Path) -> None:
             t = d.safety["true"][k]
             ades = [f"{a:.3f}" if a == a else "" for a in plan_ades(d, k).values()]
             w.writerow([f"{d.t_s:.1f}", "|".join(d.selectors), name,
-                        "|".join(s for s, c in d.chosen.items() if c == name), int(d.plan_flags[k]["leaves_road"]),
-                        int(d.plan_flags[k]["breaks_comfort"]), f"{d.scores['true'][k]:.4f}",
-                        *[f"{d.scores[p][k]:.4f}" for p in preds], int(t["collided"] or d.true_collision_event[k]),
-                        int(t["at_fault_collision"]),
-                        f"{t['min_ttc_s']:.3f}", f"{t['min_gap_m']:.3f}", f"{t['max_follower_decel_mps2']:.3f}",
-                        f"{t['progress_m']:.2f}", *ades])
+                        "|".join(s for s, c in d.chosen.items() if c == name), int(d.plan_flags[k].leaves_road),
+                        int(d.plan_flags[k].breaks_comfort), f"{d.scores['true'][k]:.4f}",
+                        *[f"{d.scores[p][k]:.4f}" for p in preds], int(t.collided or d.true_collision_event[k]),
+                        int(t.at_fault_collision),
+                        f"{t.min_ttc_s:.3f}", f"{t.min_gap_m:.3f}", f"{t.max_follower_decel_mps2:.3f}",
+                        f"{t.progress_m:.2f}", *ades])
     write_text(path, buf.getvalue())
 
 
@@ -359,10 +386,10 @@ def plans_table(d: Decision) -> str:
     for k, name in enumerate(d.plan_names):
         t = d.safety["true"][k]
         ades = [f"{a:>13.2f}" if a == a else f"{'-':>13}" for a in plan_ades(d, k).values()]
-        coll = ("yes" if t["at_fault_collision"] else "hit") if (t["collided"] or d.true_collision_event[k]) else "no"
-        ttc = t["min_ttc_s"]
+        coll = ("yes" if t.at_fault_collision else "hit") if (t.collided or d.true_collision_event[k]) else "no"
+        ttc = t.min_ttc_s
         lines.append(f"{name:<18}" + "".join(f"{d.scores[p][k]:>16.3f}" for p in preds) + f"{d.scores['true'][k]:>12.3f}"
-                     f"{coll:>10}{ttc if np.isfinite(ttc) else float('inf'):>10.2f}{t['min_gap_m']:>10.2f}" + "".join(ades))
+                     f"{coll:>10}{ttc if np.isfinite(ttc) else float('inf'):>10.2f}{t.min_gap_m:>10.2f}" + "".join(ades))
     return "\n".join(lines)
 
 
@@ -452,7 +479,7 @@ def safety_timeline_figure(result: RunResult, path: Path) -> None:
             if sel in d.selectors:
                 k = d.plan_names.index(d.chosen[sel])
                 ts.append(d.t_s)
-                ttc.append(min(d.safety["true"][k]["min_ttc_s"], 10.0))
+                ttc.append(min(d.safety["true"][k].min_ttc_s, 10.0))
         ax.plot(ts, ttc, ".-", label=sel)
     ax.axhline(0.95, color="r", lw=1, ls="--", label="TTC bound 0.95 s")
     ax.set_xlabel("t [s]")

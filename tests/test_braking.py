@@ -106,10 +106,10 @@ def test_predicted_safety_with_the_braking_check_sees_the_rear_end():
                size=np.tile([4.0, 2.0], (2, 1)), lane=np.zeros(2, np.int16), ego_plan=np.zeros((25, 2)),
                origin=np.zeros(2), heading_rad=0.0, t_s=3.0, kind="planned", frame=15, scene_id="", source="loop")
     off = _predicted_safety(w, plan, pred)["cv"][0]
-    assert not off["collided"] and off["min_gap_m"] == pytest.approx(11.0)
+    assert not off.collided and off.min_gap_m == pytest.approx(11.0)
     on = _predicted_safety(w, plan, pred, braking_check=True)["cv"][0]
-    assert on["collided"] and on["at_fault_collision"] and on["min_ttc_s"] == 0.0
-    assert on["collision_time_s"] == pytest.approx(3.4)  # the first 0.2 s step past 3.32 s
+    assert on.collided and on.at_fault_collision and on.min_ttc_s == 0.0
+    assert on.collision_time_s == pytest.approx(3.4)  # the first 0.2 s step past 3.32 s
     assert pred["cv"][0, 1, -1, 0] == pytest.approx(65.0)  # the forecast itself is unchanged
 
 

@@ -66,8 +66,8 @@ def test_an_overlap_at_t0_is_not_made_an_entrant_collision():
     pred = {"cv": plans[:, None]}
     off = _predicted_safety(_ego_window(), plans, pred, out)["cv"]
     on = _predicted_safety(_ego_window(), plans, pred, out, entrants=(W, 3.0))["cv"]
-    assert all(r["collided"] for r in off) and not any(r["at_fault_collision"] for r in off)
-    assert not any(r["at_fault_collision"] for r in on)
+    assert all(r.collided for r in off) and not any(r.at_fault_collision for r in off)
+    assert not any(r.at_fault_collision for r in on)
 
 
 def test_predicted_safety_sees_the_entrant_only_with_the_check():
@@ -84,11 +84,11 @@ def test_predicted_safety_sees_the_entrant_only_with_the_check():
     pred = {"cv": plans[:, None]}  # (K, 1, 25, 2): the window holds the ego alone
     off = _predicted_safety(w, plans, pred, out)["cv"]
     on = _predicted_safety(w, plans, pred, out, entrants=(W, 3.0))["cv"]
-    assert [r["collided"] for r in off] == [False, False, False]
-    assert [r["collided"] for r in on] == [False, True, False]
-    assert on[1]["at_fault_collision"]  # forced by `_entrants_at_fault`: equal lateral speeds leave fault to rounding
+    assert [r.collided for r in off] == [False, False, False]
+    assert [r.collided for r in on] == [False, True, False]
+    assert on[1].at_fault_collision  # forced by `_entrants_at_fault`: equal lateral speeds leave fault to rounding
     for k in (0, 2):  # the other plans are scored exactly as without the check
-        assert on[k]["min_ttc_s"] == off[k]["min_ttc_s"] and on[k]["min_gap_m"] == off[k]["min_gap_m"]
+        assert on[k].min_ttc_s == off[k].min_ttc_s and on[k].min_gap_m == off[k].min_gap_m
 
 
 def test_scenario_entrant_check_defaults_off_and_keeps_the_hash():

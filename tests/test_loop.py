@@ -182,13 +182,13 @@ def test_predicted_safety_sees_a_stopped_car_outside_the_window():
     plan = np.stack([20.0 * 0.2 * np.arange(1, 26), np.zeros(25)], -1)[None]  # (1, 25, 2) local
     pred = {"p": plan[:, None]}  # (K=1, N=1, F, 2): the ego only
     blind = _predicted_safety(w, plan, pred)["p"][0]
-    assert not blind["collided"] and blind["min_gap_m"] == np.inf
+    assert not blind.collided and blind.min_gap_m == np.inf
     seen = _predicted_safety(w, plan, pred, OutsideWindow.of(w, perceived_traffic(scenes[-1])))["p"][0]
     # bumper gap 41 - 4 = 37 m closes at 20 m/s: contact after 1.85 s, overlap from 2.0 s, a
     # rear-end into the car ahead: the ego's fault
-    assert seen["collided"] and seen["at_fault_collision"]
-    assert seen["collision_time_s"] == pytest.approx(2.0)
-    assert seen["min_ttc_s"] == 0.0
+    assert seen.collided and seen.at_fault_collision
+    assert seen.collision_time_s == pytest.approx(2.0)
+    assert seen.min_ttc_s == 0.0
 
 
 def test_planner_with_traffic_keyword_gets_the_perceived_traffic():

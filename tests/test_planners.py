@@ -52,7 +52,7 @@ def test_flags():
                                                   Plan.of("decelerate", accel_mps2=-4.0),
                                                   Plan.of("decelerate", accel_mps2=-6.0))]
     comforts = plan_comfort(np.stack([p.future for p in plans]), np.array([EGO.x_m, EGO.y_m]), 0.2)
-    assert [f["breaks_comfort"] for f in plan_flags(plans, comforts)] == [False, True, False, True]
+    assert [f.breaks_comfort for f in plan_flags(plans, comforts)] == [False, True, False, True]
     assert comforts[1]["lat_acc_max"] == pytest.approx(8.9, abs=0.05)
 
 

@@ -94,7 +94,7 @@ def test_selector_outcomes_exact():
         return out
 
     def dec(sels, true_scores, true_ttc, collided=(False, False)):
-        safety = [{"min_ttc_s": t, "collided": c} for t, c in zip(true_ttc, collided)]
+        safety = [SimpleNamespace(min_ttc_s=t, collided=c) for t, c in zip(true_ttc, collided)]
         return SimpleNamespace(selectors=sels, plan_names=("keep", "decelerate"), safety={"true": safety},
                                scores={"true": np.array(true_scores)},
                                chosen={s: ("keep" if s == "keep" else "decelerate") for s in sels})
@@ -105,7 +105,7 @@ def test_selector_outcomes_exact():
     run = SimpleNamespace(decisions=ds, trajectories={"keep": scenes(10.0, {3: [[0, 7]], 4: [[7, 0]], 5: [[3, 7]]}),
                                                       "oracle": scenes(12.0, {})})
     o = selector_outcomes(run)
-    k, best = o["keep"], o["oracle"]
+    k, best = o["keep"].to_dict(), o["oracle"].to_dict()
     assert (k["collisions"], k["ttc_violations"], k["ttc_violations_avoidable"], k["decisions"]) == (1, 2, 1, 2)
     assert k["min_gap_m"] == pytest.approx(25.0) and k["progress_m"] == pytest.approx(20.0)
     # keep's choices lost 0.7 and 0.2 of true score against the oracle's

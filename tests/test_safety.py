@@ -72,13 +72,13 @@ def test_closing_gap_ttc_and_collision():
     assert S.min_gap(e, CAR, o, CAR[None], v) < 0.0
 
     out = S.plan_safety(e[1:], CAR, o[:, 1:], CAR[None], v[:, 1:], ego_xy0=e[0], others_xy0=o[:, 0])
-    assert out["collided"] and out["collision_step"] == 13 and out["collision_with"] == 0
-    assert out["collision_time_s"] == pytest.approx(2.6)
-    assert out["min_ttc_s"] == 0.0 and out["ttc_violation"]
-    assert out["progress_m"] == pytest.approx(100.0)
+    assert out.collided and out.collision_step == 13 and out.collision_with == 0
+    assert out.collision_time_s == pytest.approx(2.6)
+    assert out.min_ttc_s == 0.0 and out.ttc_violation
+    assert out.progress_m == pytest.approx(100.0)
     # without the current state the timeline starts at t0 + 0.2 s: same time, step 12
     out2 = S.plan_safety(e[1:], CAR, o[:, 1:], CAR[None], v[:, 1:])
-    assert out2["collision_step"] == 12 and out2["collision_time_s"] == pytest.approx(2.6)
+    assert out2.collision_step == 12 and out2.collision_time_s == pytest.approx(2.6)
 
 
 def test_ttc_ignores_agents_behind_and_parallel_lanes():
@@ -99,11 +99,11 @@ def test_stopped_leader_collides_and_scores_zero():
     out = S.plan_safety(ego, CAR, other, CAR[None], np.ones((1, F), bool),
                         ego_xy0=np.zeros(2), others_xy0=np.array([[40.0, 0.0]]))
     # gap 35 m closes at 15 m/s: contact at 2.33 s, first overlap at 2.4 s (step 12)
-    assert out["collided"] and out["collision_step"] == 12
-    assert out["collision_time_s"] == pytest.approx(2.4)
-    assert out["at_fault_collision"] and out["at_fault_collision_time_s"] == pytest.approx(2.4)
-    assert out["min_ttc_s"] == 0.0
-    assert plan_score(out, progress_ref_m=out["progress_m"]) == 0.0
+    assert out.collided and out.collision_step == 12
+    assert out.collision_time_s == pytest.approx(2.4)
+    assert out.at_fault_collision and out.at_fault_collision_time_s == pytest.approx(2.4)
+    assert out.min_ttc_s == 0.0
+    assert plan_score(out, progress_ref_m=out.progress_m) == 0.0
 
 
 def test_at_fault_rear_end_lane_change_and_cut_in():
@@ -158,9 +158,9 @@ def test_run_into_from_behind_does_not_zero_the_plan():
     follower = line(-20.0, 25.0)[None]
     out = S.plan_safety(line(0.0, 15.0), CAR, follower, CAR[None], np.ones((1, F), bool),
                         ego_xy0=np.zeros(2), others_xy0=np.array([[-20.0, 0.0]]))
-    assert out["collided"] and out["collision_time_s"] == pytest.approx(1.6)
-    assert not out["at_fault_collision"] and math.isnan(out["at_fault_collision_time_s"])
-    assert plan_score(out, progress_ref_m=out["progress_m"]) > 0.0
+    assert out.collided and out.collision_time_s == pytest.approx(1.6)
+    assert not out.at_fault_collision and math.isnan(out.at_fault_collision_time_s)
+    assert plan_score(out, progress_ref_m=out.progress_m) > 0.0
 
 
 def test_invalid_points_are_ignored():
@@ -171,8 +171,8 @@ def test_invalid_points_are_ignored():
     other[0, 10:] = np.nan
     out = S.plan_safety(ego, CAR, other, CAR[None], valid,
                         ego_xy0=np.zeros(2), others_xy0=np.array([[40.0, 0.0]]))
-    assert not out["collided"] and out["collision_step"] == -1
-    assert math.isnan(out["collision_time_s"])
+    assert not out.collided and out.collision_step == -1
+    assert math.isnan(out.collision_time_s)
 
 
 # ------------------------------------------------------------------ cut-in
@@ -271,10 +271,12 @@ def test_comfort_yaw_rate_on_a_circle():
 
 
 def safe(progress=100.0, **kw):
-    d = {"collided": False, "at_fault_collision": False, "ttc_violation": False, "min_gap_m": 20.0, "comfortable": True,
-         "max_follower_decel_mps2": 0.0, "progress_m": progress}
+    d = {"collided": False, "collision_step": -1, "collision_time_s": math.nan, "collision_with": -1,
+         "at_fault_collision": False, "at_fault_collision_time_s": math.nan, "min_ttc_s": math.inf,
+         "ttc_violation": False, "min_gap_m": 20.0, "small_gap": False, "max_follower_decel_mps2": 0.0,
+         "progress_m": progress, "comfortable": True, "comfort": {}}
     d.update(kw)
-    return d
+    return S.PlanSafety(**d)
 
 
 def test_scoring():
@@ -325,11 +327,11 @@ def test_plan_safety_end_to_end_scores_rank():
     keep = S.plan_safety(line(0.0, 20.0), CAR, other, CAR[None], valid, **kw)
     brake_x = 20.0 * T_FUT - 1.0 * T_FUT**2  # -2 m/s^2: 20 -> 10 m/s over 5 s
     brake = S.plan_safety(np.stack([brake_x, 0 * T_FUT], -1), CAR, other, CAR[None], valid, **kw)
-    assert keep["collided"] and not brake["collided"]
-    assert keep["min_ttc_s"] == 0.0
-    assert brake["min_gap_m"] == pytest.approx(45.0 - 25.0, abs=1e-6)  # gap 45 - (10 t - t^2) at 5 s
-    assert brake["comfortable"] and not brake["ttc_violation"]
-    ref = max(keep["progress_m"], brake["progress_m"])
+    assert keep.collided and not brake.collided
+    assert keep.min_ttc_s == 0.0
+    assert brake.min_gap_m == pytest.approx(45.0 - 25.0, abs=1e-6)  # gap 45 - (10 t - t^2) at 5 s
+    assert brake.comfortable and not brake.ttc_violation
+    ref = max(keep.progress_m, brake.progress_m)
     scores = {"keep": plan_score(keep, ref), "brake": plan_score(brake, ref)}
     assert best_plan(scores) == "brake" and scores["keep"] == 0.0
 
@@ -367,13 +369,13 @@ def test_plan_safety_batch_against_the_profile_functions():
             "progress_m": S.progress(plans[k], np.zeros(2)), "comfortable": S.comfort(e)["comfortable"],
         }
         for key, value in expected.items():
-            assert batch[k][key] == value, (k, key)
+            assert getattr(batch[k], key) == value, (k, key)
         one = plan_safety(plans[k], ego, others[k], size, valid, ego_xy0=np.zeros(2), others_xy0=xy0)
-        assert {key: str(x) for key, x in one.items()} == {key: str(x) for key, x in batch[k].items()}
-    assert [b["collided"] for b in batch] == [True, False, True]
+        assert {key: str(x) for key, x in one.to_dict().items()} == {key: str(x) for key, x in batch[k].to_dict().items()}
+    assert [b.collided for b in batch] == [True, False, True]
     # the plans' comfort, computed once and handed in, is the one the batch computes itself
     comforts = S.plan_comfort(plans, np.zeros(2))
-    assert [c for c in comforts] == [b["comfort"] for b in batch]
+    assert [c for c in comforts] == [b.comfort for b in batch]
     given = plan_safety_batch(plans, ego, others, size, valid, ego_xy0=np.zeros(2), others_xy0=xy0, ego_comfort=comforts)
     assert [str(g) for g in given] == [str(b) for b in batch]
     assert S.plan_comfort(plans[:1])[0] == S.comfort(plans[0])  # no current position: the plan alone
@@ -409,7 +411,7 @@ def test_head_on_gap_closing():
     assert ttc[0, 0] == pytest.approx(2.25, abs=1e-6) and ttc[0, 5] == pytest.approx(1.25, abs=1e-6)
     assert S.collision(e, CAR, o, CAR[None], v) == (True, 12, 0)
     out = S.plan_safety(e[1:], CAR, o[:, 1:], CAR[None], v[:, 1:], ego_xy0=e[0], others_xy0=o[:, 0])
-    assert out["collided"] and out["collision_time_s"] == pytest.approx(2.4) and out["ttc_violation"]
+    assert out.collided and out.collision_time_s == pytest.approx(2.4) and out.ttc_violation
     # the same two cars 3.7 m apart across the road pass each other: no gap, no TTC, no contact
     e, o = scene(0.0, 10.0, 50.0, -10.0, other_y0=3.7)
     assert S.min_ttc(e, CAR, o, CAR[None], v) == math.inf and not S.collision(e, CAR, o, CAR[None], v)[0]

@@ -58,6 +58,8 @@ are third derivatives of positions: 1 mm of position noise reads as about 1 m/s^
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields
+
 import numpy as np
 
 from epgsim.core import STEP_S
@@ -461,6 +463,42 @@ def comfort(ego_xy, dt: float = STEP_S, ego_heading=None, window: int = JERK_WIN
 # ----------------------------------------------------------------------------- one plan
 
 
+@dataclass(frozen=True)
+class PlanSafety:
+    """Every check of this module for one plan (`plan_safety`), times from t0 [s].
+
+    collided: the ego's footprint overlaps an agent's at some step; collision_step: the first
+    such timeline step (-1 when none); collision_time_s (NaN when none); collision_with: that
+    agent's index (-1 when none); at_fault_collision and at_fault_collision_time_s
+    (`at_fault_profile`; NaN when none); min_ttc_s (inf when no conflict) and ttc_violation
+    (below `TTC_THRESHOLD_S`); min_gap_m: the smallest bumper gap in the ego's corridor (inf
+    when none) and small_gap (below `SMALL_GAP_M`); max_follower_decel_mps2: the largest
+    deceleration forced on a follower; progress_m: along x; comfortable and comfort
+    (`comfort`'s values by name).
+    """
+
+    collided: bool
+    collision_step: int
+    collision_time_s: float
+    collision_with: int
+    at_fault_collision: bool
+    at_fault_collision_time_s: float
+    min_ttc_s: float
+    ttc_violation: bool
+    min_gap_m: float
+    small_gap: bool
+    max_follower_decel_mps2: float
+    progress_m: float
+    comfortable: bool
+    comfort: dict
+
+    def to_dict(self) -> dict:
+        """JSON-ready, the fields in their order (``comfort`` copied)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["comfort"] = dict(self.comfort)
+        return out
+
+
 def _heading_on(heading, F: int, T: int, lead: tuple) -> np.ndarray | None:
     if heading is None:
         return None
@@ -475,7 +513,7 @@ def _heading_on(heading, F: int, T: int, lead: tuple) -> np.ndarray | None:
 def plan_safety(ego_future, ego_size, others_future, others_size, others_valid, *,
                 ego_xy0=None, others_xy0=None, ego_v0=None, others_v0=None,
                 ego_heading=None, others_heading=None, dt: float = STEP_S,
-                ttc_threshold_s: float = TTC_THRESHOLD_S, ttc_horizon_s: float = TTC_HORIZON_S) -> dict:
+                ttc_threshold_s: float = TTC_THRESHOLD_S, ttc_horizon_s: float = TTC_HORIZON_S) -> PlanSafety:
     """Every check of this module for one plan.
 
     ego_future (F, 2), others_future (N, F, 2), others_valid (N, F) at t0 + dt ... t0 + F dt;
@@ -484,10 +522,7 @@ def plan_safety(ego_future, ego_size, others_future, others_size, others_valid, 
     forward difference (NaN rows fall back to it); headings (F,) / (N, F) or on the full
     timeline, else derived from the motion.
 
-    Returns collided, collision_step (timeline step or -1), collision_time_s (from t0; NaN when
-    none), collision_with (agent index or -1), at_fault_collision and at_fault_collision_time_s
-    (`at_fault_profile`), min_ttc_s, ttc_violation, min_gap_m, small_gap
-    (< 2 m), max_follower_decel_mps2, progress_m, comfortable and comfort (`comfort`'s dict).
+    Returns a `PlanSafety`.
     """
     ego_future = np.asarray(ego_future, float)
     others_future = np.asarray(others_future, float)
@@ -515,14 +550,14 @@ def plan_safety_batch(ego_future, ego_size, others_future, others_size, others_v
                       ego_xy0=None, others_xy0=None, ego_v0=None, others_v0=None,
                       ego_heading=None, others_heading=None, dt: float = STEP_S,
                       ttc_threshold_s: float = TTC_THRESHOLD_S, ttc_horizon_s: float = TTC_HORIZON_S,
-                      ego_comfort: list[dict] | None = None) -> list[dict]:
+                      ego_comfort: list[dict] | None = None) -> list[PlanSafety]:
     """`plan_safety` for K plans of one ego among the same N agents, in one vectorised pass
     (identical results): ego_future (K, F, 2), others_future (K, N, F, 2) (each plan its own
     futures of the agents), others_valid (N, F) or (K, N, F), headings (K, F) / (K, N, F) or on
     the full timeline; ego_size, others_size, ego_xy0, others_xy0, ego_v0 and others_v0 as in
     `plan_safety` (the present is the same for every plan). ``ego_comfort``: the plans'
     `plan_comfort`, when already known (a plan's comfort depends on its path alone, and the
-    closed loop scores each path on several futures). Returns one dict per plan."""
+    closed loop scores each path on several futures). Returns one `PlanSafety` per plan."""
     ego_future = np.asarray(ego_future, float)
     others_future = np.asarray(others_future, float)
     K, F = ego_future.shape[:2]
@@ -580,20 +615,20 @@ def plan_safety_batch(ego_future, ego_size, others_future, others_size, others_v
         t_ttc = float(ttc[k].min()) if ttc[k].size else float("inf")
         g = float(gap[k].min()) if gap[k].size else float("inf")
         cf = dict(ego_comfort[k]) if ego_comfort is not None else comfort(e[k], dt, eh[k] if ego_heading is not None else None)
-        out.append({
-            "collided": collided,
-            "collision_step": step,
-            "collision_time_s": float((step + offset) * dt) if collided else float("nan"),
-            "collision_with": with_i,
-            "at_fault_collision": bool(fault_steps.size),
-            "at_fault_collision_time_s": float((fault_steps[0] + offset) * dt) if fault_steps.size else float("nan"),
-            "min_ttc_s": t_ttc,
-            "ttc_violation": ttc_violation(t_ttc, ttc_threshold_s),
-            "min_gap_m": g,
-            "small_gap": bool(g < SMALL_GAP_M),
-            "max_follower_decel_mps2": float(follow[k]),
-            "progress_m": float(ego_future[k, -1, 0] - x0[k]),
-            "comfortable": cf["comfortable"],
-            "comfort": cf,
-        })
+        out.append(PlanSafety(
+            collided=collided,
+            collision_step=step,
+            collision_time_s=float((step + offset) * dt) if collided else float("nan"),
+            collision_with=with_i,
+            at_fault_collision=bool(fault_steps.size),
+            at_fault_collision_time_s=float((fault_steps[0] + offset) * dt) if fault_steps.size else float("nan"),
+            min_ttc_s=t_ttc,
+            ttc_violation=ttc_violation(t_ttc, ttc_threshold_s),
+            min_gap_m=g,
+            small_gap=bool(g < SMALL_GAP_M),
+            max_follower_decel_mps2=float(follow[k]),
+            progress_m=float(ego_future[k, -1, 0] - x0[k]),
+            comfortable=cf["comfortable"],
+            comfort=cf,
+        ))
     return out

@@ -27,10 +27,9 @@ from __future__ import annotations
 
 import math
 
-from epgsim.evaluate.safety import TTC_THRESHOLD_S
+from epgsim.evaluate.safety import SMALL_GAP_M, TTC_THRESHOLD_S, PlanSafety
 
 TTC_PENALTY = 0.5
-SMALL_GAP_M = 2.0
 GAP_PENALTY = 0.5
 MIN_REF_PROGRESS_M = 1.0
 FOLLOW_OK_MPS2 = 2.0
@@ -38,43 +37,43 @@ FOLLOW_BAD_MPS2 = 6.0
 WEIGHTS = {"progress": 5.0, "ttc": 5.0, "comfort": 2.0, "follower": 2.0}
 
 
-def ttc_subscore(safety: dict, ttc_soft_s: float | None = None) -> float:
+def ttc_subscore(safety: PlanSafety, ttc_soft_s: float | None = None) -> float:
     """C_ttc (module docstring): 0 on a violation; else 1, or with the soft margin
     ``ttc_soft_s`` [s] the linear ramp from the 0.95 s bound to it."""
-    if safety["ttc_violation"]:
+    if safety.ttc_violation:
         return 0.0
     if ttc_soft_s is None:
         return 1.0
-    t = float(safety["min_ttc_s"])
+    t = float(safety.min_ttc_s)
     if not ttc_soft_s > TTC_THRESHOLD_S:
         raise ValueError(f"ttc_soft_s must be above {TTC_THRESHOLD_S} s, got {ttc_soft_s}")
     return min(max((t - TTC_THRESHOLD_S) / (ttc_soft_s - TTC_THRESHOLD_S), 0.0), 1.0)
 
 
-def sub_scores(safety: dict, progress_ref_m: float, ttc_soft_s: float | None = None) -> dict:
+def sub_scores(safety: PlanSafety, progress_ref_m: float, ttc_soft_s: float | None = None) -> dict:
     """The multiplier and the four weighted sub-scores (module docstring)."""
-    mult = 0.0 if safety["at_fault_collision"] else 1.0
-    if safety["ttc_violation"]:
+    mult = 0.0 if safety.at_fault_collision else 1.0
+    if safety.ttc_violation:
         mult *= TTC_PENALTY
-    if safety["min_gap_m"] < SMALL_GAP_M:
+    if safety.min_gap_m < SMALL_GAP_M:
         mult *= GAP_PENALTY
     ref = float(progress_ref_m)
     if not math.isfinite(ref) or ref <= MIN_REF_PROGRESS_M:
         prog = 1.0
     else:
-        prog = min(max(float(safety["progress_m"]) / ref, 0.0), 1.0)
-    d = float(safety["max_follower_decel_mps2"])
+        prog = min(max(float(safety.progress_m) / ref, 0.0), 1.0)
+    d = float(safety.max_follower_decel_mps2)
     follow = min(max((FOLLOW_BAD_MPS2 - d) / (FOLLOW_BAD_MPS2 - FOLLOW_OK_MPS2), 0.0), 1.0)
     return {
         "multiplier": mult,
         "progress": prog,
         "ttc": ttc_subscore(safety, ttc_soft_s),
-        "comfort": 1.0 if safety["comfortable"] else 0.0,
+        "comfort": 1.0 if safety.comfortable else 0.0,
         "follower": follow,
     }
 
 
-def plan_score(safety: dict, progress_ref_m: float, ttc_soft_s: float | None = None) -> float:
+def plan_score(safety: PlanSafety, progress_ref_m: float, ttc_soft_s: float | None = None) -> float:
     """PDM-Closed-like score in [0, 1] (module docstring)."""
     s = sub_scores(safety, progress_ref_m, ttc_soft_s)
     weighted = sum(WEIGHTS[k] * s[k] for k in WEIGHTS) / sum(WEIGHTS.values())
