@@ -195,7 +195,7 @@ def test_plan_signal_pairs_natural_and_planned_windows():
     import numpy as np
 
     from epgsim.data.windows import Window
-    from epgsim.evaluate.accuracy import plan_signal
+    from epgsim.predict.tables import plan_signal
 
     def win(kind, shift_m, t_s=5.0):
         n = 3  # ego, a follower in its lane (x = -10), a leader in the left lane (x = +12)
@@ -217,7 +217,7 @@ def test_plan_signal_pairs_natural_and_planned_windows():
 
 
 def test_training_wall_time_adds_up_resumed_runs():
-    from epgsim.evaluate.accuracy import training_wall_s
+    from epgsim.predict.tables import training_wall_s
 
     one_run = [{"wall_s": 10.0}, {"wall_s": 25.0}, {"wall_s": 40.0}]
     resumed = [{"wall_s": 10.0}, {"wall_s": 25.0}, {"wall_s": 12.0}, {"wall_s": 30.0}]  # resumed after epoch 2
@@ -298,7 +298,7 @@ def test_plan_kind_model_trains_and_evaluates_with_each_windows_kind(tmp_path):
 def test_fine_tune_carries_the_record_of_its_starting_checkpoints(tmp_path):
     """`--init`: the fine-tune's checkpoint holds its starting checkpoint's training record, so
     that `training_chain` tells every stage from one file, even once the earlier files are gone."""
-    from epgsim.evaluate.accuracy import training_chain, training_wall_s
+    from epgsim.predict.tables import training_chain, training_wall_s
 
     data = tiny_dataset(tmp_path)
     cfg = TrainConfig(epochs=2, batch_size=16, hidden=8, val_fraction=0.34, lr_milestones=(10,), threads=1)
@@ -324,7 +324,7 @@ def test_fine_tune_carries_the_record_of_its_starting_checkpoints(tmp_path):
 
 
 def test_accuracy_sections_merge_the_reports_of_one_test_set(tmp_path):
-    from epgsim.evaluate.accuracy import _merged
+    from epgsim.predict.tables import _merged
 
     def rep(windows, **models):
         return {"windows": windows, "windows_planned": 1, "models": models}
@@ -337,6 +337,36 @@ def test_accuracy_sections_merge_the_reports_of_one_test_set(tmp_path):
     assert _merged(tmp_path, ("a.json", "missing.json")) is None
     with pytest.raises(ValueError, match="not the same test set"):
         _merged(tmp_path, ("a.json", "c.json"))
+
+
+def test_accuracy_tables_show_what_the_sections_file_lists(tmp_path):
+    """`write_accuracy_tables`: the sections, rows and titles come from accuracy_sections.yaml;
+    a section whose file is missing is left out; a bad sections file names the file and field."""
+    from epgsim.errors import UserError
+    from epgsim.predict.tables import write_accuracy_tables
+
+    def model(ade):
+        return {"ade": ade, "fde_s": {"5": 2 * ade}, "rmse_s": {k: ade for k in "12345"}, "category_weighted_ade": ade,
+                "planned": {"ade": ade}, "planned_behind": {"ade": float("nan")}}
+
+    (tmp_path / "eval_a.json").write_text(json.dumps(
+        {"windows": 10, "windows_planned": 0, "models": {"cv": model(2.0), "epg_mgcn": model(1.0), "other": model(9.0)}}))
+    (tmp_path / "eval_abl.json").write_text(json.dumps({"windows": 10, "models": {"A2": model(1.5), "A1": model(1.6)}}))
+    (tmp_path / "accuracy_sections.yaml").write_text(
+        "intro: Some words.\nrows: [epg_mgcn, cv]\ncomponents: {A1: base, A2: more}\n"
+        "test_sets:\n  - {key: set_a, title: The A set, files: [eval_a.json]}\n"
+        "  - {key: gone, title: Missing, files: [eval_missing.json]}\n"
+        "ablations:\n  - {key: abl, title: The ablation, file: eval_abl.json}\n")
+    md, js = write_accuracy_tables(tmp_path)
+    text, out = md.read_text(), json.loads(js.read_text())
+    assert (md.name, js.name) == ("accuracy.md", "accuracy.json")
+    assert "Some words." in text and "## The A set" in text and "Missing" not in text
+    assert text.index("| epg_mgcn | 1.000") < text.index("| cv | 2.000") and "other" not in text
+    assert "EPG-MGCN / CV: ADE 0.500" in text and text.index("| A1 | base |") < text.index("| A2 | more |")
+    assert set(out) == {"set_a", "abl"} and list(out["set_a"]["models"]) == ["cv", "epg_mgcn"]  # sorted keys
+    (tmp_path / "accuracy_sections.yaml").write_text("rows: [cv]\ntest_sets: [{key: a, files: [eval_a.json]}]\n")
+    with pytest.raises(UserError, match=r"accuracy_sections.yaml: test_sets\[0\]\.title: required"):
+        write_accuracy_tables(tmp_path)
 
 
 def test_subsample_episodes_keeps_whole_episodes():
@@ -390,7 +420,7 @@ def test_snapshots_are_the_checkpoints_that_max_steps_ends_with(tmp_path):
     assert snap_meta["snapshot"]["step"] == 4 and snap_meta["snapshot"]["epoch"] == 2
     assert snap_meta["val"]["ade"] == snap_meta["snapshot"]["val_ade"] and len(snap_meta["history"]) == 1
     # its record: the finished epoch and its own partial one (the time, the report's table)
-    from epgsim.evaluate.accuracy import record_wall_s, training_record
+    from epgsim.predict.tables import record_wall_s, training_record
 
     assert record_wall_s(snap_meta) == snap_meta["snapshot"]["wall_s"] >= snap_meta["history"][0]["wall_s"]
     rows = training_record(snap_meta)

@@ -1,11 +1,16 @@
-"""The accuracy tables of results/benchmarks/ (``python -m epgsim.evaluate.accuracy``).
+"""The accuracy tables (accuracy.md, accuracy.json) of a directory of `epgsim eval` reports,
+and the training record of a checkpoint (``python -m epgsim.predict.tables``).
 
+What the tables show is data, not code: ``DIR/accuracy_sections.yaml`` (`SECTIONS_FILE`) lists
+the sections, their titles, the eval JSON files each reads, the rows and the text above them
+(`Sections`); `write_accuracy_tables` reads it and the files it names and writes
+DIR/accuracy.md and DIR/accuracy.json.
+
+``table DIR``: `write_accuracy_tables` (results/benchmarks is the project's DIR).
 ``split-ngsim SRC DST``: the distinct NGSIM files of SRC (byte-identical copies dropped),
 sorted by name, alternately into DST/finetune and DST/test (and all of them into DST/all).
-``table DIR``: reads the `SECTIONS`' eval files of DIR (eval_synthetic_default.json, ...; written by
-`epgsim eval`), eval_ablation_v3.json, eval_ablation.json, DIR/plan_signal_v3.json, plan_signal.json and the default checkpoint's training record, and writes
-DIR/accuracy.md and DIR/accuracy.json.
-``history CKPT``: a checkpoint's training record (epochs, validation ADE, wall time).
+``history CKPT``: a checkpoint's training record (epochs, validation ADE, wall time), every
+stage it was fine-tuned from first.
 ``plan-signal DATA OUT``: how much the ego's plan moves its neighbours in a generated dataset
 (`plan_signal`), written to OUT (JSON).
 """
@@ -14,17 +19,100 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections import defaultdict
 import shutil
 import sys
+from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-ROWS = ("cv", "vlstm", "vlstm_finetuned", "no_plan", "no_plan_finetuned", "epg_mgcn", "epg_mgcn_pair_lib", "epg_mgcn_pair_b5",
-        "epg_mgcn_v3data", "epg_mgcn_v2data", "epg_mgcn_finetuned")
-ABLATIONS = {"A1": "G^D", "A2": "+G^V", "A3": "+G^P", "A4": "+G^C", "A5": "+planning-guided prediction",
-             "A6": "+category-specific GRU (full)"}
+from epgsim.errors import UserError
+
+#: the file of a tables directory that says what its tables show (`Sections`)
+SECTIONS_FILE = "accuracy_sections.yaml"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class SetSection(_Strict):
+    """One test set's table: the rows of ``files`` (eval reports of one test set, merged in
+    order: a later file's model replaces an earlier one's of the same name; `_merged`)."""
+
+    key: str  # its key in accuracy.json
+    title: str
+    files: tuple[str, ...] = Field(min_length=1)
+
+
+class PlanSignalSection(_Strict):
+    """`plan_signal` of a test set (``python -m epgsim.predict.tables plan-signal``)."""
+
+    key: str
+    file: str
+    label: str  # "The plan signal in the <label> synthetic test set"
+
+
+class AblationColumn(_Strict):
+    """An extra ADE column of `FinetunedAblationSection`: the same rows in another report."""
+
+    header: str
+    file: str
+
+
+class FinetunedAblationSection(_Strict):
+    """The ablation rows zero-shot (``A1``) and fine-tuned (``A1<finetuned_suffix>``) in one
+    report, with extra ADE columns from others."""
+
+    key: str
+    title: str
+    file: str
+    text: str = ""  # after "`FILE`: N windows; "
+    finetuned_suffix: str = "_finetuned"
+    columns: tuple[AblationColumn, ...] = ()
+
+
+class AblationSection(_Strict):
+    """The ablation rows of one report."""
+
+    key: str
+    title: str
+    file: str
+
+
+class Sections(_Strict):
+    """``accuracy_sections.yaml``: what accuracy.md shows, in this order: the test-set sections,
+    the plan signals, the fine-tuned ablations, the ablations, and the training record of
+    ``training_checkpoint`` (`epgsim.predict.checkpoint.resolve`: ``default`` is the shipped
+    one; none: no training section). Sections whose files are missing are left out."""
+
+    intro: str = ""  # markdown between the title and the sections
+    rows: tuple[str, ...] = Field(min_length=1)  # the models shown, in this order
+    components: dict[str, str] = {}  # ablation row -> its components
+    test_sets: tuple[SetSection, ...] = ()
+    plan_signal: tuple[PlanSignalSection, ...] = ()
+    finetuned_ablations: tuple[FinetunedAblationSection, ...] = ()
+    ablations: tuple[AblationSection, ...] = ()
+    training_checkpoint: str | None = None
+
+
+def load_sections(path: str | Path) -> Sections:
+    """Read and validate a sections file; a `UserError` names the file and the field."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as e:
+        raise UserError(f"{path}: cannot read the accuracy sections: {e}") from None
+    if not isinstance(data, dict):
+        raise UserError(f"{path}: must be a mapping of keys to values")
+    try:
+        return Sections.model_validate(data)
+    except ValidationError as e:
+        from epgsim.scenario import _format_error
+
+        raise UserError("\n".join(f"{path}: {_format_error(err)}" for err in e.errors())) from None
 
 
 def split_ngsim(src: Path, dst: Path) -> None:
@@ -78,33 +166,9 @@ def _row(r: dict) -> dict:
             "planned_ade": r["planned"]["ade"], "planned_behind_ade": r["planned_behind"]["ade"]}
 
 
-#: the test-set sections of the tables: (accuracy.json key, eval files, title). The rows of
-#: several files of one test set are merged, a later file's model replacing an earlier one of
-#: the same name: the shipped default's sections (session 10: five-branch data, the pair loss)
-#: take V-LSTM, unchanged since session 8, from the v3 files, and the default and no-plan
-#: (session 12: trained through the default's two stages, results/benchmarks/same_data/) from
-#: their own. The v3 data are those of every model since session 7 (the forking generator); v2 (the
-#: generator that reloaded saved states) is kept for the record
-SECTIONS = (
-    ("synthetic_default", ("eval_synthetic_v3.json", "eval_synthetic_default.json"),
-     "Synthetic test set, v3 data (us101_onramp, seeds never used in training): the shipped models"),
-    ("ngsim_default", ("eval_ngsim_v3.json", "eval_ngsim_default.json"),
-     "Real NGSIM US-101 excerpts, test half (5 distinct scenes): the shipped models"),
-    ("ngsim_finetuned", ("ngsim_finetune_baselines/eval_ngsim.json",),
-     "Real NGSIM US-101 test half: the baselines and the shipped default, zero-shot and fine-tuned on the "
-     "other half (session 17; V-LSTM retrained with session 8's command, its v3 checkpoint not kept; "
-     "ngsim_finetune_baselines/reproduce.sh)"),
-    ("synthetic_v3", ("eval_synthetic_v3.json",),
-     "Synthetic test set, v3 data: the v3 models (the default of sessions 7-9 as epg_mgcn)"),
-    ("ngsim_v3", ("eval_ngsim_v3.json",), "Real NGSIM US-101 test half: the v3 models (the default of sessions 7-9 as epg_mgcn)"),
-    ("synthetic", ("eval_synthetic.json",), "v2 data (sessions 1-6): synthetic test set, the v2 models"),
-    ("ngsim", ("eval_ngsim.json",), "v2 models on the real NGSIM US-101 test half"),
-)
-
-
 def _merged(d: Path, names: tuple[str, ...]) -> dict | None:
-    """The eval reports ``names`` of DIR merged (module comment above `SECTIONS`); None if one
-    is missing. Reports of different test sets are an error."""
+    """The eval reports ``names`` of DIR merged (`SetSection`); None if one is missing.
+    Reports of different test sets are an error."""
     if not all((d / n).is_file() for n in names):
         return None
     reps = [json.loads((d / n).read_text()) for n in names]
@@ -115,32 +179,26 @@ def _merged(d: Path, names: tuple[str, ...]) -> dict | None:
     return out
 
 
-def table(d: Path) -> None:
+def write_accuracy_tables(directory: Path) -> tuple[Path, Path]:
+    """DIR/accuracy.md and DIR/accuracy.json from DIR/accuracy_sections.yaml (`Sections`) and
+    the eval reports it names (paths relative to DIR). Returns the two paths."""
+    d = Path(directory)
+    spec = load_sections(d / SECTIONS_FILE)
+    rows_of = spec.rows
     out: dict = {}
-    md = ["# Prediction accuracy", "", "Generated by `python -m epgsim.evaluate.accuracy table results/benchmarks` from the",
-          "`epgsim eval` JSON files beside it; `results/benchmarks/reproduce.sh` reproduces every row.",
-          "`epg_mgcn` is the shipped default in the first sections (since session 15: the guided decoder with",
-          "lateral inputs at lane scale, 4 epochs on the five-branch data, then 552 steps with the plan-effect",
-          "loss at weight 0.25 on library-branch data; README), `epg_mgcn_pair_lib` the default of sessions",
-          "10-14 (the paper's decoder; its second stage a whole epoch at weight 1), `epg_mgcn_pair_b5` that with",
-          "its epoch on the five-branch data, `epg_mgcn_v3data` the default of sessions 7-9 (v3 data, one branch",
-          "per decision), `epg_mgcn_v2data` that of sessions 1-6. In the shipped sections no_plan is trained",
-          "through the two stages of the sessions-10-14 default (results/benchmarks/same_data/) and vlstm on",
-          "the v3 data; in the v3 sections both baselines are the v3 data's.", "",
-          "The real US-101 excerpts (`../shared/data/ngsim_us101_dev`) are split by file (`python -m",
-          "epgsim.evaluate.accuracy split-ngsim`): the distinct files (by content hash) in name order, alternately",
-          "to the fine-tune half (the 1st, 3rd, ...) and the test half; no scene is in both. Zero-shot rows are",
-          "trained on synthetic data only; fine-tuned rows start from their zero-shot checkpoint and train on",
-          "the fine-tune half (`--init`, results/benchmarks/train.yaml's settings, 6 epochs, early-stopped on",
-          "10% of its windows).", ""]
-    for key, names, title in SECTIONS:
-        rep = _merged(d, names)
+    md = ["# Prediction accuracy", "",
+          f"Generated by `python -m epgsim.predict.tables table DIR` from `DIR/{SECTIONS_FILE}` and the",
+          "`epgsim eval` JSON files it names (DIR: this file's directory); edit those, not this file.", ""]
+    if spec.intro.strip():
+        md += [*spec.intro.strip().splitlines(), ""]
+    for sec in spec.test_sets:
+        rep = _merged(d, sec.files)
         if rep is None:
             continue
-        rows = {n: _row(rep["models"][n]) for n in ROWS if n in rep["models"]}
-        out[key] = {"windows": rep["windows"], "windows_planned": rep["windows_planned"], "models": rows}
-        files = " + ".join(f"`{n}`" for n in names)
-        md += [f"## {title}", "", f"{files}: {rep['windows']} windows ({rep['windows_planned']} planned); metres.", "",
+        rows = {n: _row(rep["models"][n]) for n in rows_of if n in rep["models"]}
+        out[sec.key] = {"windows": rep["windows"], "windows_planned": rep["windows_planned"], "models": rows}
+        files = " + ".join(f"`{n}`" for n in sec.files)
+        md += [f"## {sec.title}", "", f"{files}: {rep['windows']} windows ({rep['windows_planned']} planned); metres.", "",
                "| model | ADE | FDE@5s | RMSE@1s | @2s | @3s | @4s | @5s | cat.-weighted ADE | ADE planned | ADE planned, behind |",
                "|---|---|---|---|---|---|---|---|---|---|---|"]
         for n, r in rows.items():
@@ -149,71 +207,67 @@ def table(d: Path) -> None:
         if "cv" in rows and "epg_mgcn" in rows:
             c, e = rows["cv"], rows["epg_mgcn"]
             md += ["", f"EPG-MGCN / CV: ADE {e['ade'] / c['ade']:.3f}, RMSE@5s {e['rmse_s']['5'] / c['rmse_s']['5']:.3f}."]
-        if "no_plan" in rows and "epg_mgcn" in rows and key.startswith("synthetic"):
+        if "no_plan" in rows and "epg_mgcn" in rows and rep["windows_planned"]:
             n_, e = rows["no_plan"], rows["epg_mgcn"]
             md += [f"Planned windows: EPG-MGCN ADE {100 * (1 - e['planned_ade'] / n_['planned_ade']):.1f}% lower than no-plan; "
                    f"neighbours behind the ego {100 * (1 - e['planned_behind_ade'] / n_['planned_behind_ade']):.1f}% lower."]
-        effect = {n: rep["models"][n]["plan_effect"] for n in ROWS if "plan_effect" in rep["models"].get(n, {})}
+        effect = {n: rep["models"][n]["plan_effect"] for n in rows_of if "plan_effect" in rep["models"].get(n, {})}
         if effect:
-            out[key]["plan_effect"] = effect
-            out[key]["decision_groups"] = rep["decision_groups"]
+            out[sec.key]["plan_effect"] = effect
+            out[sec.key]["decision_groups"] = rep["decision_groups"]
             md += ["", f"Offline plan-effect error over the set's {rep['decision_groups']} decisions (each branch "
                    f"against the main line's window from the same history; error / true effect; `epgsim eval`): "
                    + "; ".join(f"{n} {e['all']['share']:.3f} of all neighbours, {e['behind']['share']:.3f} behind the ego"
                                for n, e in effect.items()) + "."]
         md.append("")
-    for key, label in (("plan_signal_v3", "v3"), ("plan_signal", "v2")):
-        f = d / f"{key}.json"
+    for sec in spec.plan_signal:
+        f = d / sec.file
         if not f.is_file():
             continue
         ps = json.loads(f.read_text())
-        out[key] = ps
-        md += [f"## The plan signal in the {label} synthetic test set", "",
+        out[sec.key] = ps
+        md += [f"## The plan signal in the {sec.label} synthetic test set", "",
                f"{ps['pairs']} decisions where a natural window and a planned branch share their history: the "
                f"neighbours' two futures differ by {ps['all_m']:.3f} m on average (ADE between them; "
                f"{ps['all_n']} neighbours), {ps['behind_m']:.3f} m behind the ego ({ps['behind_n']}), "
                f"{ps['behind_same_lane_m']:.3f} m behind it in its lane ({ps['behind_same_lane_n']}).", ""]
-    f = d / "ablation_ngsim" / "eval_ablation_ngsim.json"
-    if f.is_file():
-        rep = json.loads(f.read_text())
-        rows = {a: {"zero_shot": _row(rep["models"][a]), "finetuned": _row(rep["models"][f"{a}_finetuned"])}
-                for a in ABLATIONS if a in rep["models"] and f"{a}_finetuned" in rep["models"]}
-        out["ablation_ngsim"] = {"windows": rep["windows"], "models": rows}
-        # the same rows on the v3 synthetic test set, and session 8's checkpoints there (reproduction)
-        v3 = {}
-        for tag, name in (("retrained", "ablation_ngsim/eval_ablation_v3_retrained.json"), ("session8", "eval_ablation_v3.json")):
-            if (d / name).is_file():
-                v3[tag] = json.loads((d / name).read_text())["models"]
-        syn = lambda tag, a: f"{v3[tag][a]['ade']:.3f}" if a in v3.get(tag, {}) else "-"  # noqa: E731
-        md += ["## Ablation on the real NGSIM US-101 test half (v3 rows retrained in session 17; "
-               "ablation_ngsim/reproduce.sh)", "",
-               f"`ablation_ngsim/eval_ablation_ngsim.json`: {rep['windows']} windows; zero-shot, and fine-tuned on the "
-               "other half as the default was. The last two columns: the same retrained rows on the v3 synthetic test "
-               "set (`ablation_ngsim/eval_ablation_v3_retrained.json`), and session 8's checkpoints of the same command "
-               "there (`eval_ablation_v3.json`).", "",
-               "| row | components | ADE zero-shot | RMSE@5s zero-shot | ADE fine-tuned | RMSE@5s fine-tuned "
-               "| v3 synthetic ADE | session 8's |",
-               "|---|---|---|---|---|---|---|---|"]
-        md += [f"| {a} | {ABLATIONS[a]} | {r['zero_shot']['ade']:.3f} | {r['zero_shot']['rmse_s']['5']:.3f} | "
-               f"{r['finetuned']['ade']:.3f} | {r['finetuned']['rmse_s']['5']:.3f} | {syn('retrained', a)} | "
-               f"{syn('session8', a)} |" for a, r in rows.items()]
-        md.append("")
-    for key, label in (("ablation_v3", "v3"), ("ablation", "v2")):
-        f = d / f"eval_{key}.json"
+    for sec in spec.finetuned_ablations:
+        f = d / sec.file
         if not f.is_file():
             continue
         rep = json.loads(f.read_text())
-        rows = {a: _row(rep["models"][a]) for a in ABLATIONS if a in rep["models"]}
-        out[key] = {"windows": rep["windows"], "models": rows}
-        md += [f"## Ablation ({label} synthetic test set, {label} models: 15,000 windows x 3 epochs)", "",
-               f"`eval_{key}.json`.", "",
+        ft = sec.finetuned_suffix
+        rows = {a: {"zero_shot": _row(rep["models"][a]), "finetuned": _row(rep["models"][f"{a}{ft}"])}
+                for a in spec.components if a in rep["models"] and f"{a}{ft}" in rep["models"]}
+        out[sec.key] = {"windows": rep["windows"], "models": rows}
+        extra = [json.loads((d / c.file).read_text())["models"] if (d / c.file).is_file() else {} for c in sec.columns]
+        ade = lambda models, a: f"{models[a]['ade']:.3f}" if a in models else "-"  # noqa: E731
+        md += [f"## {sec.title}", "", f"`{sec.file}`: {rep['windows']} windows; {sec.text}".rstrip(), "",
+               "| row | components | ADE zero-shot | RMSE@5s zero-shot | ADE fine-tuned | RMSE@5s fine-tuned |"
+               + "".join(f" {c.header} |" for c in sec.columns),
+               "|---|---|---|---|---|---|" + "---|" * len(sec.columns)]
+        md += [f"| {a} | {spec.components[a]} | {r['zero_shot']['ade']:.3f} | {r['zero_shot']['rmse_s']['5']:.3f} | "
+               f"{r['finetuned']['ade']:.3f} | {r['finetuned']['rmse_s']['5']:.3f} |"
+               + "".join(f" {ade(m, a)} |" for m in extra) for a, r in rows.items()]
+        md.append("")
+    for sec in spec.ablations:
+        f = d / sec.file
+        if not f.is_file():
+            continue
+        rep = json.loads(f.read_text())
+        rows = {a: _row(rep["models"][a]) for a in spec.components if a in rep["models"]}
+        out[sec.key] = {"windows": rep["windows"], "models": rows}
+        md += [f"## {sec.title}", "", f"`{sec.file}`.", "",
                "| row | components | ADE | FDE@5s | RMSE@5s | ADE planned, behind |", "|---|---|---|---|---|---|"]
-        md += [f"| {a} | {ABLATIONS[a]} | {r['ade']:.3f} | {r['fde5']:.3f} | {r['rmse_s']['5']:.3f} | {_f(r['planned_behind_ade'])} |"
+        md += [f"| {a} | {spec.components[a]} | {r['ade']:.3f} | {r['fde5']:.3f} | {r['rmse_s']['5']:.3f} | {_f(r['planned_behind_ade'])} |"
                for a, r in rows.items()]
         md.append("")
-    md += _training_section(out)
-    (d / "accuracy.md").write_text("\n".join(md) + "\n")
-    (d / "accuracy.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    if spec.training_checkpoint:
+        md += _training_section(out, spec.training_checkpoint)
+    paths = d / "accuracy.md", d / "accuracy.json"
+    paths[0].write_text("\n".join(md) + "\n")
+    paths[1].write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    return paths
 
 
 def training_wall_s(history: list[dict]) -> float:
@@ -238,7 +292,8 @@ def record_wall_s(meta: dict) -> float:
 def training_chain(meta: dict) -> list[dict]:
     """A checkpoint's training and those it was fine-tuned from (``init_record``, which
     `epgsim train --init` stores), first trained first; a starting checkpoint recorded only by
-    its path (before session 10) is read from that path if it exists, else left out."""
+    its path (older checkpoints have no ``init_record``) is read from that path if it exists,
+    else left out."""
     from epgsim.predict.checkpoint import CheckpointError, load, resolve
 
     chain, seen = [meta], set()
@@ -265,7 +320,7 @@ def training_record(meta: dict) -> list[str]:
     hist, cfg = record_rows(meta), meta.get("train_config", {})  # a snapshot's partial epoch: a row of its own
     if not hist:
         return []
-    # recorded since session 15; a snapshot's own record gives its step count
+    # the step counts: a snapshot's own record, else the epochs' (older records have none)
     steps = meta["snapshot"]["step"] if meta.get("snapshot") else sum(h.get("steps", 0) for h in hist)
     length = f"{len(hist)} epoch(s)" + (f", {steps} optimiser steps" if steps else "")
     if cfg.get("max_steps"):
@@ -277,7 +332,7 @@ def training_record(meta: dict) -> list[str]:
           "| epoch | train loss (with the weighted pair loss where it is on) | validation ADE | validation plan-effect error / true effect | lr after | wall s (cumulative per run) |",
           "|---|---|---|---|---|---|"]
 
-    def effect(h: dict) -> str:  # recorded since session 10, where the validation split has decision groups
+    def effect(h: dict) -> str:  # recorded where the validation split has decision groups (not in older records)
         if "val_plan_effect_error" not in h:
             return "-"
         return f"{h['val_plan_effect_error']:.3f} / {h['val_true_plan_effect']:.3f} m"
@@ -290,22 +345,23 @@ def training_record(meta: dict) -> list[str]:
                  for h in hist]
 
 
-def _training_section(out: dict) -> list[str]:
-    """What training the shipped default checkpoint took, from its own metadata."""
-    from epgsim.predict.checkpoint import DEFAULT_CHECKPOINT, load
+def _training_section(out: dict, checkpoint: str) -> list[str]:
+    """What training ``checkpoint`` took (``default``: the shipped one), from its own metadata."""
+    from epgsim.predict.checkpoint import load, resolve
 
-    _, _, meta = load(DEFAULT_CHECKPOINT)
+    _, _, meta = load(resolve(checkpoint))
     chain = [m for m in training_chain(meta) if m.get("history")]
     if not chain:
         return []
-    out["training_default"] = {
+    out["training_default" if checkpoint == "default" else "training"] = {
         "wall_s": sum(record_wall_s(m) for m in chain), "val_ade": meta["val"]["ade"],
         "stages": [{"data": m["data"]["path"], "content_hash": m["data"]["content_hash"],
                     "train_windows": m["data"]["train_windows"], "epochs": len(m["history"]),
                     "threads": m["train_config"].get("threads"), "wall_s": record_wall_s(m),
                     "train_config": m["train_config"], "history": m["history"]} for m in chain]}
-    md = ["## Training the default checkpoint", "",
-          f"{len(chain)} stage(s), {out['training_default']['wall_s'] / 60:.1f} min of training loop in all "
+    title = "the default checkpoint" if checkpoint == "default" else f"`{checkpoint}`"
+    md = [f"## Training {title}", "",
+          f"{len(chain)} stage(s), {sum(record_wall_s(m) for m in chain) / 60:.1f} min of training loop in all "
           f"(each from the previous stage's weights, `epgsim train --init`).", ""]
     for k, m in enumerate(chain, 1):
         md += [f"Stage {k}: `{m['data']['path']}` (content hash {m['data']['content_hash'][:12]}...), "
@@ -322,12 +378,18 @@ def _f(v: float) -> str:
     return "-" if v != v else f"{v:.3f}"
 
 
-if __name__ == "__main__":
-    cmd, *args = sys.argv[1:]
+def main(argv: list[str]) -> None:
+    if not argv:
+        raise SystemExit(__doc__)
+    cmd, *args = argv
     if cmd == "split-ngsim":
         split_ngsim(Path(args[0]), Path(args[1]))
     elif cmd == "table":
-        table(Path(args[0]))
+        try:
+            for p in write_accuracy_tables(Path(args[0])):
+                print(p)
+        except UserError as e:
+            raise SystemExit(str(e)) from None
     elif cmd == "history":  # every stage, first trained first
         from epgsim.predict.checkpoint import load
 
@@ -339,3 +401,7 @@ if __name__ == "__main__":
         Path(args[1]).write_text(json.dumps(plan_signal(open_windows(args[0])), indent=2, sort_keys=True) + "\n")
     else:
         raise SystemExit(f"unknown command {cmd!r}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
