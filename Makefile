@@ -11,14 +11,20 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev,ray]'
 	touch $(STAMP)
 
-.PHONY: install run test bench
+.PHONY: install run test test-fast lint bench
 install: $(STAMP)
 
 run: $(STAMP)
 	$(BIN)/epgsim run scenarios/us101_onramp.yaml
 
-test: $(STAMP)
+lint: $(STAMP)
+	$(BIN)/ruff check epgsim planners tests
+
+test: lint
 	$(BIN)/python -m pytest tests
+
+test-fast: lint
+	$(BIN)/python -m pytest tests -m "not slow"
 
 bench: $(STAMP)
 	$(BIN)/epgsim bench sim
