@@ -150,7 +150,7 @@ def test_resume_after_sigkill(tmp_path):
     out = tmp_path / "killed"
     env = {**os.environ, "EPGSIM_FAKE_SLEEP": "0.3"}
     child = subprocess.Popen([sys.executable, "-c", _CHILD.format(tests=str(TESTS_DIR), out=str(out), n=n)],
-                             env=env, start_new_session=True, stderr=subprocess.PIPE)
+                             env=env, process_group=0, stderr=subprocess.PIPE)
     shards = out / "shards"
     deadline = time.monotonic() + 60
     try:

@@ -426,7 +426,7 @@ def test_the_scenarios_soft_ttc_margin_scores_every_source(monkeypatch):
 
 
 def test_braking_makes_the_follower_brake_truly_and_in_the_trained_forecast():
-    """Issue 5's scripted scene: on the small dense on-ramp road (seed 3, 3 s of `keep`), a
+    """The braking scene: on the small dense on-ramp road (seed 3, 3 s of `keep`), a
     follower 26 m behind the ego in its lane. One counterfactual step plays keep and
     decelerate (-2 m/s^2) for real and predicts both with the shipped checkpoint: the
     follower's true position at 5 s falls back when the ego brakes, and the trained forecast

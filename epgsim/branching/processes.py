@@ -75,7 +75,7 @@ def _play_forked(handle_bytes: bytes, commands: Sequence[Sequence[EgoCommand]],
                  snapshot_at: Sequence[int | None], narrow_at: int | None = None
                  ) -> list[tuple[list[Scene], bytes | None]]:
     """A worker's job: load the branches' common origin once, then play each branch in a forked
-    child, one after the other; `_play_pickled`'s result per branch. (Session 5: playing a
+    child, one after the other; `_play_pickled`'s result per branch. (Measured: playing a
     group's children side by side, to fill both cores with one group, cost more CPU and no wall
     time in two paired runs: the workers already keep both cores busy, and a dozen SUMO processes
     at once only share the caches.)"""

@@ -2,7 +2,7 @@
 
 A lane change from the ego's lane into the next one can meet a vehicle that changes into that
 same lane from the far side at the same moment. No forecast made before that vehicle starts
-to move sideways shows it (session 12: the default scenario's seed 101 had exactly this
+to move sideways shows it (the default scenario's seed 101 had exactly this
 collision at 53 s, with a car two lanes over that began its change 0.2 s after the ego's
 decision). Drivers are taught to look at the lane beyond for this reason. With
 ``scoring.entrant_check`` on, every plan whose path ends half a lane or more to one side (its

@@ -445,7 +445,7 @@ def _meta(cfg, data, fingerprint, pair_fingerprint, windows, train_w, val_w, bes
 def _best_val(best: float, history: list[dict]) -> dict:
     """The checkpoint's validation metrics: ``ade`` (the best epoch's, which the checkpoint
     holds), with that epoch's ``fde_5s`` and ``rmse_5s`` where its history row has them (rows
-    written before session 17 have the ADE only)."""
+    written by versions before 2026-12-17 have the ADE only)."""
     out = {"ade": best}
     row = next((h for h in history if h.get("val_ade") == best), {})
     out.update({k: row[f"val_{k}"] for k in ("fde_5s", "rmse_5s") if f"val_{k}" in row})
