@@ -1,19 +1,26 @@
 """Scenario files: the YAML schema (pydantic), loading, and error messages with field paths.
 
-Every length is in metres, speed in m/s, time in seconds, flow in vehicles per hour; the unit
-is in the field name (``_m``, ``_mps``, ``_s``, ``_vph``). Unknown keys are rejected.
-Lanes are numbered from the LEFT, 0 = leftmost (see `epgsim.sim.base`).
+Every length is in metres, speed in m/s, acceleration in m/s^2, time in seconds, flow in
+vehicles per hour; the unit is in the field name (``_m``, ``_mps``, ``_mps2``, ``_s``, ``_vph``).
+Unknown keys are rejected. Lanes are numbered from the LEFT, 0 = leftmost (see `epgsim.sim.base`).
+
+Every field carries a ``description``: `epgsim.scenario_doc` renders them, with types, units and
+defaults, into docs/scenarios.md (``python -m epgsim.scenario_doc > docs/scenarios.md``).
+Descriptions are schema metadata only: they are not part of `Scenario.model_dump` and so never
+enter `Scenario.content_hash`.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal
 
 import yaml
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr, ValidationError
 
 
 class ScenarioError(Exception):
@@ -23,6 +30,15 @@ class ScenarioError(Exception):
         self.path = str(path)
         self.errors = errors
         super().__init__("\n".join(f"{self.path}: {e}" for e in errors))
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """The closed interval a `Range` field must lie in (metadata for `epgsim.scenario_doc`;
+    the check itself is the `AfterValidator` beside it)."""
+
+    lo: float
+    hi: float
 
 
 def _in_range(lo: float, hi: float):
@@ -35,7 +51,7 @@ def _in_range(lo: float, hi: float):
 
 
 def Range(lo: float, hi: float, kind=float):  # noqa: N802 - reads like a type
-    return Annotated[kind, _in_range(lo, hi)]
+    return Annotated[kind, _in_range(lo, hi), Bounds(lo, hi)]
 
 
 def _pair(v):
@@ -57,87 +73,153 @@ class _Model(BaseModel):
 class Ramp(_Model):
     """On-ramp merge: a one-lane ramp joins an acceleration lane right of the mainline."""
 
-    merge_x_m: Range(50.0, 20000.0) = 400.0  # where the acceleration lane begins along x
-    accel_lane_length_m: Range(30.0, 2000.0) = 150.0
-    ramp_length_m: Range(50.0, 2000.0) = 200.0
-    demand_vph: Range(0.0, 2500.0) = 600.0
+    merge_x_m: Range(50.0, 20000.0) = Field(
+        400.0, description="Where the acceleration lane begins, along the road (x) in metres from its start; "
+        "the acceleration lane must end at least 50 m before `road.length_m`.")
+    accel_lane_length_m: Range(30.0, 2000.0) = Field(
+        150.0, description="Length of the acceleration lane right of the rightmost mainline lane, in metres: "
+        "ramp vehicles merge into the mainline along it.")
+    ramp_length_m: Range(50.0, 2000.0) = Field(
+        200.0, description="Length of the ramp before the acceleration lane begins, in metres.")
+    demand_vph: Range(0.0, 2500.0) = Field(
+        600.0, description="Flow entering from the ramp, in vehicles per hour.")
 
 
 class Bottleneck(_Model):
     """A reduced-speed zone downstream (a real bottleneck, so that stop-and-go waves form)."""
 
-    start_x_m: Range(0.0, 20000.0)
-    length_m: Range(10.0, 5000.0) = 200.0
-    speed_limit_mps: Range(1.0, 45.0) = 12.0
+    start_x_m: Range(0.0, 20000.0) = Field(
+        description="Where the slow zone begins, along the road (x) in metres from its start; must lie on the road.")
+    length_m: Range(10.0, 5000.0) = Field(200.0, description="Length of the slow zone, in metres.")
+    speed_limit_mps: Range(1.0, 45.0) = Field(
+        12.0, description="Speed limit within the zone, in metres per second: demand above the zone's "
+        "capacity builds the queue the ego drives in.")
 
 
 class Road(_Model):
-    type: Literal["straight", "onramp"] = "straight"
-    lanes: Range(1, 8, int) = 5
-    length_m: Range(200.0, 20000.0) = 2000.0
-    lane_width_m: Range(2.5, 5.0) = 3.7  # NGSIM freeways: 12 ft
-    speed_limit_mps: Range(5.0, 45.0) = 29.06  # 65 mph
-    ramp: Ramp | None = None
-    bottleneck: Bottleneck | None = None
+    """The road: a straight multi-lane freeway, optionally with an on-ramp and a bottleneck."""
+
+    type: Literal["straight", "onramp"] = Field(
+        "straight", description="`straight`: the mainline only; `onramp`: a one-lane on-ramp joins it "
+        "from the right (`road.ramp` is then required).")
+    lanes: Range(1, 8, int) = Field(5, description="Number of mainline lanes, numbered from the left (0 = leftmost).")
+    length_m: Range(200.0, 20000.0) = Field(2000.0, description="Length of the mainline, in metres.")
+    lane_width_m: Range(2.5, 5.0) = Field(3.7, description="Width of every lane, in metres (3.7 m = 12 ft, as on "
+                                          "the NGSIM freeways).")
+    speed_limit_mps: Range(5.0, 45.0) = Field(29.06, description="Mainline speed limit, in metres per second "
+                                              "(29.06 m/s = 65 mph).")
+    ramp: Ramp | None = Field(None, description="The on-ramp: required when `road.type` is `onramp`, "
+                              "not allowed when it is `straight`.")
+    bottleneck: Bottleneck | None = Field(None, description="A reduced-speed zone downstream; unset: none "
+                                          "(congestion needs one: see `traffic.preset`).")
 
 
 class Mix(_Model):
     """Shares of the vehicle classes (they must sum to 1)."""
 
-    car: Range(0.0, 1.0) = 0.9
-    truck: Range(0.0, 1.0) = 0.07
-    motorcycle: Range(0.0, 1.0) = 0.03
+    car: Range(0.0, 1.0) = Field(0.9, description="Share of cars, a fraction; car + truck + motorcycle must sum to 1.")
+    truck: Range(0.0, 1.0) = Field(0.07, description="Share of trucks, a fraction.")
+    motorcycle: Range(0.0, 1.0) = Field(0.03, description="Share of motorcycles, a fraction.")
 
 
 class Behaviour(_Model):
     """Driver model parameters (SUMO Krauss + LC2013; highway-env IDM + MOBIL), NGSIM-like
     defaults: 1.2-1.5 s time headways, 2.5 m standstill gaps, speed spread 10%."""
 
-    time_headway_s: Range(0.3, 4.0) = 1.2
-    min_gap_m: Range(0.5, 10.0) = 2.5
-    accel_mps2: Range(0.3, 5.0) = 2.0
-    decel_mps2: Range(0.5, 9.0) = 3.5
-    imperfection: Range(0.0, 1.0) = 0.5  # SUMO sigma; highway-env: speed noise scale
-    speed_factor_mean: Range(0.5, 1.5) = 1.0  # desired speed / speed limit
-    speed_factor_dev: Range(0.0, 0.5) = 0.1
-    lc_strategic: Range(0.0, 10.0) = 1.0
-    lc_cooperative: Range(0.0, 1.0) = 1.0
-    lc_speed_gain: Range(0.0, 10.0) = 1.0
-    lc_keep_right: Range(0.0, 10.0) = 1.0
-    lane_change_duration_s: Range(0.5, 10.0) = 3.0  # smooth lateral motion, never one-step jumps
+    time_headway_s: Range(0.3, 4.0) = Field(
+        1.2, description="The drivers' desired time headway to their leader, in seconds (SUMO tau, IDM T).")
+    min_gap_m: Range(0.5, 10.0) = Field(
+        2.5, description="The drivers' standstill gap to their leader, in metres (SUMO minGap, IDM s0).")
+    accel_mps2: Range(0.3, 5.0) = Field(
+        2.0, description="The drivers' maximum acceleration, in metres per second squared.")
+    decel_mps2: Range(0.5, 9.0) = Field(
+        3.5, description="The drivers' comfortable deceleration, in metres per second squared (a magnitude).")
+    imperfection: Range(0.0, 1.0) = Field(
+        0.5, description="Driver imperfection: SUMO's Krauss sigma (0 drives perfectly); on highway-env the "
+        "scale of a small random acceleration noise.")
+    speed_factor_mean: Range(0.5, 1.5) = Field(
+        1.0, description="Mean of the drivers' desired speed divided by the speed limit (a ratio).")
+    speed_factor_dev: Range(0.0, 0.5) = Field(
+        0.1, description="Standard deviation of that ratio across drivers.")
+    lc_strategic: Range(0.0, 10.0) = Field(
+        1.0, description="SUMO LC2013 lcStrategic: eagerness for lane changes that follow the route "
+        "(higher: earlier).")
+    lc_cooperative: Range(0.0, 1.0) = Field(
+        1.0, description="SUMO LC2013 lcCooperative: willingness to change lanes to let others in (0: none).")
+    lc_speed_gain: Range(0.0, 10.0) = Field(
+        1.0, description="SUMO LC2013 lcSpeedGain: eagerness to change lanes to drive faster.")
+    lc_keep_right: Range(0.0, 10.0) = Field(
+        1.0, description="SUMO LC2013 lcKeepRight: eagerness to return to the right.")
+    lane_change_duration_s: Range(0.5, 10.0) = Field(
+        3.0, description="Duration of the traffic's lane changes, in seconds: smooth lateral motion, "
+        "never one-step jumps.")
+
+
+#: Demand per lane [veh/h] of the congestion presets. Congestion needs a bottleneck too
+#: (`Road.bottleneck`): demand above its capacity builds the queue the ego drives in. Measured in
+#: SUMO with a 8 m/s bottleneck: "moderate" gives about 50 vehicles within +/-150 m of the ego on
+#: 5 lanes at 12 m/s (NGSIM US-101 excerpts: about 45 veh/km/lane at a median 13.7 m/s).
+PRESET_DEMAND_VPH = {"free": 1000.0, "moderate": 2100.0, "congested": 2400.0}
 
 
 class Traffic(_Model):
-    preset: Literal["free", "moderate", "congested"] = "moderate"
-    demand_vph_per_lane: list[Range(0.0, 3000.0)] | None = None  # overrides the preset's demand
-    mix: Mix = Mix()
-    behaviour: Behaviour = Behaviour()
-    warmup_s: Range(0.0, 1200.0) = 90.0
+    """The other vehicles: demand, classes, driver behaviour and warm-up."""
+
+    preset: Literal["free", "moderate", "congested"] = Field(
+        "moderate", description="The demand per mainline lane when `demand_vph_per_lane` is unset: "
+        + ", ".join(f"`{k}` {v:g}" for k, v in PRESET_DEMAND_VPH.items())
+        + " vehicles per hour per lane (congestion also needs a `road.bottleneck`).")
+    demand_vph_per_lane: list[Range(0.0, 3000.0)] | None = Field(
+        None, description="Explicit demand of each mainline lane, from the left, in vehicles per hour per "
+        "lane: one value per lane (`road.lanes`); overrides the preset's demand.")
+    mix: Mix = Field(Mix(), description="The shares of the vehicle classes.")
+    behaviour: Behaviour = Field(Behaviour(), description="The driver model's parameters.")
+    warmup_s: Range(0.0, 1200.0) = Field(
+        90.0, description="Traffic simulated before the ego is inserted, in seconds (highway-env caps it, "
+        "`epgsim.sim.highway.MAX_WARMUP_S`: its traffic lives in a window around the ego).")
 
 
 class Comfort(_Model):
-    accel_max_mps2: Range(0.1, 5.0) = 2.0
-    decel_max_mps2: Range(0.1, 9.0) = 4.0
+    """The ego's acceleration limits: a plan asking for more is clipped (and flagged)."""
+
+    accel_max_mps2: Range(0.1, 5.0) = Field(
+        2.0, description="The ego's maximum acceleration, in metres per second squared.")
+    decel_max_mps2: Range(0.1, 9.0) = Field(
+        4.0, description="The ego's maximum deceleration, in metres per second squared (a magnitude).")
 
 
 class Ego(_Model):
-    lane: Range(0, 7, int) = 2
-    start_x_m: Range(0.0, 20000.0) | None = None  # default: 40% of the road
-    speed_mps: Range(0.0, 45.0) | None = None  # default: the speed of the traffic around it
-    length_m: Range(2.0, 20.0) = 4.8
-    width_m: Range(1.0, 3.0) = 1.9
-    comfort: Comfort = Comfort()
+    """The controlled vehicle: where it starts, its size and its comfort limits."""
+
+    lane: Range(0, 7, int) = Field(
+        2, description="The ego's starting lane, from the left (0 = leftmost); must be below `road.lanes`.")
+    start_x_m: Range(0.0, 20000.0) | None = Field(
+        None, description="The ego's starting position along the road, in metres; unset: 40% of "
+        "`road.length_m`. Must be at least 100 m before the end of the road.")
+    speed_mps: Range(0.0, 45.0) | None = Field(
+        None, description="The ego's starting speed, in metres per second; unset: the speed of the traffic "
+        "around it.")
+    length_m: Range(2.0, 20.0) = Field(4.8, description="The ego's length, in metres.")
+    width_m: Range(1.0, 3.0) = Field(1.9, description="The ego's width, in metres.")
+    comfort: Comfort = Field(Comfort(), description="The ego's acceleration limits.")
 
 
 class Sampling(_Model):
-    rate_hz: Literal[5] = 5
-    history_s: Literal[3.0] = 3.0
-    horizon_s: Literal[5.0] = 5.0
+    """The predictor's time grid; fixed by the shipped predictor, so each key has one allowed value."""
+
+    rate_hz: Literal[5] = Field(5, description="Sample rate of the windows the predictor sees, in hertz.")
+    history_s: Literal[3.0] = Field(3.0, description="History given to the predictor, in seconds.")
+    horizon_s: Literal[5.0] = Field(5.0, description="Prediction horizon (and plan length), in seconds.")
 
 
 class Neighbourhood(_Model):
-    longitudinal_m: Range(1.0, 300.0) = 27.43  # +/-90 ft
-    adjacent_lanes: Range(0, 3, int) = 1
+    """Which vehicles around the ego the predictor forecasts (`epgsim.data.windows.neighbours`)."""
+
+    longitudinal_m: Range(1.0, 300.0) = Field(
+        27.43, description="Vehicles at most this far ahead of or behind the ego (centre to centre), in "
+        "metres (27.43 m = 90 ft) ...")
+    adjacent_lanes: Range(0, 3, int) = Field(
+        1, description="... and at most this many lanes left or right of the ego's lane.")
 
 
 PLAN_KINDS = ("keep", "accelerate", "decelerate", "change_left", "change_right", "decelerate_left",
@@ -145,10 +227,18 @@ PLAN_KINDS = ("keep", "accelerate", "decelerate", "change_left", "change_right",
 
 
 class PlanSpec(_Model):
-    name: str = Field(min_length=1)
-    kind: Literal[PLAN_KINDS]  # type: ignore[valid-type]
-    accel_mps2: Range(-6.0, 4.0) | None = None  # magnitude; the kind's default when omitted
-    lane_change_s: Range(1.0, 8.0) = 3.0
+    """One candidate plan of the plan library (`planners.library.Plan`)."""
+
+    name: str = Field(min_length=1, description="The plan's name in the outputs; unique within `plans`.")
+    kind: Literal[PLAN_KINDS] = Field(  # type: ignore[valid-type]
+        description="What the plan does for 5 s: keep the lane at constant speed, accelerate, decelerate, "
+        "change one lane left or right, or combine a speed change with a lane change.")
+    accel_mps2: Range(-6.0, 4.0) | None = Field(
+        None, description="The plan's constant acceleration, in metres per second squared (negative brakes); "
+        "unset: the kind's default (`planners.library.KINDS`: accelerate 1.0, decelerate -2.0, "
+        "decelerate_left/right -1.5, accelerate_left/right 1.0, otherwise 0).")
+    lane_change_s: Range(1.0, 8.0) = Field(
+        3.0, description="Duration of the plan's lane change, in seconds (kinds that change lanes).")
 
 
 def _default_plans() -> list[PlanSpec]:
@@ -157,65 +247,104 @@ def _default_plans() -> list[PlanSpec]:
 
 
 class Generation(_Model):
-    """Training-data generation (`epgsim generate`)."""
+    """Training-data generation (`epgsim generate` only)."""
 
-    planned_share: Range(0.0, 1.0) = 0.5  # share of the ego's decision segments that follow a drawn plan
-    decision_period_s: Range(1.0, 20.0) = 5.0  # a new plan (or natural driving) every ... [s]
-    branches_per_decision: Range(0, 5, int) = 1  # counterfactual branches played at each decision
-    # what the branches play: "drawn" plans (random kind, magnitude and timing, capped by IDM,
-    # lane changes only into gaps), or "library": every plan of `plans`, realised exactly as the
-    # closed loop realises its candidates (executed lane changes; branches_per_decision ignored)
-    branch_plans: Literal["drawn", "library"] = "drawn"
-    other_egos_radius_m: Range(0.0, 500.0) = 60.0  # other vehicles this close to the ego also serve as egos
-    other_egos_stride_s: Range(0.2, 10.0) = 1.0  # ... every ... seconds (natural windows)
-    vary_traffic: bool = True  # draw demand, bottleneck speed and driver imperfection per episode
-    # ... the driver imperfection (SUMO sigma) from U(lo, hi). The default (0.3, 0.8) predates
-    # the default scenario's tuning to US-101 (imperfection 1.0), which it never reaches
+    planned_share: Range(0.0, 1.0) = Field(
+        0.5, description="Share of the ego's decision segments that follow a drawn plan (the rest: natural "
+        "driving), a fraction.")
+    decision_period_s: Range(1.0, 20.0) = Field(
+        5.0, description="A new plan (or natural driving) every this many seconds.")
+    branches_per_decision: Range(0, 5, int) = Field(
+        1, description="Counterfactual branches played at each decision: the same history with another "
+        "ego future.")
+    branch_plans: Literal["drawn", "library"] = Field(
+        "drawn", description="What the branches play: `drawn` plans (random kind, magnitude and timing, "
+        "capped by IDM, lane changes only into gaps), or `library`: every plan of `plans`, realised "
+        "exactly as the closed loop realises its candidates (executed lane changes; "
+        "`branches_per_decision` ignored).")
+    other_egos_radius_m: Range(0.0, 500.0) = Field(
+        60.0, description="Other vehicles this close to the ego, in metres, also serve as egos (natural "
+        "windows); 0: none.")
+    other_egos_stride_s: Range(0.2, 10.0) = Field(
+        1.0, description="... one window of each such vehicle every this many seconds.")
+    vary_traffic: bool = Field(
+        True, description="Draw the demand (x U(0.8, 1.1)), the bottleneck's speed (U(5, 12) m/s) and the "
+        "drivers' imperfection anew for each episode.")
     imperfection_range: Annotated[tuple[Range(0.0, 1.0), Range(0.0, 1.0)], BeforeValidator(_pair),
-                                  AfterValidator(_ordered)] = (0.3, 0.8)
+                                  AfterValidator(_ordered)] = Field(
+        (0.3, 0.8), description="[lo, hi]: with `vary_traffic`, each episode's driver imperfection (SUMO "
+        "sigma) is drawn from U(lo, hi); an error when set with `vary_traffic` false (which draws "
+        "nothing). The default (0.3, 0.8) predates the default scenario's tuning to US-101 "
+        "(imperfection 1.0), which it never reaches.")
 
 
 class Scoring(_Model):
     """The plan score of the closed loop (`epgsim.evaluate.scoring`)."""
 
-    #: None: C_ttc is 1 whenever the 0.95 s TTC bound holds; else a soft margin [s]: C_ttc rises
-    #: from 0 at the bound to 1 at this TTC, so plans that come close lose score (the violation
-    #: itself, and what is reported, stays nuPlan's 0.95 s)
-    ttc_soft_s: Range(1.0, 10.0) | None = None
-    #: the braking-leader check (`epgsim.evaluate.braking`): on the predicted futures that the
-    #: selectors score, the agents ahead that are braking are held to no more than their
-    #: constant-deceleration extrapolation. On by default since session 8 (adopted by a rule
-    #: fixed in advance, on held-out seeds: results/benchmarks/braking_check/)
-    braking_check: bool = True
-    #: the far-lane entrant check (`epgsim.evaluate.entrants`): each lane change is also scored
-    #: against hypothetical copies of the vehicles beyond its target lane changing into it now
-    entrant_check: bool = False
+    ttc_soft_s: Range(1.0, 10.0) | None = Field(
+        None, description="Unset: C_ttc is 1 whenever the 0.95 s time-to-collision bound holds; else a soft "
+        "margin in seconds: C_ttc rises from 0 at the bound to 1 at this TTC, so plans that come close lose "
+        "score (the violation itself, and what is reported, stays nuPlan's 0.95 s).")
+    braking_check: bool = Field(
+        True, description="The braking-leader check (`epgsim.evaluate.braking`): on the predicted futures "
+        "that the selectors score, the agents ahead that are braking are held to no more than their "
+        "constant-deceleration extrapolation. On by default since 2026-12-14 (adopted by a rule fixed in "
+        "advance, on held-out seeds: results/benchmarks/braking_check/).")
+    entrant_check: bool = Field(
+        False, description="The far-lane entrant check (`epgsim.evaluate.entrants`): each lane change is also "
+        "scored against hypothetical copies of the vehicles beyond its target lane changing into it now.")
 
 
 class Predictor(_Model):
-    checkpoint: str = "default"  # "default" or a path
+    """The trajectory predictor of the closed loop."""
+
+    checkpoint: str = Field("default", description="The predictor's checkpoint: `default` (the shipped one) "
+                            "or a path to a checkpoint file.")
 
 
 class Output(_Model):
-    dir: str = "results/runs"
+    """Where results go."""
+
+    dir: str = Field("results/runs", description="The folder the commands write their results into: one "
+                     "subfolder per run, named after the scenario's `name` and the time.")
 
 
 class Scenario(_Model):
-    name: str = Field(min_length=1)
-    seed: Range(0, 2**31 - 1, int) = 0
-    duration_s: Range(1.0, 3600.0) = 60.0
-    backend: Literal["sumo", "highway_env"]
-    road: Road = Road()
-    traffic: Traffic = Traffic()
-    ego: Ego = Ego()
-    sampling: Sampling = Sampling()
-    neighbourhood: Neighbourhood = Neighbourhood()
-    plans: list[PlanSpec] = Field(default_factory=_default_plans)
-    planner: str | None = None  # "module:Class"; default: the plan library of `planners`
-    generation: Generation = Generation()
-    predictor: Predictor = Predictor()
-    scoring: Scoring = Scoring()
-    output: Output = Output()
+    """A scenario file (`load_scenario`)."""
+
+    name: str = Field(min_length=1, description="The scenario's name: it names the output folders.")
+    seed: Range(0, 2**31 - 1, int) = Field(0, description="The seed that fixes everything random in a run.")
+    duration_s: Range(1.0, 3600.0) = Field(60.0, description="Simulated time after the warm-up, in seconds.")
+    backend: Literal["sumo", "highway_env"] = Field(
+        description="The traffic simulator: `sumo` (SUMO: Krauss car following, LC2013 lane changes) or "
+        "`highway_env` (highway-env: IDM and MOBIL).")
+    road: Road = Field(Road(), description="The road.")
+    traffic: Traffic = Field(Traffic(), description="The other vehicles.")
+    ego: Ego = Field(Ego(), description="The controlled vehicle.")
+    sampling: Sampling = Field(Sampling(), description="The predictor's time grid (fixed).")
+    neighbourhood: Neighbourhood = Field(Neighbourhood(), description="The vehicles the predictor forecasts.")
+    plans: list[PlanSpec] = Field(
+        default_factory=_default_plans, description="The candidate plans of the default planner (the plan "
+        "library); at least one, with distinct names.")
+    planner: str | None = Field(
+        None, description="A user planner as `module:Class` (`planners.base.Planner`), constructed with the "
+        "scenario. The module is looked up first relative to the directory of the scenario file, so no "
+        "PYTHONPATH is needed: `module.py` beside it, or a dotted path such as `pkg.mod` for `pkg/mod.py`; "
+        "then as a normal import (`planners.library`, an installed module). Unset: the plan library with "
+        "`plans`.")
+    generation: Generation = Field(Generation(), description="Training-data generation (`epgsim generate` only).")
+    predictor: Predictor = Field(Predictor(), description="The trajectory predictor.")
+    scoring: Scoring = Field(Scoring(), description="The plan score's options.")
+    output: Output = Field(Output(), description="Where results go.")
+
+    #: the directory of the file the scenario was loaded from (`load_scenario`); not content: it
+    #: is in neither `model_dump` nor `content_hash`
+    _source_dir: Path | None = PrivateAttr(None)
+
+    @property
+    def source_dir(self) -> Path | None:
+        """The absolute directory of the scenario's file; None when not loaded from a file."""
+        return self._source_dir
 
     @property
     def ego_start_x_m(self) -> float:
@@ -230,13 +359,6 @@ class Scenario(_Model):
             del content["generation"]["imperfection_range"]  # the same: added after datasets existed
         text = json.dumps(content, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
-
-
-#: Demand per lane [veh/h] of the congestion presets. Congestion needs a bottleneck too
-#: (`Road.bottleneck`): demand above its capacity builds the queue the ego drives in. Measured in
-#: SUMO with a 8 m/s bottleneck: "moderate" gives about 50 vehicles within +/-150 m of the ego on
-#: 5 lanes at 12 m/s (NGSIM US-101 excerpts: about 45 veh/km/lane at a median 13.7 m/s).
-PRESET_DEMAND_VPH = {"free": 1000.0, "moderate": 2100.0, "congested": 2400.0}
 
 
 def _format_loc(loc: tuple) -> str:
@@ -317,7 +439,8 @@ def parse_scenario(data: object, path: str | Path = "<scenario>") -> Scenario:
 
 
 def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
-    """Read and validate a scenario file; ``overrides`` are merged into the top level."""
+    """Read and validate a scenario file; ``overrides`` are merged into the top level. The result
+    remembers the file's directory (`Scenario.source_dir`: where `planner` modules are found)."""
     p = Path(path)
     try:
         text = p.read_text()
@@ -331,7 +454,9 @@ def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
         raise ScenarioError(p, [f"(file): YAML syntax error{where}: {getattr(e, 'problem', e)}"]) from None
     if overrides and isinstance(data, dict):
         data = {**data, **overrides}
-    return parse_scenario(data, p)
+    s = parse_scenario(data, p)
+    s._source_dir = Path(os.path.abspath(p)).parent  # absolute, symlinks kept: where the user put the file
+    return s
 
 
 def demand_per_lane_vph(s: Scenario) -> list[float]:

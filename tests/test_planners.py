@@ -1,3 +1,6 @@
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -89,3 +92,147 @@ def test_plan_follows_slow_leader_when_traffic_given():
         e = step_ego(e, c, LIM, ROAD, None, 2)[-1]
         xy.append((e.x_m, e.y_m))
     assert np.abs(np.array(xy) - p.future).max() < 1e-9
+
+
+# -- user planners found relative to the scenario file (`planners.base.load_planner`) ------------
+
+SCENARIO_YAML = "name: t\nbackend: sumo\nplanner: \"{spec}\"\n"
+MY_PLANNER = '''
+from helpers_{tag} import SECOND  # a plain import of a sibling module
+
+
+class Mine:
+    tag = "{tag}"
+
+    def __init__(self, scenario):
+        self.scenario = scenario
+
+    def propose(self, window, ego, road, limits):
+        from planners.library import Plan, realise
+
+        return [realise(Plan.of("keep"), ego, road, limits), realise(Plan.of(SECOND), ego, road, limits)]
+'''
+
+
+def _user_dir(root, tag="a"):
+    """A directory with a scenario naming ``my_planner:Mine`` and that module beside it."""
+    d = root / f"scenarios_{tag}"
+    d.mkdir(parents=True)
+    (d / "x.yaml").write_text(SCENARIO_YAML.format(spec="my_planner:Mine"))
+    (d / "my_planner.py").write_text(MY_PLANNER.format(tag=tag))
+    (d / f"helpers_{tag}.py").write_text('SECOND = "decelerate"\n')
+    return d
+
+
+def _propose(planner):
+    from planners.base import check_plans
+
+    return [p.name for p in check_plans(planner.propose(None, EGO, ROAD, LIM), "user")]
+
+
+def test_user_planner_beside_the_scenario_file(tmp_path, monkeypatch):
+    """No PYTHONPATH, another cwd: ``my_planner.py`` next to x.yaml is found, proposes plans,
+    and sys.path is left as it was."""
+    import sys
+
+    from epgsim.scenario import load_scenario
+    from planners.base import load_planner
+
+    d = _user_dir(tmp_path)
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    monkeypatch.delenv("PYTHONPATH", raising=False)
+    before = list(sys.path)
+    sc = load_scenario(d / "x.yaml")
+    assert sc.source_dir == d
+    p = load_planner(sc.planner, sc)
+    assert type(p).__name__ == "Mine" and p.scenario is sc
+    assert _propose(p) == ["keep", "decelerate"]
+    assert sys.path == before
+    assert "my_planner" not in sys.modules  # loaded under a name of its own
+
+
+def test_two_scenario_directories_with_modules_of_the_same_name(tmp_path):
+    from epgsim.scenario import load_scenario
+    from planners.base import load_planner
+
+    a, b = _user_dir(tmp_path, "a"), _user_dir(tmp_path, "b")
+    pa = load_planner("my_planner:Mine", load_scenario(a / "x.yaml"))
+    pb = load_planner("my_planner:Mine", load_scenario(b / "x.yaml"))
+    assert (pa.tag, pb.tag) == ("a", "b")
+
+
+def test_dotted_module_relative_to_the_scenario(tmp_path):
+    """``pkg.mod:Cls`` is pkg/mod.py beside the scenario; relative imports inside pkg work."""
+    from epgsim.scenario import load_scenario
+    from planners.base import load_planner
+
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "util.py").write_text('KIND = "accelerate"\n')
+    (pkg / "mod.py").write_text(
+        "from planners.library import Plan, realise\nfrom .util import KIND\n\n\n"
+        "class Cls:\n    def __init__(self, scenario):\n        pass\n\n"
+        "    def propose(self, window, ego, road, limits, traffic=None):\n"
+        "        return [realise(Plan.of('keep'), ego, road, limits), realise(Plan.of(KIND), ego, road, limits)]\n")
+    (tmp_path / "x.yaml").write_text(SCENARIO_YAML.format(spec="pkg.mod:Cls"))
+    sc = load_scenario(tmp_path / "x.yaml")
+    assert _propose(load_planner(sc.planner, sc)) == ["keep", "accelerate"]
+
+
+def test_falls_back_to_a_normal_import(tmp_path):
+    """A module not beside the scenario is imported normally (planners.*, installed modules);
+    the very file a normal import loads is imported under its own name, not a second time."""
+    from epgsim.scenario import load_scenario
+    from planners.base import LibraryPlanner, load_planner
+
+    (tmp_path / "x.yaml").write_text(SCENARIO_YAML.format(spec="planners.base:LibraryPlanner"))
+    sc = load_scenario(tmp_path / "x.yaml")
+    assert type(load_planner(sc.planner, sc)) is LibraryPlanner
+
+    import user_planners  # tests/ is on the path under pytest (tests/test_loop.py relies on it too)
+
+    beside_tests = sc.model_copy()
+    beside_tests._source_dir = Path(user_planners.__file__).parent
+    assert type(load_planner("user_planners:TwoPlans", beside_tests)) is user_planners.TwoPlans
+
+
+def test_user_planner_without_pythonpath_in_a_fresh_interpreter(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    d = _user_dir(tmp_path)
+    code = ("import sys; from epgsim.scenario import load_scenario; from planners.base import load_planner; "
+            "sc = load_scenario(sys.argv[1]); print(type(load_planner(sc.planner, sc)).__name__)")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    p = subprocess.run([sys.executable, "-c", code, str(d / "x.yaml")], capture_output=True, text=True,
+                       cwd=tmp_path, env=env)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "Mine"
+
+
+@pytest.mark.parametrize("spec,msg", [
+    (":Mine", "must be 'module:Class'"),
+    ("my_planner:", "must be 'module:Class'"),
+    ("my_planner.py:Mine", "name the module without '.py' (my_planner:Mine)"),
+    ("../my_planner:Mine", "is not a module name"),
+    ("my_planner:Nope", "'my_planner' has no class 'Nope'"),
+    ("not_here:Mine", "cannot import module 'not_here': ModuleNotFoundError"),
+    ("broken:Mine", "cannot import module 'broken' ("),
+])
+def test_bad_planner_specs_are_user_errors(tmp_path, spec, msg):
+    from epgsim.errors import UserError
+    from epgsim.scenario import load_scenario
+    from planners.base import load_planner
+
+    d = _user_dir(tmp_path)
+    (d / "broken.py").write_text("raise RuntimeError('boom')\n")
+    sc = load_scenario(d / "x.yaml")
+    with pytest.raises(UserError, match=re.escape(msg)) as e:
+        load_planner(spec, sc)
+    if spec.startswith("not_here"):
+        assert str(d) in str(e.value)  # says where it looked first
+    if spec.startswith("broken"):
+        assert "RuntimeError: boom" in str(e.value)

@@ -108,7 +108,7 @@ def test_defaults_and_hash():
     assert s.content_hash() == parse_scenario({**BASE, "scoring": {"ttc_soft_s": None}}).content_hash()
     assert s.content_hash() != parse_scenario({**BASE, "scoring": {"ttc_soft_s": 3.0}}).content_hash()
     # so does generation.imperfection_range (at its default every older dataset keeps its hash:
-    # the default scenario's, pinned as the v3 sets' manifests of session 7 recorded it)
+    # the default scenario's, pinned as the manifests of the v3 sets, generated 2026-12-14, recorded it)
     pinned = "1fa507bb592b83996170db7d8e7ba1238edbff59e476fb7fbff801838c7399c7"
     assert load_scenario(ROOT / "scenarios" / "us101_onramp.yaml").content_hash() == pinned
     assert s.content_hash() == parse_scenario({**BASE, "generation": {"imperfection_range": [0.3, 0.8]}}).content_hash()
@@ -124,7 +124,7 @@ def test_vary_traffic_draws_imperfection_from_the_range():
         s = parse_scenario({**BASE, "generation": generation})
         return vary_traffic(s, np.random.default_rng(rng_seed)).traffic.behaviour.imperfection
 
-    # the default range: the draw of the sessions before the setting existed (BASE has no
+    # the default range: the draw made before the setting existed (until 2026-12-17; BASE has no
     # bottleneck, so the demand scale is the only draw before it)
     rng = np.random.default_rng(7)
     rng.uniform(0.8, 1.1)
@@ -140,3 +140,26 @@ def test_cli_subprocess_no_traceback(tmp_path):
     assert p.returncode == 2
     assert "traffic.mix.truck: must be in [0, 1]" in p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_source_dir_is_remembered_but_not_content(tmp_path):
+    """`load_scenario` remembers the file's directory (for `planner` modules); it is in neither
+    the dump nor the hash, so the same content anywhere hashes the same."""
+    text = (ROOT / "scenarios" / "i80_congested.yaml").read_text()
+    (tmp_path / "sub").mkdir()
+    copy = tmp_path / "sub" / "copy.yaml"
+    copy.write_text(text)
+    a, b = load_scenario(ROOT / "scenarios" / "i80_congested.yaml"), load_scenario(copy)
+    assert a.source_dir == ROOT / "scenarios" and b.source_dir == tmp_path / "sub"
+    assert a.model_dump() == b.model_dump() and "source_dir" not in a.model_dump()
+    assert a.content_hash() == b.content_hash()
+    assert b.model_copy(update={"seed": 3}).source_dir == tmp_path / "sub"
+    assert parse_scenario(BASE).source_dir is None
+
+
+def test_shipped_scenario_hashes_pinned():
+    """The hashes the field descriptions must not move (recorded before they were added)."""
+    pinned = {"us101_onramp.yaml": "1fa507bb592b83996170db7d8e7ba1238edbff59e476fb7fbff801838c7399c7",
+              "i80_congested.yaml": "430f5cb659657498f348059e03a4337d3f7e07ca7c362fdd531ec61c21081537",
+              "highway_env_mixed.yaml": "a318d97c7a7828b11c52273f240735689778f127b5797247119cdfab3fe9c0ce"}
+    assert {f: load_scenario(ROOT / "scenarios" / f).content_hash() for f in pinned} == pinned
