@@ -2,8 +2,8 @@
 moves the futures."""
 
 import yaml
-
 from backend_checks import TINY_ONRAMP
+
 from epgsim.bench import bench_noise
 
 TINY = {**TINY_ONRAMP, "name": "tiny_noise", "duration_s": 8}

@@ -1,0 +1,24 @@
+"""Helpers that several command groups share: default output directories and the ``--seeds`` list."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from epgsim.errors import UserError
+
+
+def _default_out(scenario, what: str) -> Path:
+    """``<scenario's output dir>/<name>-<what>-<time>``: where `simulate` and `compare` write by default."""
+    return Path(scenario.output.dir) / f"{scenario.name}-{what}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def _seed_list(seeds: str) -> list[int]:
+    """``--seeds``: distinct comma-separated integers, or one clear error."""
+    try:
+        seed_list = [int(x) for x in seeds.split(",") if x.strip()]
+    except ValueError:
+        raise UserError(f"--seeds: comma-separated integers, got {seeds!r}") from None
+    if not seed_list or any(not 0 <= x < 2**31 for x in seed_list) or len(set(seed_list)) != len(seed_list):
+        raise UserError(f"--seeds: distinct integers in [0, 2^31), got {seeds!r}")
+    return seed_list

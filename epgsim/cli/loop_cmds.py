@@ -1,0 +1,252 @@
+"""`epgsim run`, `epgsim seeds` and `epgsim compare`: the closed loop on one seed, on several, and
+the what-if at one moment; the predictors they load and the options they share."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import click
+
+from epgsim.atomic import write_json
+from epgsim.cli.common import _default_out, _seed_list
+from epgsim.errors import UserError
+from epgsim.scenario import load_scenario
+
+
+def _predictors(sc, extra: tuple[tuple[str, str], ...] = ()) -> dict:
+    """The closed loop's predictors: the scenario's checkpoint as ``epg_mgcn``, constant velocity
+    as ``cv``, and ``extra`` checkpoints by name (``--predictor``). One torch thread: the
+    simulation processes take the cores, and the predictions are the same whatever ``--workers`` is."""
+    import torch
+
+    from epgsim.predict import checkpoint as ck
+    from epgsim.predict.base import ConstantVelocityPredictor, TorchPredictor
+
+    torch.set_num_threads(1)
+
+    def load(path: str, field: str):
+        try:
+            return TorchPredictor(ck.load(ck.resolve(path))[0]).predict
+        except ck.CheckpointError as e:
+            raise UserError(f"{field}: {e}") from None
+
+    out = {"epg_mgcn": load(sc.predictor.checkpoint, "predictor.checkpoint"), "cv": ConstantVelocityPredictor().predict}
+    for name, path in extra:
+        out[name] = load(path, f"--predictor {name}")
+    return out
+
+
+def _predictor_loader(sc, extra: tuple[tuple[str, str], ...] = ()) -> Callable[[], dict]:
+    """`_predictors`, loaded on the first call (the closed loop calls it while a worker warms
+    the traffic up: torch's import and the checkpoint cost seconds), the same dict after."""
+    loaded: dict = {}
+
+    def load() -> dict:
+        if not loaded:
+            loaded.update(_predictors(sc, extra))
+        return loaded
+
+    return load
+
+
+#: names the closed loop gives itself: a ``--predictor`` may not take them
+_RESERVED = ("epg_mgcn", "cv", "keep", "oracle", "true", "decisions")  # "decisions": a count beside them in summaries
+
+
+def _extra_predictors(specs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
+    """``--predictor NAME=CKPT`` (repeatable): (name, checkpoint) pairs, or one clear error. The
+    checkpoints are checked when they load (`_predictors`)."""
+    import re
+
+    out: list[tuple[str, str]] = []
+    for spec in specs:
+        name, sep, path = spec.partition("=")
+        if not sep or not re.fullmatch(r"[a-z][a-z0-9_]*", name) or not path:
+            raise UserError(f"--predictor: NAME=CHECKPOINT with a lower-case NAME (letters, digits, _), got {spec!r}")
+        if name in _RESERVED or name in dict(out):
+            raise UserError(f"--predictor: the name {name!r} is taken (reserved: {', '.join(_RESERVED)})")
+        if path != "default" and not Path(path).is_file():
+            raise UserError(f"--predictor {name}: {path}: no such checkpoint file")
+        out.append((name, path))
+    return tuple(out)
+
+
+def _selector_list(selectors: str, extra: tuple[tuple[str, str], ...]) -> tuple[str, ...]:
+    """``--selectors``: distinct names among keep, oracle and the predictors', or one clear error."""
+    allowed = ("epg_mgcn", "cv", "keep", "oracle", *(n for n, _ in extra))
+    names = tuple(x.strip() for x in selectors.split(",") if x.strip())
+    bad = [n for n in names if n not in allowed]
+    if not names or bad or len(set(names)) != len(names):
+        raise UserError(f"--selectors: distinct names among {', '.join(allowed)}, got {selectors!r}")
+    return names
+
+
+def _loop_options(f):
+    """``--predictor`` and ``--selectors``, shared by `run` and `seeds`."""
+    f = click.option("--selectors", default="epg_mgcn,cv,keep,oracle", show_default=True,
+                     help="who chooses the plans, each in its own closed loop on one tree of branches: "
+                          "keep, oracle, or a predictor's name")(f)
+    return click.option("--predictor", "extra", multiple=True, metavar="NAME=CKPT",
+                        help="another checkpoint, judged at the same states as the others (its "
+                             "counterfactual and plan-effect errors in summary.json); repeatable; "
+                             "name it in --selectors to let it choose too")(f)
+
+
+def _closed_loop_to(out_dir: Path, file: str, sc, seed: int, planner, predictors, workers: int | None,
+                    desc: str, selectors: tuple[str, ...] | None = None):
+    """One closed loop (every selector) with a progress bar; its summary.json and decisions.csv
+    written to ``out_dir``. Returns (RunResult, summary dict)."""
+    from tqdm import tqdm
+
+    from epgsim import report as R
+    from epgsim.loop import SELECTORS, closed_loop
+
+    t0 = time.perf_counter()
+    bar = tqdm(total=sc.duration_s, unit="sim-s", desc=desc, disable=not sys.stderr.isatty(), leave=False)
+    result = closed_loop(sc, seed, planner, sc.planner or "library", predictors, selectors or SELECTORS,
+                         progress=bar.update,
+                         workers=workers)
+    bar.close()
+    if not result.decisions:
+        raise UserError(f"{file}: duration_s too short for a decision (needs at least 8 s)")
+    summ = R.summary(result, sc.name, seed, time.perf_counter() - t0)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "summary.json", summ)
+    R.write_decisions_csv(result.decisions, out_dir / "decisions.csv")
+    return result, summ
+
+
+@click.command()
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--out", type=click.Path(file_okay=False), default=None, help="default: results/runs/<scenario>-<time>/")
+@click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None)
+@click.option("--seconds", type=click.FloatRange(5, 3600), default=None, help="overrides the scenario's duration")
+@click.option("--workers", type=click.IntRange(1, 64), default=None,
+              help="simulation jobs (groups of branches) at once (default: one per core, at most 4; "
+                   "the result does not depend on it)")
+@_loop_options
+def run(file: str, out: str | None, seed: int | None, seconds: float | None, workers: int | None,
+        extra: tuple[str, ...], selectors: str) -> int:
+    """The closed loop: at every decision, predict all candidate plans in one batch, branch the
+    simulator to play each for real, score them, let each selector pick; compare selectors."""
+    from epgsim import report as R
+    from planners.base import load_planner
+
+    extra_p = _extra_predictors(extra)
+    sel = _selector_list(selectors, extra_p)
+    sc = load_scenario(file, overrides={"duration_s": seconds} if seconds else None)
+    seed = sc.seed if seed is None else seed
+    out_dir = Path(out) if out else Path(sc.output.dir) / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    planner = load_planner(sc.planner, sc)
+    result, summ = _closed_loop_to(out_dir, file, sc, seed, planner, _predictor_loader(sc, extra_p), workers, "run",
+                                   sel)
+    wall = summ["wall_s"]
+    typical = R.typical_decision(result.decisions)
+    R.what_if_figure(typical, out_dir / "what_if.png")
+    R.error_horizon_figure(result.decisions, out_dir / "error_vs_horizon.png")
+    R.safety_timeline_figure(result, out_dir / "safety_timeline.png")
+    click.echo(R.plans_table(typical))
+    click.echo("")
+    click.echo(R.selectors_table(summ["selectors"]))
+    click.echo(R.regret_all_states_table(summ["regret_all_states"]))
+    click.echo("")
+    for name, c in summ["counterfactual"].items():
+        click.echo(f"counterfactual {name:<9} ADE {c['ade']:.2f} m  FDE {c['fde']:.2f} m  plan-effect error "
+                   f"{c['plan_effect_error']:.2f} m (true effect {c['true_plan_effect']:.2f} m; behind the ego "
+                   f"{c['plan_effect_error_behind']:.2f} of {c['true_plan_effect_behind']:.2f} m)")
+    click.echo(R.counterfactual_by_plan_table(summ["counterfactual"]))
+    click.echo(f"{len(result.decisions)} decisions in {wall:.1f} s wall; largest ego path deviation "
+               f"{summ['ego_path_max_deviation_m']:.2e} m; wrote {out_dir}")
+    return 0
+
+
+@click.command()
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--seeds", required=True, help="comma-separated seeds, e.g. 101,102,103")
+@click.option("--out", type=click.Path(file_okay=False), required=True)
+@click.option("--seconds", type=click.FloatRange(5, 3600), default=None, help="overrides the scenario's duration")
+@click.option("--workers", type=click.IntRange(1, 64), default=None,
+              help="simulation jobs (groups of branches) at once (default: one per core, at most 4)")
+@_loop_options
+def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int | None,
+          extra: tuple[str, ...], selectors: str) -> int:
+    """The closed loop of `epgsim run` on several seeds: per seed summary.json and decisions.csv
+    in OUT/seed-<n>/, and OUT/selectors.json with the selector outcomes over all of them."""
+    from epgsim import report as R
+    from planners.base import load_planner
+
+    seed_list = _seed_list(seeds)
+    extra_p = _extra_predictors(extra)
+    sel = _selector_list(selectors, extra_p)
+    sc = load_scenario(file, overrides={"duration_s": seconds} if seconds else None)
+    planner = load_planner(sc.planner, sc)
+    predictors = _predictor_loader(sc, extra_p)
+    out_dir = Path(out)
+    summaries = []
+    for seed in seed_list:
+        _, summ = _closed_loop_to(out_dir / f"seed-{seed}", file, sc, seed, planner, predictors, workers, f"seed {seed}",
+                                  sel)
+        summaries.append(summ)
+        click.echo(f"seed {seed}: {summ['decisions']} decisions in {summ['wall_s']:.1f} s")
+    agg = R.aggregate_summaries(summaries)
+    agg["scenario"] = sc.name
+    write_json(out_dir / "selectors.json", agg)
+    click.echo("")
+    click.echo(f"over {len(seed_list)} seeds ({', '.join(map(str, seed_list))}):")
+    click.echo(R.selectors_table(agg["selectors"]))
+    click.echo(R.regret_all_states_table(agg["regret_all_states"]))
+    click.echo("")
+    click.echo(R.counterfactual_table(agg["counterfactual"]))
+    click.echo(f"wrote {out_dir / 'selectors.json'}")
+    return 0
+
+
+@click.command()
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--at", "at_s", type=click.FloatRange(3.0, 3600), required=True, help="decision time [s] (>= 3 s of history)")
+@click.option("--plans", default=None, help="comma-separated plan names (default: all of the scenario's)")
+@click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None)
+@click.option("--out", type=click.Path(file_okay=False), default=None)
+@click.option("--workers", type=click.IntRange(1, 64), default=None,
+              help="simulation jobs at once (default: one per core, at most 4)")
+def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: str | None,
+            workers: int | None) -> int:
+    """The what-if at one moment: drive with `keep` until --at, then predict and play every plan."""
+    from epgsim import report as R
+    from epgsim.branching import make_runner
+    from epgsim.loop import counterfactual_step, run_backend
+    from epgsim.sim import KEEP, STEP_S
+    from planners.base import load_planner
+
+    sc = load_scenario(file)
+    seed = sc.seed if seed is None else seed
+    names = [p.strip() for p in plans.split(",")] if plans else None
+    planner = load_planner(sc.planner, sc, names)
+    if names and "keep" not in names:
+        raise UserError("--plans: must include 'keep' (the reference for plan effects)")
+    predictors = _predictors(sc)
+    backend = run_backend(sc)
+    runner = make_runner(workers, sc.backend)
+    try:
+        first = runner.reset(backend, seed)
+        scenes = [first.result()]
+        live = first.handle()  # SUMO: a live simulation in another process (`epgsim.branching.nodes`)
+        n = round(at_s / STEP_S)
+        if n:
+            scenes.extend(runner.advance(live, [KEEP] * n).result())
+        d = counterfactual_step(live, scenes, sc, planner, sc.planner or "library", predictors, runner=runner)
+    finally:
+        runner.close()
+        backend.close()
+    out_dir = Path(out) if out else _default_out(sc, "compare")
+    R.what_if_figure(d, out_dir / "what_if.png")
+    R.write_decisions_csv([d], out_dir / "plans.csv")
+    click.echo(R.plans_table(d))
+    click.echo(f"wrote {out_dir}/what_if.png, plans.csv")
+    return 0
+
+
+COMMANDS = (run, seeds, compare)

@@ -1,0 +1,72 @@
+"""`epgsim validate` and `epgsim simulate`: check scenario files, and play one with the ego keeping."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from epgsim.atomic import write_json
+from epgsim.cli.common import _default_out
+from epgsim.scenario import ScenarioError, load_scenario
+
+
+@click.command()
+@click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False))
+def validate(files: tuple[str, ...]) -> int:
+    """Check scenario FILES: `ok` per file, or every error with its field path."""
+    bad = False
+    for f in files:
+        try:
+            load_scenario(f)
+            click.echo(f"{f}: ok")
+        except ScenarioError as e:
+            bad = True
+            for line in e.errors:
+                click.echo(f"{f}: {line}", err=True)
+    return 2 if bad else 0
+
+
+@click.command()
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--seconds", type=click.FloatRange(0.2, 3600), default=None, help="simulated time [s] (default: the scenario's duration)")
+@click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None, help="overrides the scenario's seed")
+@click.option("--out", type=click.Path(file_okay=False), default=None, help="output directory")
+def simulate(file: str, seconds: float | None, seed: int | None, out: str | None) -> int:
+    """Run FILE with the ego keeping its lane and speed; write NGSIM CSV tracks and a figure."""
+    from epgsim.data.ngsim import write_ngsim_csv
+    from epgsim.plots import time_space_diagram
+    from epgsim.simulate import SURROUNDINGS_M, run_keep
+
+    sc = load_scenario(file)
+    seed = sc.seed if seed is None else seed
+    seconds = sc.duration_s if seconds is None else seconds
+    out_dir = Path(out) if out else _default_out(sc, "simulate")
+    t0 = time.perf_counter()
+    res = run_keep(sc, seconds, seed, progress=sys.stderr.isatty())
+    wall = time.perf_counter() - t0
+    out_dir.mkdir(parents=True, exist_ok=True)
+    w = sc.road.lane_width_m
+    write_ngsim_csv(res.tracks, out_dir / "tracks.csv", road_width_m=sc.road.lanes * w, n_lanes=sc.road.lanes, lane_width_m=w)
+    time_space_diagram(res.tracks, out_dir / "time_space.png", sc.road.lanes + (sc.road.ramp is not None), f"{sc.name} (seed {seed})")
+    summary = {
+        "scenario": sc.name, "backend": sc.backend, "seed": seed, "seconds": seconds, "wall_s": round(wall, 3),
+        "vehicles": res.tracks.n_vehicles, "vehicles_per_class": res.class_counts,
+        "collisions": res.collisions, "teleports": res.teleports,
+        "surroundings_m": SURROUNDINGS_M, "vehicles_in_surroundings_median": res.surroundings_median,
+    }
+    write_json(out_dir / "summary.json", summary)
+    n = max(res.tracks.n_vehicles, 1)
+    click.echo(f"{sc.name}: {seconds:g} s simulated on {sc.backend} in {wall:.1f} s wall")
+    click.echo(f"{'class':<12}{'vehicles':>9}{'share':>8}")
+    for name, k in res.class_counts.items():
+        click.echo(f"{name:<12}{k:>9}{k / n:>8.1%}")
+    click.echo(f"collisions {res.collisions}   teleports {res.teleports}   "
+               f"median vehicles within +/-{SURROUNDINGS_M:g} m of the ego: {res.surroundings_median:g}")
+    click.echo(f"wrote {out_dir}/tracks.csv, time_space.png, summary.json")
+    return 0
+
+
+COMMANDS = (validate, simulate)
