@@ -1,7 +1,6 @@
-# Experiment (session 5): fine-tune the default checkpoint on the default training set with
-# the loss of the neighbours behind the ego in planned windows weighted x4
-# (`planned_behind_weight`), to ask the model for the plan effect on the followers.
-# One epoch at lr 3e-4 from the default's weights (`epgsim train --init`).
+# An experiment, not adopted (2026-12-14; experiments/accuracy/reproduce.sh): the v2-data default
+# fine-tuned on its own training set with the loss of the neighbours behind the ego in planned
+# windows weighted x4 (`planned_behind_weight`), one epoch at lr 3e-4 (`--init`).
 batch_size: 128
 lr: 0.0003
 epochs: 1

@@ -1,5 +1,6 @@
-# The NGSIM fine-tune row of the shipped default (results/benchmarks/train.yaml) for the
-# light_pair model: the same settings, with its model's lateral scale.
+# The shipped default fine-tuned on the real US-101 fine-tune half (data/ngsim_dev/finetune;
+# `--init default --epochs 6`): configs/ablation_and_ngsim_finetune.yaml with the default's model
+# (epg_mgcn_plan_decoder, lateral_scale 10). Row epg_mgcn_finetuned of results/benchmarks/accuracy.md.
 batch_size: 128
 lr: 0.001
 epochs: 4

@@ -1,5 +1,7 @@
-# Stage 1 of the guided-decoder, lateral-scale-10 candidate (adoption_rule.txt): the default's stage 1
-# (results/benchmarks/train_default.yaml) with the candidate's model.
+# The shipped default checkpoint, stage 1 of 2: EPG-MGCN with the guided decoder
+# (epg_mgcn_plan_decoder) and lateral inputs at lane scale (lateral_scale 10), from scratch, every
+# window of the five-branch data (data/train_us101_b5) for 4 epochs, lr 1e-3 x0.1 after epoch 2,
+# both cores. Stage 2: configs/default.yaml. Data and commands: configs/README.md.
 batch_size: 128
 lr: 0.001
 epochs: 4

@@ -1,7 +1,5 @@
-# Training settings of the default checkpoint and of the main rows of
-# results/benchmarks/accuracy.md: every window of the default training set, 4 epochs (the
-# CPU budget of a 2-core machine, two models trained side by side, one thread each).
-# Adam, lr 1e-3, batch 128, step decay x0.1 after epoch 2.
+# configs/four_epochs.yaml with one thread: two trainings side by side on a 2-core machine (the
+# v2-data no-plan and V-LSTM rows of results/benchmarks/accuracy.md, experiments/accuracy/reproduce.sh).
 batch_size: 128
 lr: 0.001
 epochs: 4

@@ -1,6 +1,6 @@
-# Fine-tuning the default checkpoint on counterfactual pairs played with the closed loop's own
-# plans (data/train_us101_library, from results/benchmarks/us101_library_branches.yaml):
-# started from epgsim/checkpoints/default.pt (--init), a lower learning rate, both cores.
+# An experiment, not adopted (experiments/accuracy/reproduce.sh): the v2-data default fine-tuned on
+# counterfactual pairs played with the closed loop's own plans (data/train_us101_library, from
+# experiments/accuracy/us101_library_branches.yaml), `--init`, lr 3e-4, both cores.
 batch_size: 128
 lr: 0.0003
 epochs: 4

@@ -1,7 +1,7 @@
-"""Where RMSE@5s comes from (session 11): the tail of the 5 s errors on the v3 test set, for CV
+"""Where RMSE@5s comes from (2026-12-17): the tail of the 5 s errors on the v3 test set, for CV
 and the shipped default, and the largest errors with their agents' motion. Prints a report:
 
-    .venv/bin/python results/benchmarks/rmse_tail.py > results/benchmarks/rmse_tail.txt
+    .venv/bin/python experiments/accuracy/rmse_tail.py > results/benchmarks/rmse_tail.txt
 """
 
 import numpy as np
@@ -9,7 +9,7 @@ import torch
 
 from epgsim.data.dataset import open_windows
 from epgsim.data.windows import stack_windows
-from epgsim.evaluate.prediction import cv_predictor, torch_predictor
+from epgsim.predict.evaluation import cv_predictor, torch_predictor
 from epgsim.predict import checkpoint
 
 torch.set_num_threads(2)

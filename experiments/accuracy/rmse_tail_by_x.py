@@ -1,9 +1,9 @@
-"""Where along the road the 5 s error of the v3 test set lies (session 17): per 100 m of the
+"""Where along the road the 5 s error of the v3 test set lies (2026-12-17): per 100 m of the
 agents' world x at the decision, the agents with a valid 5 s point, their share of the squared
 5 s error and their RMSE@5s, for CV and the shipped default. It tests whether the RMSE tail
 (`rmse_tail.txt`) is the braking into the bottleneck (which starts at x = 1,900 m):
 
-    .venv/bin/python results/benchmarks/rmse_tail_by_x.py > results/benchmarks/rmse_tail_by_x.txt
+    .venv/bin/python experiments/accuracy/rmse_tail_by_x.py > results/benchmarks/rmse_tail_by_x.txt
 """
 
 import numpy as np
@@ -11,7 +11,7 @@ import torch
 
 from epgsim.data.dataset import open_windows
 from epgsim.data.windows import stack_windows
-from epgsim.evaluate.prediction import cv_predictor, torch_predictor
+from epgsim.predict.evaluation import cv_predictor, torch_predictor
 from epgsim.predict import checkpoint
 
 torch.set_num_threads(2)

@@ -1,6 +1,6 @@
 # Counterfactual training pairs as the closed loop asks for them: the default scenario (scenarios/us101_onramp.yaml),
 # with, at every 1 s decision, one branch per plan of its library, realised as epgsim run realises its candidates.
-# Used by results/benchmarks/reproduce.sh (data/train_us101_library).
+# Used by experiments/accuracy/reproduce.sh (data/train_us101_library).
 name: us101_onramp_library
 seed: 101
 duration_s: 60

@@ -1,4 +1,4 @@
-# The default scenario with the library-fine-tuned checkpoint (an experiment, not adopted; results/benchmarks/reproduce.sh).
+# The default scenario with the library-fine-tuned checkpoint (an experiment, not adopted; experiments/accuracy/reproduce.sh).
 # US-101-like freeway (Hollywood Freeway, Los Angeles, as in NGSIM): 5 lanes plus an on-ramp
 # merge with an acceleration lane, moderate congestion held by a downstream bottleneck,
 # mixed classes. The default scenario of `epgsim run` / `make run`.
@@ -47,6 +47,6 @@ plans:
   - {name: change_left, kind: change_left}
   - {name: change_right, kind: change_right}
   - {name: decelerate_left, kind: decelerate_left, accel_mps2: -1.5}
-scoring: {braking_check: false}  # as run (sessions 4-5), before the braking-leader check
+scoring: {braking_check: false}  # as run (2026-12-13/14), before the braking-leader check
 predictor: {checkpoint: data/models/epg_mgcn_lib.pt}
 output: {dir: results/runs}

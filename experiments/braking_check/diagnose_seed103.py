@@ -1,14 +1,14 @@
 """The seed-103 diagnosis quoted in README ("The closed loop on the default scenario"): the
 default scenario's closed loop with the epg_mgcn selector alone and the braking-leader check
-OFF (as before session 8), seed 103, then
+OFF (as before its adoption on 2026-12-14), seed 103, then
  - at 51 s, the leader in the ego's lane under `keep`: its speed now and at +5 s, forecast by
    each predictor and true;
  - over every decision, every plan against `keep`, the neighbours behind the ego, every future
    step: the predicted and true plan effects (displacement between the plan's and keep's
    futures), their correlation along the road, the error as a share of the true effect, and
    the same after the best uniform scale of the predicted effect.
-Writes diagnose_seed103.json beside this file. Run from the repository root:
-    .venv/bin/python results/benchmarks/braking_check/diagnose_seed103.py
+Writes results/benchmarks/braking_check/diagnose_seed103.json. Run from the repository root:
+    .venv/bin/python experiments/braking_check/diagnose_seed103.py
 """
 import json
 from pathlib import Path
@@ -20,6 +20,8 @@ from epgsim.loop import closed_loop
 from epgsim.scenario import load_scenario
 from epgsim.sim import STEP_S
 from planners.base import load_planner
+
+OUT = Path(__file__).resolve().parents[2] / "results" / "benchmarks" / "braking_check" / "diagnose_seed103.json"
 
 if __name__ == "__main__":
     sc = load_scenario(Path(__file__).with_name("us101_onramp_no_braking.yaml"))
@@ -53,5 +55,5 @@ if __name__ == "__main__":
         "corr_along_road": float(np.corrcoef(p[:, 0], t[:, 0])[0, 1]),
         "error_share_of_true": float(np.linalg.norm(p - t, axis=-1).mean()) / size,
         "best_scale": scale, "error_share_after_best_scale": float(np.linalg.norm(scale * p - t, axis=-1).mean()) / size}
-    Path(__file__).with_name("diagnose_seed103.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    OUT.write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     print(json.dumps(out, indent=2, sort_keys=True))

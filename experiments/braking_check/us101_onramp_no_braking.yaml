@@ -1,4 +1,4 @@
-# The default scenario with the braking-leader plan check OFF (session 8 experiment; the check is now on by default; reproduce.sh, adoption_rule.txt).
+# The default scenario with the braking-leader plan check OFF (2026-12-14 experiment; the check is now on by default; reproduce.sh, adoption_rule.txt).
 # US-101-like freeway (Hollywood Freeway, Los Angeles, as in NGSIM): 5 lanes plus an on-ramp
 # merge with an acceleration lane, moderate congestion held by a downstream bottleneck,
 # mixed classes. The default scenario of `epgsim run` / `make run`.

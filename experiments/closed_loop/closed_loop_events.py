@@ -4,7 +4,7 @@ selector, plan, the selector's predicted score, true score and minimum TTC, whet
 the same decision was safe on its true branch), and per seed the counterfactual ADE and the
 plan-effect error behind the ego over the true effect.
 
-    .venv/bin/python results/benchmarks/closed_loop_events.py results/seeds_default > results/benchmarks/closed_loop_events.txt
+    .venv/bin/python experiments/closed_loop/closed_loop_events.py results/seeds_default > results/benchmarks/closed_loop_events.txt
 """
 
 import csv

@@ -1,10 +1,10 @@
-"""The epg_mgcn selector's collision on the default scenario's seed 101 (session 12), from the
+"""The epg_mgcn selector's collision on the default scenario's seed 101 (2026-12-17), from the
 closed loop's own trajectories: where and when its smallest bumper gap is, and the ego's and the
 other vehicle's tracks from 52 s to 55.4 s (lateral position and speed, lane, speed along the
 road) with the collisions the backend reported. Runs the closed loop of `epgsim run` (all
 selectors, about a minute).
 
-    .venv/bin/python results/benchmarks/collision_seed101.py > results/benchmarks/collision_seed101.txt
+    .venv/bin/python experiments/closed_loop/collision_seed101.py > results/benchmarks/collision_seed101.txt
 """
 
 import numpy as np

@@ -1,8 +1,8 @@
-"""The `breaks_comfort` flags of the closed loop (session 17): how many plans of
+"""The `breaks_comfort` flags of the closed loop (2026-12-17): how many plans of
 `results/run_default/decisions.csv` carry them, by plan, and why, at the first decision of seed
 101 (5 s of `keep`): every flagged plan's comfort measures against nuPlan's bounds.
 
-    .venv/bin/python results/benchmarks/comfort_flags.py > results/benchmarks/comfort_flags.txt
+    .venv/bin/python experiments/closed_loop/comfort_flags.py > results/benchmarks/comfort_flags.txt
 """
 
 import csv
@@ -10,7 +10,7 @@ from collections import Counter
 
 import numpy as np
 
-from epgsim.branches import make_runner
+from epgsim.branching import make_runner
 from epgsim.cli import _predictors
 from epgsim.evaluate.safety import COMFORT_BOUNDS, plan_comfort
 from epgsim.loop import counterfactual_step, run_backend

@@ -2,7 +2,7 @@
 the oracle's (over its own decisions, as `report.selector_outcomes` counts them), how many lose
 true score, from a `epgsim seeds` directory's decisions.csv files.
 
-    .venv/bin/python results/benchmarks/regret_ties.py results/seeds_default > results/benchmarks/regret_ties.txt
+    .venv/bin/python experiments/closed_loop/regret_ties.py results/seeds_default > results/benchmarks/regret_ties.txt
 """
 
 import csv

@@ -5,7 +5,7 @@ plan; `keep` always `keep`; the oracle on the true scores), and whether that pla
 collides (at fault or not) or violates the 0.95 s TTC bound, and whether that was avoidable
 (some plan of the state had neither). Lists the states where a choice collides.
 
-    .venv/bin/python results/benchmarks/safety_all_states.py results/seeds_default > results/benchmarks/safety_all_states.txt
+    .venv/bin/python experiments/closed_loop/safety_all_states.py results/seeds_default > results/benchmarks/safety_all_states.txt
 """
 
 import csv

@@ -2,7 +2,7 @@
 the same batches, in one run (collate, forward, backward, optimiser step; medians over 35 batches
 of 128 after 5 of warm-up), and of the two validations, with the epoch time they imply.
 
-    .venv/bin/python results/benchmarks/guided_lateral/step_cost.py data/train_us101_b5 > results/benchmarks/guided_lateral/step_cost.txt
+    .venv/bin/python experiments/guided_lateral/step_cost.py data/train_us101_b5 > results/benchmarks/guided_lateral/step_cost.txt
 """
 import sys, time, statistics as st
 import torch

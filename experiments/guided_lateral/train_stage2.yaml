@@ -1,4 +1,4 @@
-# Stage 2 of the candidate (adoption_rule.txt): the default's stage 2 (results/benchmarks/pair_loss/train_pair.yaml)
+# Stage 2 of the candidate (adoption_rule.txt): the default's stage 2 (experiments/pair_loss/train_pair.yaml)
 # with the candidate's model, from stage 1.
 batch_size: 128
 lr: 0.0001

@@ -1,6 +1,6 @@
-"""A candidate checkpoint judged by the session-9 adoption rule (results/benchmarks/plan_kind/
+"""A candidate checkpoint judged by the plan-kind adoption rule (results/benchmarks/plan_kind/
 adoption_rule.txt; results/benchmarks/branches5/ has the same conditions; where DIR holds
-selectors_heldout.json, also session 13's condition (f) on the held-out seeds), from the files its
+selectors_heldout.json, also the guided-lateral rule's condition (f) on the held-out seeds), from the files its
 experiment's reproduce.sh writes into DIR: eval_synthetic.json and eval_ngsim.json (the
 candidate as NAME beside the default as epg_mgcn) and seeds/ (`epgsim seeds` on 101-105 with the
 candidate); the default's closed loop is results/seeds_default. Prints every condition, and
@@ -8,12 +8,14 @@ beside them (not judged) the other checkpoints of the experiment found in those 
 seeds_* closed loops, other models of the eval JSON) and the offline plan-effect error where
 `epgsim eval` gave it. A fine-tune's training time includes its starting checkpoint's.
 
-    .venv/bin/python results/benchmarks/judge_checkpoint.py DIR NAME CKPT > DIR/outcome.txt
+    .venv/bin/python experiments/judge/judge_checkpoint.py DIR NAME CKPT > DIR/outcome.txt
 """
 
 import json
 import sys
 from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parents[2] / "results"
 
 SEEDS = (101, 102, 103, 104, 105)
 OLD = "epg_mgcn"
@@ -40,13 +42,13 @@ def closed_loop(root: Path) -> dict:
 
 
 def main(d: str, new: str, ckpt: str) -> None:
-    from epgsim.evaluate.accuracy import record_wall_s, training_chain
+    from epgsim.predict.tables import record_wall_s, training_chain
     from epgsim.predict.checkpoint import load as load_checkpoint
 
     D, NEW = Path(d), new
     syn = load(D / "eval_synthetic.json")["models"]
     ngs = load(D / "eval_ngsim.json")["models"]
-    new_cl, old_cl = closed_loop(D / "seeds"), closed_loop(Path(__file__).parent.parent / "seeds_default")
+    new_cl, old_cl = closed_loop(D / "seeds"), closed_loop(RESULTS / "seeds_default")
     _, _, meta = load_checkpoint(ckpt)  # a fine-tune: its starting checkpoints' training counts too
     minutes = sum(record_wall_s(m) for m in training_chain(meta)) / 60
     rows = [
@@ -66,7 +68,7 @@ def main(d: str, new: str, ckpt: str) -> None:
         ("e", "training loop [min] (with the checkpoints it was fine-tuned from)", minutes, 60.0, minutes <= 60.0, "at most 60"),
     ]
     held = D / "selectors_heldout.json"
-    if held.is_file():  # session 13 on: issue 5's selector targets on the held-out seeds 111-120
+    if held.is_file():  # since the guided-lateral rule: the selector targets on the held-out seeds 111-120
         h = load(held)["selectors"]
         e, c, k = h["epg_mgcn"], h["cv"], h["keep"]
         for key, what in (("collisions", "collisions"), ("ttc_violations", "TTC violations")):
@@ -74,7 +76,7 @@ def main(d: str, new: str, ckpt: str) -> None:
                          e[key] <= min(c[key], k[key]), "not more than cv's and keep's"))
         rows.append(("f", f"held-out 111-120: epg_mgcn regret (against cv's; keep's {k['regret']:.4f})", e["regret"],
                      c["regret"], e["regret"] < min(c["regret"], k["regret"]), "lower than cv's and keep's"))
-    print(f"{NEW} against {D}/adoption_rule.txt (written by results/benchmarks/judge_checkpoint.py).")
+    print(f"{NEW} against {D}/adoption_rule.txt (written by experiments/judge/judge_checkpoint.py).")
     print(f"condition | quantity | {NEW} | default (or bound) | rule | holds")
     for cond, what, new, old, ok, rule in rows:
         print(f"({cond}) | {what} | {new:.4f} | {old:.4f} | {rule} | {'yes' if ok else 'NO'}")
@@ -89,7 +91,7 @@ def main(d: str, new: str, ckpt: str) -> None:
         print(f"closed loop, {other.name}: plan-effect error behind {o['err']:.3f} of {o['true']:.3f} m, share {o['share']:.4f}; "
               f"TTC violations + collisions {o['ttc'] + o['collisions']}; mean counterfactual ADE {o['ade']:.3f} m; "
               f"regret {o['regret']:.3f}")
-    no_plan = load(Path(__file__).parent / "eval_synthetic_v3.json")["models"]["no_plan"]
+    no_plan = load(RESULTS / "benchmarks" / "eval_synthetic_v3.json")["models"]["no_plan"]
     for name, m in [(NEW, syn[NEW])] + [(k, v) for k, v in syn.items() if k not in (NEW, OLD, "cv")] + [("default", syn[OLD])]:
         print(f"{name}: ADE / CV {m['ade'] / syn['cv']['ade']:.3f}, RMSE@5s / CV {m['rmse_s']['5'] / syn['cv']['rmse_s']['5']:.3f}; "
               f"below no-plan: planned windows {100 * (1 - m['planned']['ade'] / no_plan['planned']['ade']):.1f}%, "
@@ -99,7 +101,7 @@ def main(d: str, new: str, ckpt: str) -> None:
 if __name__ == "__main__":
     main(*sys.argv[1:4])
     for name, m in load(Path(sys.argv[1]) / "eval_synthetic.json")["models"].items():
-        if "plan_effect" in m:  # `epgsim eval`'s offline plan-effect error (session 10 on)
+        if "plan_effect" in m:  # `epgsim eval`'s offline plan-effect error (recorded since 2026-12-17)
             pe = m["plan_effect"]
             print(f"offline plan-effect error / true effect on the test set's decisions, {name}: all {pe['all']['share']:.3f}, "
                   f"behind the ego {pe['behind']['share']:.3f} ({pe['behind']['error_m']:.3f} of {pe['behind']['true_m']:.3f} m)")

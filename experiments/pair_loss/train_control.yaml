@@ -1,4 +1,4 @@
-# Pair-loss experiment (session 10, adoption_rule.txt beside this file): one more epoch from
+# Pair-loss experiment (2026-12-17, adoption_rule.txt beside this file): one more epoch from
 # data/models/epg_mgcn_b5.pt on data/train_us101_b5 at lr 1e-4 (`epgsim train --init`), with
 # the plan-effect loss weighted 0.0 (0: the ADE loss alone, the control). Seed 0 as the b5
 # model's, so that the validation split by episode is the same.

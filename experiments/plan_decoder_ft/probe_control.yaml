@@ -1,4 +1,4 @@
-# Probe control (session 13): the shipped default, unchanged model,
+# Probe control (2026-12-17): the shipped default, unchanged model,
 # fine-tuned with the plan-effect loss on a subsample of the library-branch set. Tuning only:
 # judged on the closed-loop decisions of seeds 121-123, never on the rule's seeds.
 model: epg_mgcn

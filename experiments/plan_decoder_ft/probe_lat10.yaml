@@ -1,4 +1,4 @@
-# Probe (session 13): lateral inputs x10 (ModelConfig.lateral_scale), started from the shipped default (compensated weights),
+# Probe (2026-12-17): lateral inputs x10 (ModelConfig.lateral_scale), started from the shipped default (compensated weights),
 # fine-tuned with the plan-effect loss on a subsample of the library-branch set. Tuning only:
 # judged on the closed-loop decisions of seeds 121-123, never on the rule's seeds.
 model: epg_mgcn

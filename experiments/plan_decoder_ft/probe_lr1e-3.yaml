@@ -1,4 +1,4 @@
-# Probe (session 13): the guided decoder started from the shipped default (zero guide weights),
+# Probe (2026-12-17): the guided decoder started from the shipped default (zero guide weights),
 # fine-tuned with the plan-effect loss on a subsample of the library-branch set. Tuning only:
 # judged on the closed-loop decisions of seeds 121-123, never on the rule's seeds.
 model: epg_mgcn_plan_decoder

@@ -1,4 +1,4 @@
-# Probe (session 13): from scratch on 30 episodes of the library-branch set, 2 epochs, lateral
+# Probe (2026-12-17): from scratch on 30 episodes of the library-branch set, 2 epochs, lateral
 # inputs x1 (ModelConfig.lateral_scale). Tuning only: judged on the closed-loop decisions of
 # seeds 121-123, never on a rule's seeds.
 model: epg_mgcn

@@ -4,8 +4,8 @@ by plan, by the neighbour's place at the decision, by horizon and into the along
 parts; with the gain of the predicted effect along the true one (sum dp.dt / sum dt.dt: 1 = the
 true effect's size in its direction, 0 = none of it).
 
-    .venv/bin/python results/benchmarks/plan_effect_breakdown/dump.py 101,102,103,104,105
-    .venv/bin/python results/benchmarks/plan_effect_breakdown/breakdown.py data/analysis > results/benchmarks/plan_effect_breakdown/breakdown.txt
+    .venv/bin/python experiments/plan_effect_breakdown/dump.py 101,102,103,104,105
+    .venv/bin/python experiments/plan_effect_breakdown/breakdown.py data/analysis > results/benchmarks/plan_effect_breakdown/breakdown.txt
 
 With ``NAME=CHECKPOINT`` arguments after the directory, those checkpoints predict the same
 decisions again (the states are the run's; only the forecasts are new), beside the recorded

@@ -5,7 +5,7 @@ offset beyond half a lane; else slower / faster / alike than the main line by 5 
 and per neighbour behind the ego its lane relative to the ego's at the decision. True effect
 ``future_i - future_ref`` against a checkpoint's predicted one; gain = sum dp.dt / sum dt.dt.
 
-    .venv/bin/python results/benchmarks/plan_effect_breakdown/data_breakdown.py data/train_us101_lib 10 default > results/benchmarks/plan_effect_breakdown/data_breakdown.txt
+    .venv/bin/python experiments/plan_effect_breakdown/data_breakdown.py data/train_us101_lib 10 default > results/benchmarks/plan_effect_breakdown/data_breakdown.txt
 """
 
 import sys

@@ -2,8 +2,8 @@
 on the given seeds, each seed's decisions pickled as DIR/decisions_<seed>.pkl (what `breakdown.py`
 reads: the window, the plans, the true and the predicted futures of every decision).
 
-    .venv/bin/python results/benchmarks/plan_effect_breakdown/dump.py 101,102,103,104,105 data/analysis
-    .venv/bin/python results/benchmarks/plan_effect_breakdown/dump.py 121,122,123 data/analysis_tune
+    .venv/bin/python experiments/plan_effect_breakdown/dump.py 101,102,103,104,105 data/analysis
+    .venv/bin/python experiments/plan_effect_breakdown/dump.py 121,122,123 data/analysis_tune
 """
 
 import pickle

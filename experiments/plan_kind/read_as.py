@@ -7,7 +7,7 @@ If the recorded ego futures of natural windows carry information about the neigh
 counterfactual plan does not (the ego brakes because its leader does), the natural windows come
 out worse read as counterfactual than read as recorded, and the planned ones better.
 
-    .venv/bin/python results/benchmarks/plan_kind/read_as.py CKPT DATA OUT.json
+    .venv/bin/python experiments/plan_kind/read_as.py CKPT DATA OUT.json
 """
 
 import json
@@ -20,7 +20,7 @@ def main(ckpt: str, data: str, out: str) -> None:
     import torch
 
     from epgsim.data.dataset import open_windows
-    from epgsim.evaluate.prediction import evaluate
+    from epgsim.predict.evaluation import evaluate
     from epgsim.predict import checkpoint
     from epgsim.predict.base import TorchPredictor
 

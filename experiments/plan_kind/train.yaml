@@ -1,5 +1,5 @@
 # The plan-kind experiment (adoption_rule.txt beside this file): exactly the default's training
-# settings (results/benchmarks/train_default.yaml) for the model epg_mgcn_plan_kind.
+# settings (configs/four_epochs.yaml) for the model epg_mgcn_plan_kind.
 model: epg_mgcn_plan_kind
 batch_size: 128
 lr: 0.001

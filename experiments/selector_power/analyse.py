@@ -7,7 +7,7 @@ state any selector reached: epg_mgcn's and cv's choices judged at the same state
 test over the states where one choice is unsafe on its true branch and the other is not, which
 treats consecutive decisions of one conflict as independent, and so also a sign test by seed).
 
-    .venv/bin/python results/benchmarks/selector_power/analyse.py default=data/power_default \
+    .venv/bin/python experiments/selector_power/analyse.py default=data/power_default \
         guided=data/power_guided > results/benchmarks/selector_power/analysis.txt
 """
 
@@ -63,7 +63,7 @@ def compare(label: str, a: np.ndarray, b: np.ndarray) -> None:
 def unsafe_states(root: Path, a: str, b: str) -> tuple[int, list[tuple[int, float, str, str]]]:
     """(states, the discordant ones as (seed, t_s, group, which selector's choice alone is unsafe)):
     unsafe = collides or breaks the TTC bound on its true branch (`safety_all_states.py`'s rule)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "closed_loop"))
     from safety_all_states import TTC_BOUND_S, choice
 
     n, discordant = 0, []

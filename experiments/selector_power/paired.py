@@ -7,9 +7,9 @@ a TTC violation (< 0.95 s), as `safety_all_states.py` judges them. Printed per s
 states, unsafe choices per predictor, the discordant states (one predictor's choice unsafe, the
 other's not), an exact McNemar test over them and a sign test by seed (consecutive decisions of
 one conflict are not independent), the choices that differ between the two checkpoints, and
-(session 15) how many of each predictor's choices collide.
+(2026-12-17) how many of each predictor's choices collide.
 
-    .venv/bin/python results/benchmarks/selector_power/paired.py CKPT SEEDS > OUT.txt
+    .venv/bin/python experiments/selector_power/paired.py CKPT SEEDS > OUT.txt
 """
 
 import sys

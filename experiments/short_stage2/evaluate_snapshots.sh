@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# The measurements of plan.txt for one run of snapshots (session 15): evaluate_snapshots.sh DIR
+# The measurements of plan.txt for one run of snapshots (2026-12-17): evaluate_snapshots.sh DIR
 # STEM "STEPS": data/models/STEM.stepNNNNNN.pt for every step of STEPS but the last, which is the
 # run's own checkpoint data/models/STEM.pt, each named sNNN. `epgsim eval` on the v3 test set and
 # the US-101 test half beside the default, every snapshot judged at the default's own states of
 # seeds 101-105 (`epgsim seeds --predictor`), then judge.py. EXTRA_PREDICTORS (optional) adds
 # more --predictor options to the closed-loop run. "The default" here is the shipped checkpoint
-# of the time, sessions 10-14's: to reproduce these files after session 15's adoption, put it back
+# of the time, the pair-library default: to reproduce these files after the adoption of commit 9a3f73a, put it back
 # first (git show 3ae7592:epgsim/checkpoints/default.pt > epgsim/checkpoints/default.pt).
 set -euo pipefail
 E=.venv/bin/epgsim; M=data/models; D=$1; STEM=$2; STEPS=($3); LAST=${STEPS[-1]}
@@ -19,4 +19,4 @@ for X in synthetic:data/test_us101_v3 ngsim:data/ngsim_dev/test; do
 done
 $E seeds scenarios/us101_onramp.yaml --seeds 101,102,103,104,105 --out $D/same_states "${P[@]}" ${EXTRA_PREDICTORS:-}
 rm $D/same_states/seed-*/decisions.csv
-.venv/bin/python results/benchmarks/short_stage2/judge.py $D $STEM $LAST > $D/outcome.txt
+.venv/bin/python experiments/short_stage2/judge.py $D $STEM $LAST > $D/outcome.txt

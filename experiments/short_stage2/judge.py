@@ -1,15 +1,15 @@
 """The short stage 2 (plan.txt): every snapshot's numbers, the selection and the rule's
-conditions, from the files reproduce.sh writes beside this file: eval_synthetic.json and
+conditions, from the files reproduce.sh writes into results/benchmarks/short_stage2: eval_synthetic.json and
 eval_ngsim.json (`epgsim eval`, the snapshots as sNNN beside the default as epg_mgcn),
 same_states/selectors.json (`epgsim seeds` on 101-105 with every snapshot as a --predictor) and,
 once the selected candidate's paired run exists, paired_161-170.txt (selector_power/paired.py).
 
-    .venv/bin/python results/benchmarks/short_stage2/judge.py > results/benchmarks/short_stage2/outcome.txt
+    .venv/bin/python experiments/short_stage2/judge.py > results/benchmarks/short_stage2/outcome.txt
 
 The same rule for another run of snapshots (results/benchmarks/mixed_stage2/plan.txt): its
 directory, its checkpoint's stem under data/models and its last step as arguments,
 
-    .venv/bin/python results/benchmarks/short_stage2/judge.py results/benchmarks/mixed_stage2 gm2 1104
+    .venv/bin/python experiments/short_stage2/judge.py results/benchmarks/mixed_stage2 gm2 1104
 """
 
 import json
@@ -17,7 +17,7 @@ import re
 import sys
 from pathlib import Path
 
-D = Path(__file__).parent
+D = Path(__file__).resolve().parents[2] / "results" / "benchmarks" / "short_stage2"
 MODELS = Path("data/models")
 STAGE1_MIN = 49.725  # guided_lat10_b5.pt's recorded training loop (guided_lateral/stage1/outcome.txt)
 DEFAULT_SHARE = 0.7628  # the default's share behind on 101-105 (results/seeds_default; plan.txt)
@@ -28,7 +28,7 @@ def load(p):
 
 
 def main(D: Path = D, stem: str = "gs2", last: int = 552) -> None:
-    from epgsim.evaluate.accuracy import record_wall_s
+    from epgsim.predict.tables import record_wall_s
     from epgsim.predict.checkpoint import load as load_checkpoint
 
     syn, ngs = load(D / "eval_synthetic.json")["models"], load(D / "eval_ngsim.json")["models"]

@@ -1,4 +1,4 @@
-# The guided candidate's stage 2 (results/benchmarks/guided_lateral/train_stage2.yaml), stopped
+# The guided candidate's stage 2 (experiments/guided_lateral/train_stage2.yaml), stopped
 # after 552 of its 1,835 steps (30%), with a snapshot every 92 steps (5%): plan.txt.
 batch_size: 128
 lr: 0.0001

@@ -1,4 +1,4 @@
-# The default scenario with a soft TTC margin in the plan score (session 6 experiment; results/benchmarks/reproduce.sh):
+# The default scenario with a soft TTC margin in the plan score (2026-12-14 experiment; experiments/soft_ttc/reproduce.sh):
 # C_ttc rises from 0 at nuPlan's 0.95 s bound to 1 at 3 s (a common forward-collision-warning time); violations are still counted at 0.95 s.
 # US-101-like freeway (Hollywood Freeway, Los Angeles, as in NGSIM): 5 lanes plus an on-ramp
 # merge with an acceleration lane, moderate congestion held by a downstream bottleneck,
@@ -50,4 +50,4 @@ plans:
   - {name: decelerate_left, kind: decelerate_left, accel_mps2: -1.5}
 predictor: {checkpoint: default}
 output: {dir: results/runs}
-scoring: {ttc_soft_s: 3.0, braking_check: false}  # as run in session 7, before the braking check
+scoring: {ttc_soft_s: 3.0, braking_check: false}  # as run on 2026-12-14, before the braking check

@@ -2,7 +2,7 @@
 windows and checkpoint, alternating fresh timings (after one warm-up call each): the seconds of
 each run, their medians, and the largest difference between the two versions' errors.
 
-    .venv/bin/python results/bench/eval_ab.py d0d86aa data/test_us101_v3 3 results/bench/eval_ab_session14.json
+    .venv/bin/python experiments/speed/eval_ab.py d0d86aa data/test_us101_v3 3 results/bench/eval_ab_2026-12-17.json
 """
 
 import importlib.util
@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from epgsim.data.dataset import open_windows
-from epgsim.evaluate import prediction as new
+from epgsim.predict import evaluation as new
 from epgsim.predict import checkpoint as ck
 
 

@@ -1,7 +1,7 @@
 """The shipped default's call (N=30, K=5, `epgsim.predict.bench.synthetic_scene`) under
 ``torch.no_grad`` and under ``torch.inference_mode``, interleaved call by call in one process.
 
-    .venv/bin/python results/bench/inference_mode_ab.py [--calls 400] [--json OUT]
+    .venv/bin/python experiments/speed/inference_mode_ab.py [--calls 400] [--json OUT]
 """
 
 from __future__ import annotations

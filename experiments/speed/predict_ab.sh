@@ -2,8 +2,8 @@
 # Paired `epgsim bench predict` runs on one host, alternating: the previous default checkpoint
 # with the working tree's code, the shipped default with an older commit's code, and the shipped
 # default with the working tree's code (this host's speed drifts: only runs taken side by side
-# compare). Session 15 (its note: the working tree then held a decoder change, taken back):
-#   results/bench/predict_ab.sh 3ae7592 data/models/default_pair_lib.pt 3 results/bench/predict_ab_session15.json
+# compare). 2026-12-17 (its note: the working tree then held a decoder change, taken back):
+#   experiments/speed/predict_ab.sh 3ae7592 data/models/default_pair_lib.pt 3 results/bench/predict_ab_2026-12-17.json
 set -euo pipefail
 OLD=${1:?old commit}; PREV=${2:?previous checkpoint}; N=${3:-3}; OUT=${4:-results/bench/predict_ab.json}
 ROOT=$(pwd); PY=$ROOT/.venv/bin/python

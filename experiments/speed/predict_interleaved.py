@@ -9,8 +9,8 @@ alternating the versions (and the K values) call by call, so that both see the s
 Only one worker computes at a time. Output: medians per version, and the median of the
 per-round ratios new / old.
 
-    .venv/bin/python results/bench/predict_interleaved.py OLD_COMMIT [--calls 400] [--categories mostly_cars] [--json OUT]
-    .venv/bin/python results/bench/predict_interleaved.py OLD_COMMIT --train DATA [--batch 128] --calls 80 --warmup 4
+    .venv/bin/python experiments/speed/predict_interleaved.py OLD_COMMIT [--calls 400] [--categories mostly_cars] [--json OUT]
+    .venv/bin/python experiments/speed/predict_interleaved.py OLD_COMMIT --train DATA [--batch 128] --calls 80 --warmup 4
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ torch.set_num_threads(int(sys.argv[2]))
 from epgsim.predict import checkpoint as ck
 from epgsim.predict.bench import synthetic_scene
 model, _, _ = ck.load(ck.resolve(sys.argv[1])); model.eval()
-# the model called as this version's own predictor calls it (no_grad before session 16)
+# the model called as this version's own predictor calls it (no_grad before commit 416c1fe)
 import inspect
 from epgsim.predict.base import TorchPredictor
 grad_mode = torch.inference_mode if "inference_mode" in inspect.getsource(TorchPredictor.predict) else torch.no_grad

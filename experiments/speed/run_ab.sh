@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Paired wall-time comparison of `epgsim run` between an older commit and the working tree, on
 # one host: fresh runs alternating old, new, old, new, ... (this host's speed drifts, so only
-# runs taken side by side compare). Wrote results/bench/run_ab_session5.json with
-#   results/bench/run_ab.sh d397ee1 3 results/bench/run_ab_session5.json
+# runs taken side by side compare). Wrote results/bench/run_ab_2026-12-14_9aa903f.json with
+#   experiments/speed/run_ab.sh d397ee1 3 results/bench/run_ab_2026-12-14_9aa903f.json
 # Needs /usr/bin/time and the project's .venv.
 set -euo pipefail
 OLD=${1:?old commit}; N=${2:-3}; OUT=${3:-results/bench/run_ab.json}

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# Session 17's probe (EXPERIMENTS.md, "Speed of `epgsim run`"): fresh runs of the default
+# The 2026-12-17 probe (EXPERIMENTS.md, "Speed of `epgsim run`"): fresh runs of the default
 # scenario, alternating the tree at REV unchanged ("base") and with gc_disable.patch ("gc"),
 # under /usr/bin/time (wall s, user s, sys s, minor page faults). times.txt: its first two pairs
 # (the third was aborted), run at commit 0957cb5.
-#   results/bench/gc_probe/run.sh 0957cb5 3 > results/bench/gc_probe/times.txt
+#   experiments/speed/gc_probe/run.sh 0957cb5 3 > results/bench/gc_probe/times.txt
 set -euo pipefail
 REV=${1:?commit}; N=${2:-3}; ROOT=$(pwd); PY=$ROOT/.venv/bin/python; HERE=$ROOT/results/bench/gc_probe
 B=$(mktemp -d /tmp/gcprobe-base-XXXX); G=$(mktemp -d /tmp/gcprobe-gc-XXXX)
