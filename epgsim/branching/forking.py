@@ -1,7 +1,7 @@
 """Forking a process that holds a live simulation: run a function in a bit-for-bit copy of it.
 
 libsumo runs one simulation per process, and a forked child holds the parent's loaded
-simulation exactly, so a branch played in a child is exact (docs/backends.md). Used by the
+simulation exactly, so a branch played in a child is exact (docs/backends.md, "SUMO: branching by fork (node processes)"). Used by the
 branch runners (`epgsim.branching`) and by data generation (`epgsim.data.episodes`).
 """
 

@@ -11,8 +11,8 @@ SUMO with ``workers <= 1``). `ProcessBranchRunner` sends SUMO branches to worker
 libsumo runs one simulation per process, so K branches from one decision point can only run at
 the same time in K processes. A SUMO handle at its origin is a state file plus a few settings
 (`epgsim.sim.sumo.SumoBackend.__getstate__`), and a full reload from a state file is exact in
-any process (BACKEND-FACTS.md), so the worker's futures are the ones this process would have
-computed (tested: identical Scenes with 1 and 2 workers).
+any process (docs/backends.md, "SUMO: one simulation per process"), so the worker's futures
+are the ones this process would have computed (tested: identical Scenes with 1 and 2 workers).
 
 Both runners have ``submit(handle, commands, snapshot_at=None, narrow_at=None) -> Pending``
 (``Pending.result()`` gives the list of Scenes, one per command; the handle is closed;
