@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from backend_checks import follower_of_ego, max_diff, play
 
 from epgsim.scenario import parse_scenario
 from epgsim.sim.base import KEEP, Backend, Category, EgoCommand
 from epgsim.sim.ego import RoadGeometry
 from epgsim.sim.highway import HighwayBackend
-from backend_checks import follower_of_ego, max_diff, play
 
 BASE = {
     "name": "tiny-hw", "backend": "highway_env",

@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
+from backend_checks import TINY_ONRAMP, follower_of_ego, max_diff, play
 
 from epgsim.scenario import parse_scenario
-from epgsim.sim.base import Category, EgoCommand, KEEP
+from epgsim.sim.base import KEEP, Category, EgoCommand
 from epgsim.sim.sumo import PRUNE_EVERY, SumoBackend
-from backend_checks import TINY_ONRAMP, follower_of_ego, max_diff, play
 
 SCENARIO = parse_scenario(TINY_ONRAMP)
 
@@ -206,7 +206,7 @@ def test_reseeded_branch_starts_from_the_same_state_with_other_noise(env):
 def test_worker_processes_play_branches_exactly(env):
     import pickle
 
-    from epgsim.branches import BranchRunner, ProcessBranchRunner
+    from epgsim.branching import BranchRunner, ProcessBranchRunner
 
     with pytest.raises(Exception, match="origin"):
         moved = env.branch()
@@ -250,7 +250,7 @@ def test_worker_processes_play_branches_exactly(env):
 
 
 def test_group_of_branches_forked_in_a_worker_is_exact(env):
-    from epgsim.branches import BranchRunner, ProcessBranchRunner
+    from epgsim.branching import BranchRunner, ProcessBranchRunner
 
     plans = [[EgoCommand(acceleration=-2.0)] * 6, [KEEP] * 6,
              [EgoCommand(acceleration=0.5, lane_change=1)] + [EgoCommand(acceleration=0.5)] * 5]
@@ -280,7 +280,7 @@ def test_a_failing_forked_branch_is_reported_and_no_child_is_left(env):
     import os
     import pickle
 
-    from epgsim.branches import _play_forked
+    from epgsim.branching.processes import _play_forked
 
     def children() -> set[int]:  # this process's children, alive or not yet reaped
         me, out = os.getpid(), set()
@@ -303,7 +303,7 @@ def test_a_failing_forked_branch_is_reported_and_no_child_is_left(env):
 
 
 def test_route_steps_change_nothing_in_the_motion(monkeypatch):
-    import epgsim.sim.sumo as sumo_mod
+    import epgsim.sim.sumo.backend as sumo_mod  # where `SumoBackend.reset` looks `sumo_args` up
 
     def with_route_steps(value):
         def args(*a, **k):
@@ -343,7 +343,7 @@ def test_scenes_of_a_radius_equal_a_full_read_every_step(monkeypatch):
     """Between two full reads only the candidates' positions are read: the Scenes are exactly
     those of reading every vehicle at every step. Without the margin they are not (vehicles
     enter the Scene's span between two full reads in this run)."""
-    import epgsim.sim.sumo as sumo
+    import epgsim.sim.sumo.reading as sumo  # where `_after_step` looks the margin up
 
     assert max_diff(*_radius_runs(10.0)) == 0.0
     # a Scene as long as the road: departures (road start, ramp) and arrivals (road end) fall
@@ -397,7 +397,8 @@ def test_drop_far_ahead_takes_out_the_vehicles_ahead_and_a_reload_replays_it():
 
 
 def test_branches_narrow_after_the_snapshot_in_this_and_worker_processes():
-    from epgsim.branches import BranchRunner, ProcessBranchRunner, play as play_branch
+    from epgsim.branching import BranchRunner, ProcessBranchRunner
+    from epgsim.branching import play as play_branch
 
     b = _ahead(3, 150.0)
     cmds = [EgoCommand(acceleration=-1.0)] * 3 + [KEEP] * 3
@@ -423,8 +424,8 @@ def test_branches_narrow_after_the_snapshot_in_this_and_worker_processes():
 @pytest.mark.parametrize("seed", [1, 2, 3, 4, 5, 6])
 def test_ego_appears_with_a_spawned_vehicles_gap_ahead_and_behind(seed):
     # the ego's lane is cleared for the gap a spawned vehicle keeps (minGap + v tau / 2, or the
-    # ego's IDM s0 + v0 T / 2), where the vehicles are when the ego appears: before session 12
-    # only 3 m at the warm-up's end was cleared, and the default scenario (seed 105) had a
+    # ego's IDM s0 + v0 T / 2), where the vehicles are when the ego appears: until 2026-12-17
+    # (commit 33f6194) only 3 m at the warm-up's end was cleared, and the default scenario (seed 105) had a
     # follower 0.28 m behind the ego at t = 0
     sc = SCENARIO
     b = SumoBackend(sc)

@@ -1,57 +1,44 @@
-"""SUMO backend through libsumo.
+"""SUMO backend, `SumoBackend`: handles of simulations in this process's libsumo, their
+lifecycle (reset, the ego's insertion, stepping), exact branching by saved states, worker
+processes and the `epgsim.sim.base.Backend` abilities of the closed loop.
 
 libsumo runs ONE simulation per process, so a `SumoBackend` is a handle: the simulation it
 describes is either the one loaded in libsumo ("active") or a saved state file. Stepping an
-inactive handle saves the active one and reloads its own state. Exact branching (measured in
-BACKEND-FACTS.md): an in-run ``loadState`` is not repeatable with random traffic, a full
-``libsumo.load(args + ["--load-state", f])`` with ``--save-state.rng`` is, but a simulation
-saved and reloaded in the middle of a run does not continue exactly as it would have (measured:
-0.4 m after 2 s). So every handle's simulation is defined as "reload of its origin state, then
-its own ego moves since": `branch()` saves the state, and the parent and the child both take it
-as their origin; a handle that is switched out and back in is reloaded from its origin and its
-logged ego moves are replayed (a few ms per step). Identical commands give identical futures
-(max difference 0.0) however the handles' steps are interleaved.
+inactive handle saves the active one and reloads its own state. Exact branching
+(docs/backends.md, "SUMO: exact branching by state reload"): an in-run ``loadState`` is not
+repeatable with random traffic, a full ``libsumo.load(args + ["--load-state", f])`` with
+``--save-state.rng`` is, but a simulation saved and reloaded in the middle of a run does not
+continue exactly as it would have (measured: 0.4 m after 2 s). So every handle's simulation is
+defined as "reload of its origin state, then its own ego moves since": `branch()` saves the
+state, and the parent and the child both take it as their origin; a handle that is switched out
+and back in is reloaded from its origin and its logged ego moves are replayed (a few ms per
+step). Identical commands give identical futures (max difference 0.0) however the handles'
+steps are interleaved.
 
 The ego is epgsim's (`epgsim.sim.ego`): placed every SUMO step with ``moveToXY`` (keepRoute=2,
-lateral position included), never by SUMO's driver model. Its collisions with other vehicles
-are checked here geometrically as well as by SUMO.
+lateral position included), never by SUMO's driver model. What is read after each step, and the
+Scene, are `epgsim.sim.sumo.reading`'s.
 """
 
 from __future__ import annotations
 
-from itertools import chain
 import math
 import shutil
-import uuid
 import tempfile
+import uuid
+from itertools import chain
 from pathlib import Path
 
 import libsumo
 import numpy as np
 
+from epgsim.core import KEEP, STEP_S, EgoCommand, Scene
 from epgsim.scenario import Scenario
-from epgsim.sim.base import STEP_S, Category, EgoCommand, KEEP, Scene
 from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry, step_ego
-from epgsim.sim.sumo_net import EGO_TYPE, SIM_STEP_S, TYPE_BY_ID, sumo_args, write_network, write_routes
+from epgsim.sim.sumo.network import EGO_TYPE, SIM_STEP_S, sumo_args, write_network, write_routes
+from epgsim.sim.sumo.reading import EGO, ReadingMixin, SumoError, _get_position
 
 SUBSTEPS = round(STEP_S / SIM_STEP_S)
-#: vehicles behind the ego are pruned (`SumoBackend.prune_behind_m`), and every vehicle's
-#: position is read, on a grid of this many SUMO steps (1 s) of simulation time: the same
-#: steps on every path through the branch tree, so branching stays exact
-PRUNE_EVERY = 5
-#: between two full reads (at most 4 steps, 0.8 s) no vehicle moves this far [m] relative to
-#: the ego (125 m/s of relative speed; no vehicle type is faster than 45 m/s, and the ego's
-#: desired speed is the limit, at most 45 m/s), so the vehicles that can enter a Scene meanwhile
-#: are those within its span widened by it, and the ones departed since
-CANDIDATE_MARGIN_M = 100.0
-_get_position = libsumo._libsumo.vehicle_getPosition
-_get_angle = libsumo._libsumo.vehicle_getAngle
-_get_speed = libsumo._libsumo.vehicle_getSpeed
-EGO = "ego"
-
-
-class SumoError(RuntimeError):
-    pass
 
 
 class _DropAhead(float):
@@ -73,10 +60,12 @@ def ego_limits(s: Scenario) -> EgoLimits:
                      idm_desired_speed_mps=s.road.speed_limit_mps)
 
 
-class SumoBackend:
+class SumoBackend(ReadingMixin):
     """`Backend` on SUMO. Construct with a validated `Scenario`."""
 
     name = "sumo"
+    #: libsumo holds one simulation per process: a forked child holds the live one, bit for bit
+    forks_live = True
 
     def __init__(self, scenario: Scenario, workdir: str | Path | None = None, collisions: str = "all"):
         """collisions: "all" -- SUMO's collision check reports every collision; "ego" -- only
@@ -102,9 +91,11 @@ class SumoBackend:
         self._scene: Scene | None = None
         self._t = 0.0
         self._closed = False
-        #: None: a Scene holds every vehicle; else only those within this distance [m] of the
-        #: ego along the road (faster: counterfactual branches need only the ego's surroundings)
-        self.scene_radius_m: float | None = None
+        #: math.inf: a Scene holds every vehicle; else only those whose front bumper is within
+        #: this distance [m] of the ego's centre along the road (20 m more ahead: every vehicle
+        #: whose centre is within it) (faster: counterfactual branches need only the ego's
+        #: surroundings). Read-side only: it changes no motion, and may change at any time.
+        self.scene_radius_m: float = math.inf
         self._static_cache: tuple | None = None  # (vehicle ids, their static arrays) of the last read
         #: (the Scene radius they were chosen for, the vehicles that may enter the Scene before
         #: the next full read) (`_after_step`); None after a (re)load or a bare step: read them all
@@ -119,6 +110,18 @@ class SumoBackend:
         #: bumper is more than this far [m] ahead of the ego's centre (`epgsim run`: the tail of a
         #: counterfactual branch, which no selector continues from, `epgsim.loop.FAR_AHEAD_M`)
         self.far_ahead_m: float | None = None
+
+    def configure_closed_loop(self, prune_behind_m: float, far_ahead_m: float, scene_radius_m: float) -> None:
+        """`Backend.configure_closed_loop`: sets `prune_behind_m`, `far_ahead_m` (math.inf: None,
+        nothing taken out) and `scene_radius_m`. Pruning is part of the simulated world: after
+        `reset` it can only be set again to what it is (a branch of the world, say)."""
+        prune = None if prune_behind_m == math.inf else float(prune_behind_m)
+        if self._origin is not None and prune != self.prune_behind_m:
+            raise SumoError(f"configure_closed_loop: prune_behind_m is part of the simulated world ({self.prune_behind_m}"
+                            f" m here), set before reset; got {prune_behind_m}")
+        self.prune_behind_m = prune
+        self.far_ahead_m = None if far_ahead_m == math.inf else float(far_ahead_m)
+        self.scene_radius_m = float(scene_radius_m)
 
     # -- lifecycle -----------------------------------------------------------------------
     def reset(self, seed: int) -> Scene:
@@ -145,7 +148,7 @@ class SumoBackend:
 
     def go_on_in_memory(self) -> None:
         """Right after `reset`: go on from the simulation loaded now instead of restarting from
-        the origin state file. A world that never reloads (forked branches, `epgsim.nodes`,
+        the origin state file. A world that never reloads (forked branches, `epgsim.branching.nodes`,
         `epgsim.data.episodes`) keeps the other vehicles' lane changes under way, which a
         reload restarts (SUMO saves no lane-change progress)."""
         if _Process.fresh is not self or _Process.active is not None or self._log or self._closed:
@@ -157,9 +160,10 @@ class SumoBackend:
         than the gap a spawned vehicle keeps are removed first, as `epgsim.sim.highway` does:
         the larger of the ego's (IDM s0 + v0 T / 2) and the vehicle's own (minGap + v tau / 2),
         measured where the vehicle will be when the ego appears (after the one step that places
-        it: a follower at 17 m/s closes 3.4 m in it; session 12 found one left 0.28 m behind).
+        it: a follower at 17 m/s closes 3.4 m in it; until 2026-12-17, commit 33f6194, one was left
+        0.28 m behind).
         Its speed, unless ``ego.speed_mps`` is set, is the mean of that lane's vehicles within
-        60 m, those removed included (before session 12: excluded)."""
+        60 m, those removed included (until 2026-12-17: excluded)."""
         s = self.scenario
         x0 = s.ego_start_x_m
         y0 = self.road.lane_center_y(s.ego.lane)
@@ -209,7 +213,7 @@ class SumoBackend:
             raise SumoError("reset() first")
         if _Process.started:
             libsumo.load(self._args[1:] + ["--load-state", str(self._origin)])
-        else:  # a fresh process (a branch worker, `epgsim.branches`)
+        else:  # a fresh process (a branch worker, `epgsim.branching.processes`)
             libsumo.start(self._args + ["--load-state", str(self._origin)])
             _Process.started = True
         self._candidates = None
@@ -224,58 +228,8 @@ class SumoBackend:
             self._after_step(e)
         _Process.active = self
 
-    def _after_step(self, ego: EgoState | None) -> tuple[tuple[str, ...], np.ndarray] | None:
-        """After every SUMO step: on the prune grid, take out the vehicles `prune_behind_m`
-        behind the ego; return the vehicles a Scene may need and their front-bumper positions
-        (n, 2) [m], or None (read them all).
-
-        With ``scene_radius_m`` set, every vehicle's position is read only on the grid (every
-        `PRUNE_EVERY` steps, or after a reload, a teleport); in between only those of the
-        "candidates": the vehicles then within the Scene's span widened by `CANDIDATE_MARGIN_M`,
-        and those departed since. No vehicle can cross the margin in between, so the Scene is
-        the one a full read gives (tested)."""
-        if ego is None or (self.prune_behind_m is None and self.scene_radius_m is None):
-            self._candidates = None  # a bare step (or nothing to track): they go unseen
-            return None
-        step = round(libsumo.simulation.getTime() / SIM_STEP_S)
-        cands = None
-        if self._candidates is not None and self._candidates[0] == self.scene_radius_m:
-            cands = self._candidates[1]  # built for this Scene radius
-        if cands is not None and step % PRUNE_EVERY:
-            sim = libsumo.simulation
-            if sim.getStartingTeleportIDList() or sim.getEndingTeleportIDList():
-                cands = None  # a teleport can put a vehicle anywhere: read them all
-            else:
-                gone, new = sim.getArrivedIDList(), sim.getDepartedIDList()
-                if gone or new:
-                    gone = set(gone)
-                    cands = tuple(v for v in cands if v not in gone) + tuple(v for v in new if v not in gone)
-                    self._candidates = (self.scene_radius_m, cands)
-            if cands is not None:
-                front = np.fromiter(chain.from_iterable(map(_get_position, cands)), float, 2 * len(cands)).reshape(-1, 2)
-                return cands, front
-        ids = libsumo.vehicle.getIDList()
-        front = np.fromiter(chain.from_iterable(map(_get_position, ids)), float, 2 * len(ids)).reshape(-1, 2)
-        if self.prune_behind_m is not None and step % PRUNE_EVERY == 0:
-            behind = front[:, 0] < ego.x_m - self.prune_behind_m  # never the ego: its front is ahead
-            if behind.any():
-                for i in np.flatnonzero(behind):
-                    libsumo.vehicle.remove(ids[i])
-                ids = tuple(v for v, b in zip(ids, behind) if not b)
-                front = front[~behind]
-        self._candidates = None
-        if self.scene_radius_m is not None:
-            lo, hi = self._scene_span(ego)
-            near = (front[:, 0] >= lo - CANDIDATE_MARGIN_M) & (front[:, 0] <= hi + CANDIDATE_MARGIN_M)
-            self._candidates = (self.scene_radius_m, tuple(v for v, k in zip(ids, near) if k))
-        return ids, front
-
-    def _scene_span(self, ego: EgoState) -> tuple[float, float]:
-        """The span along the road [m] of the front bumpers of the vehicles a Scene holds."""
-        return ego.x_m - self.scene_radius_m, ego.x_m + self.scene_radius_m + 20.0
-
     def _save_state(self) -> Path:
-        # unique across the branch worker processes (`epgsim.branches`), whose pids may repeat
+        # unique across the branch worker processes (`epgsim.branching.processes`), whose pids may repeat
         path = self.workdir / f"state-{uuid.uuid4().hex}.xml"
         libsumo.simulation.saveState(str(path))
         return path
@@ -331,87 +285,6 @@ class SumoBackend:
                 libsumo.vehicle.remove(ids[i])
         self._candidates = None  # the next step reads them all
         return int(far.size)
-
-    def _int_id(self, sumo_id: str) -> int:
-        i = self._id_of.get(sumo_id)
-        if i is None:
-            raise SumoError(f"vehicle {sumo_id!r} is not one epgsim inserted")
-        return i
-
-    def _read_scene(self, collisions: np.ndarray, teleports: np.ndarray,
-                    present: tuple[tuple[str, ...], np.ndarray] | None = None) -> Scene:
-        """The Scene of the loaded simulation; ``present``: the vehicle ids and front positions
-        `_after_step` has just read (a superset of the Scene's when ``scene_radius_m`` is set)."""
-        V = libsumo.vehicle
-        front = None
-        if present is not None:
-            ids, front = present
-        else:
-            ids = V.getIDList()
-        if self.scene_radius_m is not None:  # only the vehicles near the ego (front bumpers)
-            lo, hi = self._scene_span(self._ego)
-            if front is None:
-                ids = tuple(v for v in ids if lo <= _get_position(v)[0] <= hi)
-            else:
-                near = (front[:, 0] >= lo) & (front[:, 0] <= hi)
-                ids, front = tuple(v for v, k in zip(ids, near) if k), front[near]
-        n = len(ids)
-        cached = self._static_cache
-        if cached is not None and cached[0] == ids:
-            _, out_id, cat, size, order, ego_k = cached
-        else:  # the set of vehicles changed: rebuild their static arrays
-            statics = self._statics
-            for vid in ids:
-                if vid not in statics:
-                    statics[vid] = self._static(vid)
-            st = np.fromiter(chain.from_iterable(map(statics.__getitem__, ids)), float, 4 * n).reshape(n, 4)
-            out_id, cat, size = st[:, 0].astype(np.int64), st[:, 1].astype(np.int8), st[:, 2:4].copy()
-            order, ego_k = np.argsort(out_id, kind="stable"), np.flatnonzero(out_id == 0)
-            self._static_cache = (ids, out_id, cat, size, order, ego_k)
-        # the raw SWIG getters (libsumo's Python wrappers add ~40%), flat iterators converted once
-        if front is None:
-            front = np.fromiter(chain.from_iterable(map(_get_position, ids)), float, 2 * n).reshape(n, 2)
-        angle = np.fromiter(map(_get_angle, ids), float, n)
-        speed = np.fromiter(map(_get_speed, ids), float, n)
-        heading = np.radians(90.0 - angle)
-        c, s = np.cos(heading), np.sin(heading)
-        xy = front - 0.5 * size[:, :1] * np.stack([c, s], axis=1)
-        vel = speed[:, None] * np.stack([c, s], axis=1)
-        if ego_k.size:  # the ego's exact state (SUMO rounds the angle of moved vehicles)
-            k, e = int(ego_k[0]), self._ego
-            xy[k] = (e.x_m, e.y_m)
-            vel[k] = (e.speed_mps, e.lateral_speed_mps)
-            heading[k] = e.heading_rad
-            collisions = self._ego_overlaps(out_id, xy, size, k, collisions)
-        return Scene(
-            t=round(self._t, 6), ids=out_id[order], category=cat[order], xy=xy[order], velocity=vel[order],
-            heading=heading[order], size=size[order], lane=self.road.lane_of_y(xy[order, 1]),
-            collisions=collisions, teleports=teleports,
-        )
-
-    def _static(self, vid: str) -> tuple[int, int, float, float]:
-        type_id = libsumo.vehicle.getTypeID(vid)
-        if type_id == EGO_TYPE:
-            cat = Category.CAR
-        else:
-            cls = TYPE_BY_ID.get(type_id.split("@")[0])
-            if cls is None:
-                raise SumoError(f"unknown vehicle type {type_id!r} of {vid!r}")
-            cat = cls.category
-        return (self._int_id(vid), int(cat), libsumo.vehicle.getLength(vid), libsumo.vehicle.getWidth(vid))
-
-    @staticmethod
-    def _ego_overlaps(ids: np.ndarray, xy: np.ndarray, size: np.ndarray, k: int, collisions: np.ndarray) -> np.ndarray:
-        """Add ego-vs-others footprint overlaps (rectangles in the road frame: headings are small)."""
-        dx = np.abs(xy[:, 0] - xy[k, 0])
-        dy = np.abs(xy[:, 1] - xy[k, 1])
-        hit = (dx < (size[:, 0] + size[k, 0]) / 2.0) & (dy < (size[:, 1] + size[k, 1]) / 2.0)
-        hit[k] = False
-        if not hit.any():
-            return collisions
-        pairs = {tuple(p) for p in collisions.tolist()}
-        pairs |= {(min(int(ids[k]), int(o)), max(int(ids[k]), int(o))) for o in ids[hit]}
-        return np.array(sorted(pairs), np.int64).reshape(-1, 2)
 
     # -- branching -----------------------------------------------------------------------
     def branch(self) -> "SumoBackend":
@@ -469,7 +342,7 @@ class SumoBackend:
 
     def adopt(self, other: "SumoBackend") -> None:
         """Take over the simulation of ``other``, a copy of this handle that a worker process
-        played and rebased, or a snapshot of one of its branches (`epgsim.branches`); this
+        played and rebased, or a snapshot of one of its branches (`epgsim.branching`); this
         handle keeps its own lifetime bookkeeping and what it reads (``scene_radius_m``)."""
         if self._closed:
             raise SumoError("this SUMO backend was closed")
@@ -481,6 +354,15 @@ class SumoBackend:
         self.__dict__.update(keep)
         if _Process.active is self:
             _Process.active = None
+
+    def continue_from(self, snapshot: "SumoBackend", last: bool) -> "SumoBackend":
+        """`Backend.continue_from`: this handle (``last``) or, while other groups still go on from
+        it, a branch of it adopts ``snapshot`` (which is then closed; its state file is the new
+        origin), so the work directory's lifetime stays with the handles that own it."""
+        h = self if last else self.branch()
+        h.adopt(snapshot)
+        snapshot.close()
+        return h
 
     def discard(self) -> None:
         """Close a snapshot nobody adopted, and delete its state file (it is its own)."""

@@ -1,10 +1,10 @@
-"""SUMO input files generated from a scenario: network (netconvert from plain XML), vehicle
-types, flows and the simulation arguments. No libsumo here; see `epgsim.sim.sumo`.
+"""SUMO backend, its input files generated from a scenario: network (netconvert from plain XML),
+vehicle types, flows and the simulation arguments. No libsumo here; see `epgsim.sim.sumo.backend`.
 
 Geometry: SUMO's frame is used as the world frame directly. Every mainline node lies at
 y = n_lanes * lane_width and SUMO spreads lanes to the right of the edge line, so the mainline
 covers 0 <= y <= n_lanes * lane_width and the acceleration lane -lane_width <= y <= 0, exactly
-the world frame of `epgsim.sim.base`.
+the world frame of `epgsim.core`.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from xml.sax.saxutils import quoteattr
 
 import sumolib
 
+from epgsim.core import Category
 from epgsim.scenario import Scenario, demand_per_lane_vph
-from epgsim.sim.base import Category
 
 SIM_STEP_S = 0.2  # SUMO step [s]: one per epgsim step (Krauss and LC2013 at 5 Hz; lane changes still take 3 s)
 
@@ -183,7 +183,8 @@ def _merge_segment(s: Scenario) -> int:
 
 def sumo_args(s: Scenario, net: Path, routes: Path, seed: int, collisions: bool = True) -> list[str]:
     """Command line of the simulation. Exact branching relies on ``--save-state.rng`` and a
-    full reload (see BACKEND-FACTS.md); collisions are kept ("warn") so they can be reported.
+    full reload (docs/backends.md, "SUMO: exact branching by state reload"); collisions are
+    kept ("warn") so they can be reported.
     ``collisions=False`` turns SUMO's own collision check off ("none"): about 35% faster steps
     at 450 vehicles, and the same dynamics (measured: every position equal, 0.0 m, over 20 s
     from one state with "warn" and "none"; a "warn" collision changes nothing in the motion)."""
