@@ -210,7 +210,7 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
         try:
             for _ in plans:
                 handles.append(backend.branch())
-                handles[-1].configure_closed_loop(PRUNE_BEHIND_M, FAR_AHEAD_M, SCENE_RADIUS_M)
+                handles[-1].scene_radius_m = SCENE_RADIUS_M
             played = runner.submit_group(handles, [p.commands for p in plans],
                                          [snapshot_at if n in keep_state else None for n in names],
                                          narrow_at=snapshot_at)

@@ -269,10 +269,12 @@ def test_closed_loop_hands_the_perceived_traffic_to_the_planner():
 
 
 def test_chosen_violation_avoidable_only_when_a_safe_plan_existed():
+    from types import SimpleNamespace
+
     from epgsim.report import chosen_violation
 
     def row(ttc, collided=False):
-        return {"min_ttc_s": ttc, "collided": collided}
+        return SimpleNamespace(min_ttc_s=ttc, collided=collided)
 
     assert chosen_violation([row(0.5), row(2.0)], 0) == (True, True)  # plan 1 was safe
     assert chosen_violation([row(0.5), row(0.9)], 0) == (True, False)  # nothing was safe

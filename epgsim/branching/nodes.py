@@ -34,6 +34,7 @@ Linux only (``prctl``); elsewhere `epgsim.branching.make_runner` falls back to r
 from __future__ import annotations
 
 import ctypes
+import math
 import multiprocessing
 import os
 import pickle
@@ -284,6 +285,8 @@ class NodeHandle:
     after which it is consumed (the branches' continuations carry its state on)."""
 
     name = "sumo"
+    #: the node's Scenes are its world's (`epgsim.loop.run_backend`'s): nothing to set here
+    scene_radius_m = math.inf
 
     def __init__(self, address: str, ego_state, world, runner: "NodeRunner"):
         self.address, self._ego, self._world, self._runner = address, ego_state, world, runner
@@ -315,6 +318,13 @@ class NodeHandle:
         self._idle()
         return _Ticket(self)
 
+    def continue_from(self, snapshot: "NodeHandle", last: bool) -> "NodeHandle":
+        """`World.continue_from`: a snapshot of a node's branch is a node of its own, so the
+        group goes on from it as it is (this node closed when ``last``)."""
+        if last:
+            self.close()
+        return snapshot
+
     def close(self) -> None:
         if not self.consumed:
             self.consumed = True
@@ -329,6 +339,7 @@ class _Ticket:
 
     def __init__(self, parent: NodeHandle):
         self.parent = parent
+        self.scene_radius_m = parent.scene_radius_m  # the node's world decides (`NodeHandle`)
 
     def close(self) -> None:
         pass

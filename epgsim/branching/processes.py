@@ -164,7 +164,7 @@ class ProcessBranchRunner(BranchRunner):
 
     def submit_group(self, handles: Sequence, commands: Sequence[Sequence[EgoCommand]],
                      snapshot_at: Sequence[int | None], narrow_at: int | None = None) -> list[Pending]:
-        origins = {getattr(h, "origin_file", None) for h in handles}
+        origins = {h.origin_file for h in handles}
         if (not hasattr(os, "fork") or len(handles) < 2 or len(origins) != 1 or None in origins
                 or not len(handles) == len(commands) == len(snapshot_at)):
             return super().submit_group(handles, commands, snapshot_at, narrow_at)
@@ -180,7 +180,7 @@ class ProcessBranchRunner(BranchRunner):
         return [_Remote(future, i) for i in range(len(handles))]
 
     def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:
-        if not handle.forks_live or getattr(handle, "_log", None):
+        if not handle.forks_live or handle.origin_file is None:
             return super().advance(handle, commands)  # not at its origin: cannot be sent
         return _Adopt(handle, self._executor().submit(_advance_pickled, pickle.dumps(handle), list(commands)))
 

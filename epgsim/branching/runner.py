@@ -14,9 +14,45 @@ All return at once, so the caller can predict while the branches play.
 
 from __future__ import annotations
 
-from typing import Protocol, Sequence
+from typing import Protocol, Sequence, runtime_checkable
 
 from epgsim.core import EgoCommand, Scene
+from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry
+
+
+@runtime_checkable
+class World(Protocol):
+    """What the closed loop (`epgsim.closedloop`) uses of the handle it plays from: a
+    `epgsim.sim.base.Backend` (which has all of it), or a live simulation in a node process
+    (`epgsim.branching.nodes.NodeHandle`, SUMO's `epgsim run`). It is stepped only through a
+    runner (``runner.advance``, ``runner.submit_group``), never directly."""
+
+    @property
+    def ego_state(self) -> EgoState:
+        """The ego's exact kinematic state at the handle's present (plans are realised from it)."""
+
+    @property
+    def road_geometry(self) -> RoadGeometry: ...
+
+    @property
+    def limits(self) -> EgoLimits: ...
+
+    #: Scenes of the branches hold at least the vehicles within this distance [m] of the ego
+    scene_radius_m: float
+
+    def branch(self):
+        """A branch of the present state, to be played by the runner with its siblings; it
+        inherits `scene_radius_m`."""
+
+    def continue_from(self, snapshot: "World", last: bool) -> "World":
+        """The handle a closed-loop group goes on from: ``snapshot`` (of one of this handle's
+        branches), taken over; ``last``: no other group goes on from this handle."""
+
+    def discard(self) -> None:
+        """Free a snapshot nobody continued from."""
+
+    def close(self) -> None:
+        """Free the handle (idempotent)."""
 
 
 class Pending(Protocol):
