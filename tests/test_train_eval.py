@@ -11,8 +11,8 @@ from epgsim.cli import main
 from epgsim.data.shards import write_shard
 from epgsim.data.windows import Window
 from epgsim.evaluate import metrics as M
-from epgsim.predict.evaluation import cv_predictor, evaluate, torch_predictor
 from epgsim.predict import checkpoint as ck
+from epgsim.predict.evaluation import cv_predictor, evaluate, torch_predictor
 from epgsim.predict.train import TrainConfig, train
 
 

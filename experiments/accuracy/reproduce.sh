@@ -41,7 +41,7 @@ epgsim eval --data data/ngsim_dev/test --checkpoint vlstm=$M/vlstm.pt --checkpoi
   --checkpoint epg_mgcn=$M/epg_mgcn.pt --checkpoint epg_mgcn_finetuned=$M/epg_mgcn_ft.pt \
   --json $B/eval_ngsim.json --plots $B/ngsim
 python -m epgsim.predict.tables plan-signal data/test_us101 $B/plan_signal.json
-python -m epgsim.predict.tables table $B
+epgsim tables $B
 
 # the plan-reading decoders (an epgsim extension) against EPG-MGCN at one small budget
 # (40,000 windows, 2 epochs; 6,000 test windows): results/benchmarks/exp_plan_decoder.json
@@ -106,7 +106,7 @@ epgsim eval --data data/ngsim_dev/test --checkpoint vlstm=$M/vlstm_v3.pt --check
   --checkpoint epg_mgcn=$DEFAULT --checkpoint epg_mgcn_v2data=$M/default_v2.pt --checkpoint epg_mgcn_finetuned=$M/epg_mgcn_v3_ft.pt \
   --json $B/eval_ngsim_v3.json --plots $B/ngsim_v3
 python -m epgsim.predict.tables plan-signal data/test_us101_v3 $B/plan_signal_v3.json
-python -m epgsim.predict.tables table $B
+epgsim tables $B
 
 # 2026-12-17: the shipped default and accuracy.md's first sections ("the shipped models") come
 # from these, in this order (each judge compares with results/seeds_default as it stood then;

@@ -18,7 +18,7 @@ $E eval --data data/ngsim_dev/test --checkpoint epg_mgcn=default --checkpoint no
   --checkpoint epg_mgcn_pair_lib=$M/default_pair_lib.pt --checkpoint epg_mgcn_v3data=$M/default_v3.pt \
   --checkpoint epg_mgcn_pair_b5=$M/epg_mgcn_pair.pt --checkpoint epg_mgcn_finetuned=$M/glp_default_ft.pt \
   --json $B/eval_ngsim_default.json --plots $B/ngsim_default
-.venv/bin/python -m epgsim.predict.tables table $B
+$E tables $B
 $E bench predict --json results/bench/predict.json
 $E seeds scenarios/us101_onramp.yaml --seeds 111,112,113,114,115,116,117,118,119,120 --out data/light_pair_heldout
 cp data/light_pair_heldout/selectors.json $D/selectors_heldout.json

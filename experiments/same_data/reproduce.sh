@@ -33,4 +33,4 @@ $E eval --data data/test_us101_v3 --checkpoint epg_mgcn=default --checkpoint no_
 $E eval --data data/ngsim_dev/test --checkpoint epg_mgcn=default --checkpoint no_plan=$M/no_plan_lib.pt \
   --checkpoint epg_mgcn_v3data=$M/default_v3.pt --checkpoint epg_mgcn_pair_b5=$M/epg_mgcn_pair.pt \
   --checkpoint epg_mgcn_finetuned=$M/epg_mgcn_default_ft.pt --json $B/eval_ngsim_default.json --plots $B/ngsim_default
-.venv/bin/python -m epgsim.predict.tables table $B
+$E tables $B
