@@ -123,7 +123,7 @@ class TorchPredictor:
     ``model(history, history_valid, category, agent_mask, plans (B, K, F, 2)) -> (B, K, N, F, 2)``
     (`EPGMGCN`, `VLSTM`). Runs in eval mode under ``torch.inference_mode()`` (no autograd
     bookkeeping at all: x0.90 of ``no_grad``'s time for the default's call,
-    results/bench/inference_mode_ab.py); all K plans of a window go through the model in one
+    experiments/speed/inference_mode_ab.py); all K plans of a window go through the model in one
     call. Every plan given to `predict` is a candidate, so a model
     that reads the plan's kind reads "counterfactual" (`ModelConfig.use_plan_kind`)."""
 

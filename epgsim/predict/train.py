@@ -348,7 +348,7 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         # the wall time of a run with ``max_steps: step`` (its own validation, not the earlier snapshots')
         entry["wall_s"] = round(time.perf_counter() - t0 - snapshot_s, 1)
         # ``history`` keeps the finished epochs only; the snapshot's own record is beside it
-        # (`epgsim.evaluate.accuracy.record_wall_s` counts both)
+        # (`epgsim.predict.tables.record_wall_s` counts both)
         meta = _meta(cfg, data, fingerprint, pair_fingerprint, windows, train_w, val_w, ade, history, bad, init_info)
         meta["snapshot"] = entry
         meta["val"] = vm  # the snapshot's own weights'
