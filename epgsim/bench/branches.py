@@ -105,8 +105,8 @@ def bench_branch_tail(scenario: str | Path, seeds: tuple[int, ...] = (101, 102),
         oracle_same.append(best_plan(dict(zip(names, sf.tolist())))
                            == best_plan(dict(zip(names, sn.tolist()))))
         for a, b in zip(full.safety["true"], narrow.safety["true"]):
-            ttc_flips += a["ttc_violation"] != b["ttc_violation"]
-            col_flips += a["collided"] != b["collided"]
+            ttc_flips += a.ttc_violation != b.ttc_violation
+            col_flips += a.collided != b.collided
         plans_n += len(names)
         log(f"seed {seed} t = {full.t_s:.1f} s: {ms_full[-1]:.0f} ms in full, {ms_narrow[-1]:.0f} ms narrowed")
     cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0)  # noqa: E731

@@ -41,9 +41,7 @@ def steal_fraction(before: list[int] | None, after: list[int] | None) -> float |
 
 def _activate(backend) -> None:
     """Load a backend's state outside the timed region (SUMO reloads lazily)."""
-    activate = getattr(backend, "activate", None)
-    if activate is not None:
-        activate()
+    backend.activate()
 
 
 def _bench_one(path: Path, steps: int, reps: int) -> dict:
