@@ -20,8 +20,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from epgsim.closedloop import Decision, RunResult
     from epgsim.core import Scene
-    from epgsim.loop import Decision, RunResult
     from epgsim.scenario import Scenario
     from epgsim.sim.base import Backend
     from planners.base import Planner
@@ -91,11 +91,11 @@ def counterfactual_step(backend: Backend, scenes: list[Scene], scenario: Scenari
     """One what-if decision at the last of ``scenes`` (at least 16, the 3 s history): the
     planner's K plans, one batched prediction per predictor, K exact branches of ``backend``
     played for 5 s each, every plan scored on the predicted and on the true futures
-    (`epgsim.loop.Decision`). ``backend`` is left where it was.
+    (`epgsim.closedloop.Decision`). ``backend`` is left where it was.
 
     predictors: name -> predictor (default `default_predictors`); planner: default
     `load_planner`; selectors: whose choices to record in ``Decision.chosen``."""
-    from epgsim.loop import counterfactual_step as _step
+    from epgsim.closedloop import counterfactual_step as _step
 
     predictors = default_predictors(scenario) if predictors is None else predictors
     planner = load_planner(scenario) if planner is None else planner
@@ -112,9 +112,9 @@ def closed_loop(scenario: Scenario, seed: int | None = None,
 
     seed: default the scenario's; selectors: default ``epg_mgcn, cv, keep, oracle``; workers:
     simulation jobs at once (default one per core, at most 4; the result does not depend on it).
-    Summaries: `epgsim.report.summary(result, scenario.name, seed, wall_s)`."""
-    from epgsim.loop import SELECTORS
-    from epgsim.loop import closed_loop as _loop
+    Summaries: `epgsim.closedloop.report.summary(result, scenario.name, seed, wall_s)`."""
+    from epgsim.closedloop import SELECTORS
+    from epgsim.closedloop import closed_loop as _loop
 
     seed = scenario.seed if seed is None else seed
     planner = load_planner(scenario) if planner is None else planner

@@ -1,13 +1,16 @@
 """What the ego perceives: the vehicles near it along the road (the closed loop's and the planners' traffic).
 
-Depends on `epgsim.core` only, so that data generation, planners and the closed loop share it.
+Depends on `epgsim.core` and windows only, so that data generation, planners and the closed loop share it.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from epgsim.core import Scene
+from epgsim.core import N_FUTURE, STEP_S, Scene
+from epgsim.data.windows import Window, to_local
 
 SAFETY_RADIUS_M = 60.0  # true safety is judged against every vehicle this close to the ego at t0
 #: what the ego perceives [m along the road, ahead and behind]: the planner's traffic and the
@@ -25,3 +28,24 @@ def perceived_traffic(scene: Scene, radius_m: float = PERCEPTION_RADIUS_M) -> Sc
     return Scene(t=scene.t, ids=scene.ids[near], category=scene.category[near], xy=scene.xy[near],
                  velocity=scene.velocity[near], heading=scene.heading[near], size=scene.size[near],
                  lane=scene.lane[near], ego_id=-1)
+
+
+@dataclass(frozen=True)
+class OutsideWindow:
+    """Perceived vehicles that are not in the predictors' window, extrapolated at constant
+    velocity, in the window's local frame. Shapes (M vehicles): ids (M,), xy0 (M, 2) [m] now,
+    future (M, F, 2) [m] at t0 + 0.2 s ... t0 + 5 s, size (M, 2) [m]."""
+
+    ids: np.ndarray
+    xy0: np.ndarray
+    future: np.ndarray
+    size: np.ndarray
+
+    @staticmethod
+    def of(window: Window, traffic: Scene) -> OutsideWindow:
+        out = ~np.isin(traffic.ids, window.ids)
+        xy0 = to_local(traffic.xy[out], window.origin, window.heading_rad)
+        vel = to_local(traffic.velocity[out], np.zeros(2), window.heading_rad)  # rotated only
+        t = STEP_S * np.arange(1, N_FUTURE + 1)
+        future = xy0[:, None, :] + vel[:, None, :] * t[None, :, None]
+        return OutsideWindow(traffic.ids[out].astype(np.int64), xy0, future, traffic.size[out].astype(float))

@@ -48,20 +48,20 @@ WIRING = {"name": "wiring", "backend": "sumo", "seed": 2, "duration_s": 9,
 
 def predicted_safety_arguments(monkeypatch, scenarios, position: int, keyword: str) -> list:
     """One counterfactual step (a constant-velocity predictor, after 3 s of `keep`) on each
-    scenario; the argument of `epgsim.loop._predicted_safety` at ``position`` (or ``keyword``)
+    scenario; the argument of `epgsim.closedloop.predicted_safety` at ``position`` (or ``keyword``)
     that each step handed it."""
-    from epgsim import loop
+    from epgsim.closedloop import step as loop
     from epgsim.predict.base import ConstantVelocityPredictor
     from planners.base import load_planner
 
     seen = []
-    real = loop._predicted_safety
+    real = loop.predicted_safety
 
     def spy(*args, **kwargs):
         seen.append(args[position] if len(args) > position else kwargs.get(keyword))
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(loop, "_predicted_safety", spy)
+    monkeypatch.setattr(loop, "predicted_safety", spy)
     for sc in scenarios:
         backend = loop.run_backend(sc)
         try:

@@ -144,7 +144,7 @@ def test_data_does_not_import_the_loop_or_private_names():
     for m in (m for m in MODULES if m.startswith("epgsim.data")):
         for src, names in _imports(m):
             dep = _owner(src)
-            assert dep not in ("epgsim.loop", "epgsim.report", "epgsim.branching.nodes"), (m, src)
+            assert not (dep or "").startswith(("epgsim.closedloop", "epgsim.branching.nodes")), (m, src)
             if dep and not dep.startswith("epgsim.data"):
                 assert not any(n.startswith("_") for n in names), (m, src, names)
 

@@ -98,10 +98,12 @@ def _hw_run(with_no_ops: bool):
     return scenes
 
 
+@pytest.mark.slow
 def test_highway_env_no_ops_change_no_scene():
     assert same_scenes(_hw_run(False), _hw_run(True))
 
 
+@pytest.mark.slow
 def test_highway_env_adopt_takes_over_a_copy():
     a = HighwayBackend(HW)
     a.reset(2)
@@ -114,6 +116,7 @@ def test_highway_env_adopt_takes_over_a_copy():
     b.close()
 
 
+@pytest.mark.slow
 def test_sumo_configure_closed_loop_sets_the_world_and_guards_pruning():
     runs = []
     for how in ("attributes", "configure"):
@@ -143,6 +146,7 @@ def test_sumo_configure_closed_loop_sets_the_world_and_guards_pruning():
     b.close()
 
 
+@pytest.mark.slow
 def test_sumo_continue_from_goes_on_from_the_snapshot():
     b = SumoBackend(SUMO)
     b.reset(7)

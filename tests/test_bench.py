@@ -1,6 +1,7 @@
 """`epgsim bench noise` on a tiny scenario: the same seed gives an exact control, another seed
 moves the futures."""
 
+import pytest
 import yaml
 from backend_checks import TINY_ONRAMP
 
@@ -9,6 +10,7 @@ from epgsim.bench import bench_noise
 TINY = {**TINY_ONRAMP, "name": "tiny_noise", "duration_s": 8}
 
 
+@pytest.mark.slow
 def test_bench_noise_same_seed_is_exact_and_another_seed_is_not(tmp_path):
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(TINY))

@@ -80,6 +80,7 @@ def test_hold_to_braking_threshold_and_deceleration_clip():
     np.testing.assert_allclose(out[3, :, 0], 40.0 + 20.0 * tt - 4.5 * tt ** 2)
 
 
+@pytest.mark.slow
 def test_closed_loop_passes_the_scenario_braking_check(monkeypatch):
     """`start_counterfactual_step` hands ``scoring.braking_check`` to the predicted safety."""
     from backend_checks import WIRING, predicted_safety_arguments
@@ -93,8 +94,8 @@ def test_predicted_safety_with_the_braking_check_sees_the_rear_end():
     """Ego at 10 m/s keeping its speed; the leader 15 m ahead (centres; 4 m cars) at 10 m/s,
     braking at 2 m/s^2. A constant-velocity forecast keeps the 11 m bumper gap; held to its
     braking, the leader is hit when 11 - t^2 = 0, at t = 3.32 s."""
+    from epgsim.closedloop import predicted_safety
     from epgsim.data.windows import Window
-    from epgsim.loop import _predicted_safety
 
     hist = _history([lambda t: 10.0 * t, lambda t: 15.0 + 10.0 * t - t ** 2])
     t = DT * np.arange(1, 26)
@@ -105,9 +106,9 @@ def test_predicted_safety_with_the_braking_check_sees_the_rear_end():
                future_valid=np.zeros((2, 25), bool), category=np.zeros(2, np.int8), ids=np.array([0, 1]),
                size=np.tile([4.0, 2.0], (2, 1)), lane=np.zeros(2, np.int16), ego_plan=np.zeros((25, 2)),
                origin=np.zeros(2), heading_rad=0.0, t_s=3.0, kind="planned", frame=15, scene_id="", source="loop")
-    off = _predicted_safety(w, plan, pred)["cv"][0]
+    off = predicted_safety(w, plan, pred)["cv"][0]
     assert not off.collided and off.min_gap_m == pytest.approx(11.0)
-    on = _predicted_safety(w, plan, pred, braking_check=True)["cv"][0]
+    on = predicted_safety(w, plan, pred, braking_check=True)["cv"][0]
     assert on.collided and on.at_fault_collision and on.min_ttc_s == 0.0
     assert on.collision_time_s == pytest.approx(3.4)  # the first 0.2 s step past 3.32 s
     assert pred["cv"][0, 1, -1, 0] == pytest.approx(65.0)  # the forecast itself is unchanged

@@ -3,6 +3,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from test_shards import assert_same_windows, make_windows
 
 from epgsim.data.dataset import (
     WindowDataset,
@@ -15,7 +16,6 @@ from epgsim.data.generate import episode_seed, generate
 from epgsim.data.shards import ShardError, write_shard
 from epgsim.errors import UserError
 from epgsim.scenario import parse_scenario
-from test_shards import assert_same_windows, make_windows
 
 NGSIM_DIR = Path("/work/shared/data/ngsim_us101_dev")
 NGSIM_FILE = NGSIM_DIR / "USA_US101-10_1_T-1.csv"

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from epgsim.evaluate.entrants import far_lane_entrants
-from epgsim.sim.ego import min_jerk
 from epgsim.scenario import parse_scenario
+from epgsim.sim.ego import min_jerk
 
 DT = 0.2
 T = DT * np.arange(1, 26)
@@ -58,14 +58,15 @@ def _ego_window():
 def test_an_overlap_at_t0_is_not_made_an_entrant_collision():
     # a car overlapping the ego now from behind, in its lane (a rear-end: not the ego's fault):
     # the plans' safety is the same with the check (its copy, never an entrant, sits on it at t0)
-    from epgsim.loop import OutsideWindow, _predicted_safety
+    from epgsim.closedloop import predicted_safety
+    from epgsim.perception import OutsideWindow
 
     xy0 = np.array([[-3.0, 0.0]])
     out = OutsideWindow(np.array([9]), xy0, xy0[:, None] + np.array([20.0, 0.0]) * T[None, :, None], np.array([[4.5, 1.8]]))
     plans = np.stack([_plan(0.0), _plan(-W), _plan(W)])
     pred = {"cv": plans[:, None]}
-    off = _predicted_safety(_ego_window(), plans, pred, out)["cv"]
-    on = _predicted_safety(_ego_window(), plans, pred, out, entrants=(W, 3.0))["cv"]
+    off = predicted_safety(_ego_window(), plans, pred, out)["cv"]
+    on = predicted_safety(_ego_window(), plans, pred, out, entrants=(W, 3.0))["cv"]
     assert all(r.collided for r in off) and not any(r.at_fault_collision for r in off)
     assert not any(r.at_fault_collision for r in on)
 
@@ -74,7 +75,8 @@ def test_predicted_safety_sees_the_entrant_only_with_the_check():
     """The seed-101 collision, idealised: the ego at 14.5 m/s changes right over 3 s; a car two
     lanes right, 3.1 m behind at 16 m/s, perceived outside the window, keeps its lane in the
     forecast. With the check its copy changes into the ego's target lane and meets the ego."""
-    from epgsim.loop import OutsideWindow, _predicted_safety
+    from epgsim.closedloop import predicted_safety
+    from epgsim.perception import OutsideWindow
 
     w = _ego_window()
     xy0 = np.array([[-3.1, -2 * W]])
@@ -82,8 +84,8 @@ def test_predicted_safety_sees_the_entrant_only_with_the_check():
                         np.array([[4.5, 1.8]]))
     plans = np.stack([_plan(0.0), _plan(-W), _plan(W)])
     pred = {"cv": plans[:, None]}  # (K, 1, 25, 2): the window holds the ego alone
-    off = _predicted_safety(w, plans, pred, out)["cv"]
-    on = _predicted_safety(w, plans, pred, out, entrants=(W, 3.0))["cv"]
+    off = predicted_safety(w, plans, pred, out)["cv"]
+    on = predicted_safety(w, plans, pred, out, entrants=(W, 3.0))["cv"]
     assert [r.collided for r in off] == [False, False, False]
     assert [r.collided for r in on] == [False, True, False]
     assert on[1].at_fault_collision  # forced by `_entrants_at_fault`: equal lateral speeds leave fault to rounding
@@ -102,6 +104,7 @@ def test_scenario_entrant_check_defaults_off_and_keeps_the_hash():
     assert any(m.startswith("scoring.entrant_check:") for m in e.value.errors)
 
 
+@pytest.mark.slow
 def test_counterfactual_step_hands_the_check_its_lane_width_and_duration(monkeypatch):
     from backend_checks import WIRING, predicted_safety_arguments
 

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import pytest
+from test_shards import assert_same_windows, make_windows
 
 from epgsim.data.generate import (
     MANIFEST_NAME,
@@ -19,7 +20,6 @@ from epgsim.data.generate import (
 from epgsim.data.shards import read_shard, write_shard
 from epgsim.errors import UserError
 from epgsim.scenario import parse_scenario
-from test_shards import assert_same_windows, make_windows
 
 TESTS_DIR = Path(__file__).resolve().parent
 SCENARIO = parse_scenario({"name": "fake", "backend": "sumo", "seed": 3})
@@ -78,6 +78,7 @@ def test_manifest_contents(tmp_path):
     assert m["wall_s"] >= 0 and m["windows_per_s"] > 0
 
 
+@pytest.mark.slow
 def test_content_hash_same_for_workers_1_and_2(tmp_path):
     m1 = _gen(tmp_path / "w1", workers=1)
     m2 = _gen(tmp_path / "w2", workers=2)
@@ -88,6 +89,7 @@ def test_content_hash_same_for_workers_1_and_2(tmp_path):
     assert _gen(tmp_path / "other", seed=12)["content_hash"] != m1["content_hash"]
 
 
+@pytest.mark.slow
 def test_ray_executor_same_content_hash(tmp_path):
     pytest.importorskip("ray")
     m1 = _gen(tmp_path / "local", episodes=4)
@@ -113,6 +115,7 @@ def test_failed_episode_reported_and_run_goes_on(tmp_path, monkeypatch, capsys):
     assert m2["content_hash"] == _gen(tmp_path / "ref", episodes=5)["content_hash"]
 
 
+@pytest.mark.slow
 def test_crashed_worker_process_is_isolated(tmp_path, monkeypatch, capsys):
     bad = episode_seed(11, 1)
     monkeypatch.setenv("EPGSIM_FAKE_CRASH_SEEDS", str(bad))
@@ -145,6 +148,7 @@ t._gen({out!r}, episodes={n}, workers=2)
 """
 
 
+@pytest.mark.slow
 def test_resume_after_sigkill(tmp_path):
     n = 10
     out = tmp_path / "killed"

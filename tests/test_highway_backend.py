@@ -45,6 +45,7 @@ def env():
     b.close()
 
 
+@pytest.mark.slow
 def test_protocol_and_first_scene():
     b = HighwayBackend(SCENARIO)
     assert isinstance(b, Backend) and b.name == "highway_env"
@@ -61,6 +62,7 @@ def test_protocol_and_first_scene():
     b.close()
 
 
+@pytest.mark.slow
 def test_determinism_same_seed_same_scenes():
     runs = []
     for _ in range(2):
@@ -76,6 +78,7 @@ def test_determinism_same_seed_same_scenes():
     other.close()
 
 
+@pytest.mark.slow
 def test_exact_and_independent_branching(env):
     base = env.branch()  # leave the fixture as it is for the other tests
     b1, b2 = base.branch(), base.branch()
@@ -98,6 +101,7 @@ def test_exact_and_independent_branching(env):
         b.close()
 
 
+@pytest.mark.slow
 def test_follower_reacts_to_braking(env):
     fid = follower_of_ego(env.branch().step(KEEP))
     brake, keep = env.branch(), env.branch()
@@ -156,6 +160,7 @@ def test_world_frame_conversion(env):
     b.close()
 
 
+@pytest.mark.slow
 def test_ego_lane_change_is_smooth():
     b = HighwayBackend(SCENARIO)
     geo = RoadGeometry(3, 3.7)
@@ -176,6 +181,7 @@ def test_ego_lane_change_is_smooth():
     b.close()
 
 
+@pytest.mark.slow
 def test_onramp_geometry_and_merging():
     s = scenario(road={"type": "onramp", "lanes": 3, "length_m": 1200,
                        "ramp": {"merge_x_m": 300, "accel_lane_length_m": 150, "demand_vph": 900}},
@@ -194,6 +200,7 @@ def test_onramp_geometry_and_merging():
     b.close()
 
 
+@pytest.mark.slow
 def test_fast_road_matches_stock_road():
     small = scenario(traffic={"warmup_s": 1})
     runs = []

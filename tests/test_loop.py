@@ -61,6 +61,7 @@ def test_library_planner_unknown_plan_name():
         load_planner(None, parse_scenario(BASE), ["keep", "fly"])
 
 
+@pytest.mark.slow
 def test_run_and_compare_smoke(tmp_path):
     torch.manual_seed(0)
     cfg = ModelConfig(hidden=8)
@@ -100,8 +101,9 @@ def test_run_and_compare_smoke(tmp_path):
     assert bad.returncode == 2 and "unknown plan" in bad.stderr and "Traceback" not in bad.stderr
 
 
+@pytest.mark.slow
 def test_closed_loop_same_result_with_worker_processes(tmp_path, monkeypatch):
-    from epgsim.loop import SELECTORS, closed_loop
+    from epgsim.closedloop import closed_loop
     from epgsim.predict.base import ConstantVelocityPredictor
 
     sc = parse_scenario({**TINY_RUN, "seed": 4, "duration_s": 10})  # 3 decision times
@@ -155,7 +157,8 @@ def _cv_scenes(x0: dict[int, tuple[float, float, float]], n: int = 16) -> list:
 def test_perceived_traffic_and_vehicles_outside_the_window():
     """At t = 3 s: ego (id 0, 20 m/s) at x = 60 m; car 1 20 m ahead (in the +/-27.4 m window),
     car 2 (15 m/s) 35 m ahead (perceived, outside the window), car 3 100 m ahead (not perceived)."""
-    from epgsim.loop import OutsideWindow, current_window, perceived_traffic
+    from epgsim.closedloop import current_window
+    from epgsim.perception import OutsideWindow, perceived_traffic
 
     scenes = _cv_scenes({0: (0.0, 1.85, 20.0), 1: (20.0, 1.85, 20.0), 2: (50.0, 1.85, 15.0), 3: (100.0, 1.85, 20.0)})
     sc = parse_scenario(BASE)
@@ -174,16 +177,17 @@ def test_perceived_traffic_and_vehicles_outside_the_window():
 def test_predicted_safety_sees_a_stopped_car_outside_the_window():
     """A stopped car 41 m ahead of the ego (20 m/s, 'keep' for 5 s = 100 m): outside the
     predictors' window, but perceived; the predicted safety check must report the collision."""
-    from epgsim.loop import OutsideWindow, _predicted_safety, current_window, perceived_traffic
+    from epgsim.closedloop import current_window, predicted_safety
+    from epgsim.perception import OutsideWindow, perceived_traffic
 
     scenes = _cv_scenes({0: (0.0, 1.85, 20.0), 2: (101.0, 1.85, 0.0)})
     w = current_window(scenes, parse_scenario(BASE))
     assert w.ids.tolist() == [0]  # the stopped car is 41 m ahead now: not in the window
     plan = np.stack([20.0 * 0.2 * np.arange(1, 26), np.zeros(25)], -1)[None]  # (1, 25, 2) local
     pred = {"p": plan[:, None]}  # (K=1, N=1, F, 2): the ego only
-    blind = _predicted_safety(w, plan, pred)["p"][0]
+    blind = predicted_safety(w, plan, pred)["p"][0]
     assert not blind.collided and blind.min_gap_m == np.inf
-    seen = _predicted_safety(w, plan, pred, OutsideWindow.of(w, perceived_traffic(scenes[-1])))["p"][0]
+    seen = predicted_safety(w, plan, pred, OutsideWindow.of(w, perceived_traffic(scenes[-1])))["p"][0]
     # bumper gap 41 - 4 = 37 m closes at 20 m/s: contact after 1.85 s, overlap from 2.0 s, a
     # rear-end into the car ahead: the ego's fault
     assert seen.collided and seen.at_fault_collision
@@ -192,7 +196,7 @@ def test_predicted_safety_sees_a_stopped_car_outside_the_window():
 
 
 def test_planner_with_traffic_keyword_gets_the_perceived_traffic():
-    from epgsim.loop import current_window
+    from epgsim.closedloop import current_window
     from epgsim.sim.ego import EgoState
     from planners.base import takes_traffic
 
@@ -205,7 +209,7 @@ def test_planner_with_traffic_keyword_gets_the_perceived_traffic():
     finally:
         sys.path.remove(str(TESTS))
     # the library planner: a car at 10 m/s 40 m ahead, seen only in the perceived traffic, caps 'keep'
-    from epgsim.loop import perceived_traffic
+    from epgsim.perception import perceived_traffic
     scenes = _cv_scenes({0: (0.0, 1.85, 20.0), 2: (70.0, 1.85, 10.0)})
     w = current_window(scenes, sc)
     ego = EgoState(x_m=60.0, y_m=1.85, speed_mps=20.0, lane=0)
@@ -217,6 +221,7 @@ def test_planner_with_traffic_keyword_gets_the_perceived_traffic():
     assert (lead_x - capped.future[:, 0] > 5.0).all() and capped.speed[-1] < 12.0
 
 
+@pytest.mark.slow
 def test_training_branches_play_the_closed_loops_plans():
     """generation.branch_plans = library: at every decision one planned window per plan of the
     scenario, all with the main line's history, the ego's future the plan as the loop realises it."""
@@ -242,7 +247,8 @@ def test_training_branches_play_the_closed_loops_plans():
 def test_closed_loop_hands_the_perceived_traffic_to_the_planner():
     """A planner whose propose takes ``traffic`` gets, at the decision, exactly
     `perceived_traffic` of the current scene; one without it is called without."""
-    from epgsim.loop import counterfactual_step, perceived_traffic, run_backend
+    from epgsim.closedloop import counterfactual_step, run_backend
+    from epgsim.perception import perceived_traffic
     from epgsim.predict.base import ConstantVelocityPredictor
     from planners.library import Plan, realise
 
@@ -271,7 +277,7 @@ def test_closed_loop_hands_the_perceived_traffic_to_the_planner():
 def test_chosen_violation_avoidable_only_when_a_safe_plan_existed():
     from types import SimpleNamespace
 
-    from epgsim.report import chosen_violation
+    from epgsim.closedloop.report import chosen_violation
 
     def row(ttc, collided=False):
         return SimpleNamespace(min_ttc_s=ttc, collided=collided)
@@ -284,7 +290,7 @@ def test_chosen_violation_avoidable_only_when_a_safe_plan_existed():
 
 
 def test_aggregate_summaries_over_seeds():
-    from epgsim.report import aggregate_summaries
+    from epgsim.closedloop.report import aggregate_summaries
 
     def sel(col, ttc, dec, regret, lost, prog, gap):
         return {"collisions": col, "ttc_violations": ttc, "ttc_violations_avoidable": ttc // 2, "decisions": dec,
@@ -335,7 +341,7 @@ def test_regret_all_states_judges_every_selector_at_every_state():
     did not drive (the third decision is another group's)."""
     from types import SimpleNamespace
 
-    from epgsim.report import aggregate_summaries, regret_all_states, regret_all_states_table
+    from epgsim.closedloop.report import aggregate_summaries, regret_all_states, regret_all_states_table
 
     def dec(sels, epg, cv, true):
         return SimpleNamespace(selectors=sels, plan_names=("keep", "accelerate", "decelerate"),
@@ -363,6 +369,7 @@ def test_regret_all_states_judges_every_selector_at_every_state():
     assert agg["keep"]["regret"] == pytest.approx(1.0)
 
 
+@pytest.mark.slow
 def test_seeds_command(tmp_path):
     torch.manual_seed(0)
     cfg = ModelConfig(hidden=8)
@@ -403,7 +410,8 @@ def test_seeds_command(tmp_path):
 
 def test_the_scenarios_soft_ttc_margin_scores_every_source(monkeypatch):
     """``scoring.ttc_soft_s`` reaches the scores of the predicted and the true futures alike."""
-    from epgsim import loop
+    from epgsim.closedloop import predicted
+    from epgsim.closedloop import step as loop
     from epgsim.evaluate.scoring import plan_score
     from epgsim.predict.base import ConstantVelocityPredictor
 
@@ -413,7 +421,7 @@ def test_the_scenarios_soft_ttc_margin_scores_every_source(monkeypatch):
         seen.append(ttc_soft_s)
         return plan_score(safety, ref, ttc_soft_s)
 
-    monkeypatch.setattr(loop, "plan_score", spy)
+    monkeypatch.setattr(predicted, "plan_score", spy)
     sc = parse_scenario({**TINY_RUN, "scoring": {"ttc_soft_s": 4.0}})
     backend = loop.run_backend(sc)
     try:
@@ -427,6 +435,7 @@ def test_the_scenarios_soft_ttc_margin_scores_every_source(monkeypatch):
     assert seen == [4.0] * (2 * len(d.plan_names))  # every plan, on the predicted and the true futures
 
 
+@pytest.mark.slow
 def test_braking_makes_the_follower_brake_truly_and_in_the_trained_forecast():
     """The braking scene: on the small dense on-ramp road (seed 3, 3 s of `keep`), a
     follower 26 m behind the ego in its lane. One counterfactual step plays keep and
@@ -437,7 +446,7 @@ def test_braking_makes_the_follower_brake_truly_and_in_the_trained_forecast():
 
     from epgsim.branching import make_runner
     from epgsim.cli import _predictors
-    from epgsim.loop import counterfactual_step, run_backend
+    from epgsim.closedloop import counterfactual_step, run_backend
     from epgsim.sim import KEEP
 
     sc = parse_scenario({**TINY_ONRAMP, "plans": [{"name": "keep", "kind": "keep"},

@@ -4,12 +4,12 @@ and a failing branch is reported with nothing left running."""
 
 import numpy as np
 import pytest
+from backend_checks import max_diff
 
 from epgsim.branching import nodes
 from epgsim.scenario import parse_scenario
-from epgsim.sim.base import EgoCommand, KEEP
+from epgsim.sim.base import KEEP, EgoCommand
 from epgsim.sim.sumo import SumoBackend
-from backend_checks import max_diff
 
 pytestmark = pytest.mark.skipif(not nodes.supported(), reason="nodes need Linux")
 
@@ -34,6 +34,7 @@ def lane_switches(scenes) -> int:
     return sum(int(np.count_nonzero(np.diff(v))) for v in lanes.values())
 
 
+@pytest.mark.slow
 def test_a_main_line_through_branch_continuations_is_one_uninterrupted_simulation():
     world = SumoBackend(SCENARIO)
     try:
@@ -62,6 +63,7 @@ def test_a_main_line_through_branch_continuations_is_one_uninterrupted_simulatio
         world.close()
 
 
+@pytest.mark.slow
 def test_branches_and_continuations_are_exact_with_1_and_2_workers():
     world = SumoBackend(SCENARIO)
     plans = [[KEEP] * 8, [BRAKE] * 8, [EgoCommand(acceleration=0.5, lane_change=1)] + [KEEP] * 7]
@@ -101,6 +103,7 @@ def no_kill(monkeypatch):
     assert killed == []
 
 
+@pytest.mark.slow
 def test_a_failing_branch_is_reported_and_nothing_is_left_running(no_kill):
     world = SumoBackend(SCENARIO)
     try:
@@ -120,6 +123,7 @@ def test_a_failing_branch_is_reported_and_nothing_is_left_running(no_kill):
         world.close()
 
 
+@pytest.mark.slow
 def test_a_long_chain_of_continuations_does_not_grow_the_stack(no_kill, monkeypatch):
     """300 generations of nodes, each the continuation of a branch of the one before (a run of
     300 decisions): each is served from the top of its process's stack, not from inside its
@@ -143,6 +147,7 @@ def test_a_long_chain_of_continuations_does_not_grow_the_stack(no_kill, monkeypa
         world.close()
 
 
+@pytest.mark.slow
 def test_jobs_of_one_node_go_one_at_a_time():
     world = SumoBackend(SCENARIO)
     try:
@@ -172,6 +177,7 @@ def test_lateral_stats_of_bench_reload_on_a_hand_built_track():
     assert _lateral_stats(scenes) == (2, 2, 0.6)
 
 
+@pytest.mark.slow
 def test_a_work_directory_too_long_for_a_socket_path_still_works(tmp_path):
     deep = tmp_path / ("d" * 60) / ("e" * 60)
     deep.mkdir(parents=True)
@@ -188,10 +194,11 @@ def test_a_work_directory_too_long_for_a_socket_path_still_works(tmp_path):
         world.close()
 
 
+@pytest.mark.slow
 def test_a_closed_loop_that_fails_midway_leaves_no_process_behind(no_kill):
     import multiprocessing
 
-    from epgsim.loop import closed_loop
+    from epgsim.closedloop import closed_loop
     from epgsim.predict.base import ConstantVelocityPredictor
     from planners.base import load_planner
 
@@ -224,6 +231,7 @@ def test_a_closed_loop_that_fails_midway_leaves_no_process_behind(no_kill):
         closed_loop(sc, 2, load_planner(None, sc), "library", broken_loader, ("cv", "keep"), workers=2)
 
 
+@pytest.mark.slow
 def test_the_generators_forked_branch_is_the_uninterrupted_continuation():
     from epgsim.data.episodes import play_branch
     from epgsim.sim.sumo import SumoError

@@ -83,6 +83,7 @@ def _grouped_dataset(tmp_path, groups: bool = True):
     return str(tmp_path / "g.npz")
 
 
+@pytest.mark.slow
 def test_training_with_the_pair_loss(tmp_path):
     data = _grouped_dataset(tmp_path)
     cfg = TrainConfig(hidden=8, epochs=3, batch_size=8, lr=3e-3, lr_milestones=(10,), val_fraction=0.25,
@@ -140,6 +141,7 @@ def test_eval_reports_the_offline_plan_effect():
     assert "decision_groups" not in evaluate({"cv": cv_predictor()}, ws[2:])
 
 
+@pytest.mark.slow
 def test_pair_data_draws_the_groups_from_another_dataset(tmp_path):
     """``pair_data``: the ADE loss on the training data, the pair loss on another set's groups."""
     (tmp_path / "plain").mkdir()

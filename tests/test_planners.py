@@ -48,8 +48,8 @@ def test_flags():
     # the closed loop's flag also checks the path against nuPlan's bounds: a 3 s lane change at
     # 20 m/s peaks at 2.3 m/s^2 across the road (bound 4.89), a 1.5 s one at 8.9 m/s^2; braking
     # at -4 m/s^2 is within both the ego's limits and the bounds, at -6 it is clipped
+    from epgsim.closedloop import plan_flags
     from epgsim.evaluate.safety import plan_comfort
-    from epgsim.loop import plan_flags
 
     plans = [realise(p, EGO, ROAD, LIM) for p in (Plan.of("change_left"), Plan.of("change_left", lane_change_s=1.5),
                                                   Plan.of("decelerate", accel_mps2=-4.0),

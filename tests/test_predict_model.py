@@ -313,6 +313,7 @@ def test_plan_independent_parts_run_once_for_k_plans():
     assert calls == {"distance": 1, "visibility": 1, "category": 1, "planning": 1}
 
 
+@pytest.mark.slow
 def test_training_lowers_the_loss():
     # agents accelerate by category (cars +1.5, trucks -1.5 m/s^2, motorcycles drift left):
     # constant velocity, the untrained network's prior, is wrong in a learnable way

@@ -1,11 +1,11 @@
-"""`epgsim.report`'s choice of the decision the run's what-if figure and table show."""
+"""`epgsim.closedloop.report`'s choice of the decision the run's what-if figure and table show."""
 
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from epgsim.report import typical_decision
+from epgsim.closedloop.report import typical_decision
 
 
 def _decision(t_s: float, neighbour_x_m: float, neighbour_lane: int, selectors=("epg_mgcn", "cv", "keep", "oracle")):
@@ -33,7 +33,7 @@ def test_counterfactual_errors_per_plan_and_category_exact():
     decelerating pushes the car back 1 m and leaves the truck; the prediction moves the car back
     0.5 m and the truck forward 0.2 m, and errs by 0.5 m on the car under keep. The truck's last
     true point under decelerate is invalid; the ego's rows never count."""
-    from epgsim.report import counterfactual_errors
+    from epgsim.closedloop.report import counterfactual_errors
 
     history = np.zeros((3, 16, 2))
     history[1, :, 0], history[2, :, 0] = -10.0, 10.0
@@ -67,7 +67,7 @@ def test_counterfactual_errors_per_plan_and_category_exact():
     dec = c["by_plan"]["decelerate"]
     assert dec["ade"] == pytest.approx(0.2 * 24 / 49) and dec["fde"] == pytest.approx(0.0)
     assert dec["plan_effect_error"] == c["plan_effect_error"] and dec["true_plan_effect_behind"] == pytest.approx(1.0)
-    from epgsim.report import counterfactual_by_plan_table
+    from epgsim.closedloop.report import counterfactual_by_plan_table
 
     table = counterfactual_by_plan_table({"m": c})
     assert table.splitlines()[1].split() == ["keep", "0.25", "ref"]
@@ -79,7 +79,7 @@ def test_selector_outcomes_exact():
     behind a car 30 m ahead at 10 m/s (gap 25 m) and records a collision of its ego with car 7
     in two steps (one pair) and one of two other cars (not the ego's); oracle drives at 12 m/s
     behind the same car (the gap shrinks to 21 m)."""
-    from epgsim.report import selector_outcomes
+    from epgsim.closedloop.report import selector_outcomes
     from epgsim.sim.base import Scene
 
     def scenes(v_ego, hits):

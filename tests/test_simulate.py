@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 import yaml
 
 from epgsim.data.ngsim import read_ngsim_csv
@@ -21,6 +22,7 @@ TINY = {
 }
 
 
+@pytest.mark.slow
 def test_simulate_writes_ngsim_csv_that_reads_back(tmp_path):
     f = tmp_path / "tiny.yaml"
     f.write_text(yaml.safe_dump(TINY))

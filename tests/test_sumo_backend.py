@@ -25,6 +25,7 @@ def env():
 
 
 
+@pytest.mark.slow
 def test_determinism_same_seed_same_tracks():
     runs = []
     for _ in range(2):
@@ -35,6 +36,7 @@ def test_determinism_same_seed_same_tracks():
     assert len(runs[0][0]) > 20
 
 
+@pytest.mark.slow
 def test_exact_and_independent_branching(env):
     b1, b2 = env.branch(), env.branch()
     cmds = [EgoCommand(acceleration=-1.0)] * 10 + [EgoCommand(acceleration=0.5, lane_change=1)] + [EgoCommand(acceleration=0.5)] * 14
@@ -120,6 +122,7 @@ def _pruned(seed: int, prune_m: float | None) -> SumoBackend:
     return b
 
 
+@pytest.mark.slow
 def test_pruning_takes_out_vehicles_behind_and_branches_stay_exact():
     import libsumo
 
@@ -156,6 +159,7 @@ def test_pruning_takes_out_vehicles_behind_and_branches_stay_exact():
         h.close()
 
 
+@pytest.mark.slow
 def test_sumo_collision_check_off_same_motion():
     a = SumoBackend(SCENARIO, collisions="all")
     e = SumoBackend(SCENARIO, collisions="ego")
@@ -203,6 +207,7 @@ def test_reseeded_branch_starts_from_the_same_state_with_other_noise(env):
         h.close()
 
 
+@pytest.mark.slow
 def test_worker_processes_play_branches_exactly(env):
     import pickle
 
@@ -249,6 +254,7 @@ def test_worker_processes_play_branches_exactly(env):
         x.close()
 
 
+@pytest.mark.slow
 def test_group_of_branches_forked_in_a_worker_is_exact(env):
     from epgsim.branching import BranchRunner, ProcessBranchRunner
 
@@ -302,6 +308,7 @@ def test_a_failing_forked_branch_is_reported_and_no_child_is_left(env):
     assert children() == before
 
 
+@pytest.mark.slow
 def test_route_steps_change_nothing_in_the_motion(monkeypatch):
     import epgsim.sim.sumo.backend as sumo_mod  # where `SumoBackend.reset` looks `sumo_args` up
 
@@ -339,6 +346,7 @@ def _radius_runs(radius_m: float) -> list[list]:
     return runs
 
 
+@pytest.mark.slow
 def test_scenes_of_a_radius_equal_a_full_read_every_step(monkeypatch):
     """Between two full reads only the candidates' positions are read: the Scenes are exactly
     those of reading every vehicle at every step. Without the margin they are not (vehicles
@@ -365,6 +373,7 @@ def _ahead(seed: int, far_m: float | None) -> SumoBackend:
     return b
 
 
+@pytest.mark.slow
 def test_drop_far_ahead_takes_out_the_vehicles_ahead_and_a_reload_replays_it():
     b = _ahead(3, 150.0)
     x0 = b.ego_state.x_m
@@ -396,6 +405,7 @@ def test_drop_far_ahead_takes_out_the_vehicles_ahead_and_a_reload_replays_it():
         x.close()
 
 
+@pytest.mark.slow
 def test_branches_narrow_after_the_snapshot_in_this_and_worker_processes():
     from epgsim.branching import BranchRunner, ProcessBranchRunner
     from epgsim.branching import play as play_branch

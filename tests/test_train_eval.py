@@ -97,6 +97,7 @@ def tiny_dataset(tmp_path):
     return tmp_path / "tiny.npz"
 
 
+@pytest.mark.slow
 def test_train_lowers_loss_checkpoint_round_trip_and_resume(tmp_path):
     data = tiny_dataset(tmp_path)
     cfg = TrainConfig(epochs=3, batch_size=16, hidden=8, lr=3e-3, val_fraction=0.34, patience=5, lr_milestones=(10,))
@@ -295,6 +296,7 @@ def test_plan_kind_model_trains_and_evaluates_with_each_windows_kind(tmp_path):
     assert loaded.config.use_plan_kind
 
 
+@pytest.mark.slow
 def test_fine_tune_carries_the_record_of_its_starting_checkpoints(tmp_path):
     """`--init`: the fine-tune's checkpoint holds its starting checkpoint's training record, so
     that `training_chain` tells every stage from one file, even once the earlier files are gone."""
@@ -399,6 +401,7 @@ def test_init_may_add_the_guide_and_rescale_but_not_change_the_model(tmp_path):
               init=str(tmp_path / "a.pt"), **quiet)
 
 
+@pytest.mark.slow
 def test_snapshots_are_the_checkpoints_that_max_steps_ends_with(tmp_path):
     """``snapshot_every``: the weights after N steps, with their own validation, in one run; the
     same weights as a run with ``max_steps: N``, and taking them changes nothing after."""
@@ -437,6 +440,7 @@ def test_snapshots_are_the_checkpoints_that_max_steps_ends_with(tmp_path):
     assert not all(torch.equal(a[k], b[k]) for k in b)
 
 
+@pytest.mark.slow
 def test_step_decay_early_stopping_nan_guard_and_resume_checks(tmp_path, monkeypatch):
     """The training loop's schedule, stop, guard and resume checks on the tiny dataset."""
     from epgsim.errors import UserError

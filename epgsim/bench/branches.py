@@ -19,8 +19,8 @@ def _keeping_decisions(sc, seeds: tuple[int, ...], every_s: float):
     """Along `epgsim run`'s world with the ego keeping its lane, every ``every_s`` from the
     first decision (3 s of history) while 5 s of future fit: (seed, the main line's backend,
     its scenes so far). The backend is closed after each seed."""
+    from epgsim.closedloop import run_backend
     from epgsim.data.windows import N_FUTURE, N_HISTORY
-    from epgsim.loop import run_backend
 
     every = round(every_s / STEP_S)
     n_steps = round(sc.duration_s / STEP_S)
@@ -40,7 +40,7 @@ def _keeping_decisions(sc, seeds: tuple[int, ...], every_s: float):
 
 def bench_branch_tail(scenario: str | Path, seeds: tuple[int, ...] = (101, 102), every_s: float = 2.0,
                       log: Callable[[str], None] = print) -> dict:
-    """What the run world's narrowed branch tails (`epgsim.loop.FAR_AHEAD_M`) change, and save.
+    """What the run world's narrowed branch tails (`epgsim.closedloop.FAR_AHEAD_M`) change, and save.
 
     Along a main line that keeps its lane, at every ``every_s`` from the first decision, the
     counterfactual step is taken twice from the same state, in this process: the branches
@@ -53,8 +53,8 @@ def bench_branch_tail(scenario: str | Path, seeds: tuple[int, ...] = (101, 102),
     import numpy as np
 
     from epgsim.branching import BranchRunner
+    from epgsim.closedloop import FAR_AHEAD_M, start_counterfactual_step
     from epgsim.evaluate.scoring import best_plan
-    from epgsim.loop import FAR_AHEAD_M, start_counterfactual_step
     from planners.base import load_planner
 
     sc = load_scenario(scenario)
@@ -143,7 +143,7 @@ def bench_noise(scenario: str | Path, seeds: tuple[int, ...] = (101, 102, 103), 
     as `epgsim run` takes it, and with the simulation reloaded under another RNG seed
     (`SumoBackend.reseeded`): the same vehicles, positions and speeds, other driver noise.
 
-    Measured, with the averages of `epgsim.report.counterfactual_errors` (mean over the valid
+    Measured, with the averages of `epgsim.closedloop.report.counterfactual_errors` (mean over the valid
     points of the window's neighbours, each plan against `keep`; "behind": neighbours behind
     the ego at the decision): the true plan effect |A_k - A_keep|; how far the other noise
     moves the `keep` future, |B_keep - A_keep|; and how far it moves the plan effect itself,
@@ -153,7 +153,7 @@ def bench_noise(scenario: str | Path, seeds: tuple[int, ...] = (101, 102, 103), 
     import numpy as np
 
     from epgsim.branching import BranchRunner
-    from epgsim.loop import start_counterfactual_step
+    from epgsim.closedloop import start_counterfactual_step
     from planners.base import load_planner
 
     sc = load_scenario(scenario)
@@ -234,7 +234,7 @@ def bench_reload(scenario: str | Path, seeds: tuple[int, ...] = (101, 102), seco
     #2380): counted are the other vehicles' lane switches and lateral moves over 0.3 m in one
     0.2 s step in the vehicles the Scenes hold (within 100 m of the ego)."""
     from epgsim.branching.nodes import NodeRunner
-    from epgsim.loop import run_backend
+    from epgsim.closedloop import run_backend
 
     sc = load_scenario(scenario)
     n = round(seconds / STEP_S)

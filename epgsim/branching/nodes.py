@@ -285,7 +285,7 @@ class NodeHandle:
     after which it is consumed (the branches' continuations carry its state on)."""
 
     name = "sumo"
-    #: the node's Scenes are its world's (`epgsim.loop.run_backend`'s): nothing to set here
+    #: the node's Scenes are its world's (`epgsim.closedloop.run_backend`'s): nothing to set here
     scene_radius_m = math.inf
 
     def __init__(self, address: str, ego_state, world, runner: "NodeRunner"):
@@ -370,7 +370,9 @@ class _Reset:
             try:
                 status, value = self._conn.recv()
             except EOFError:
-                raise RuntimeError("the simulation's root process died during the warm-up") from None
+                raise RuntimeError("the simulation's root process died during the warm-up (from a script, start "
+                                   "the closed loop under `if __name__ == \"__main__\":`: the root is a spawned "
+                                   "process, which imports the main module again)") from None
             finally:
                 self._conn.close()
             if status != "ok":

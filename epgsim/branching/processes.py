@@ -17,11 +17,12 @@ are the ones this process would have computed (tested: identical Scenes with 1 a
 Both runners have ``submit(handle, commands, snapshot_at=None, narrow_at=None) -> Pending``
 (``Pending.result()`` gives the list of Scenes, one per command; the handle is closed;
 ``Pending.snapshot()`` a handle of the state after ``snapshot_at`` commands, to be `adopt`ed:
-how the branch of the chosen plan also moves the closed loop's main line on), ``advance(handle, commands) -> Pending``
-(the same, but the handle lives on: it is moved on by the commands and rebased; the closed loop's
-steps after its last decision), ``reset(handle, seed) -> Pending`` (its ``result()`` the first
-Scene: the warm-up plays in a worker while the caller loads its predictor), ``submit_group(handles, commands, snapshot_at, narrow_at=None) -> [Pending]`` (the
-branches of one decision point together, see below) and ``close()``.
+how the branch of the chosen plan also moves the closed loop's main line on),
+``advance(handle, commands) -> Pending`` (the same, but the handle lives on: it is moved on by
+the commands and rebased; the closed loop's steps after its last decision), ``reset(handle,
+seed) -> Pending`` (its ``result()`` the first Scene: the warm-up plays in a worker while the
+caller loads its predictor), ``submit_group(handles, commands, snapshot_at, narrow_at=None) ->
+[Pending]`` (the branches of one decision point together, see below) and ``close()``.
 All return at once, so the caller can predict while the branches play.
 
 A group of SUMO branches that start from one state plays in one worker, which reloads that state

@@ -101,8 +101,8 @@ def _closed_loop_to(out_dir: Path, file: str, sc, seed: int, planner, predictors
     written to ``out_dir``. Returns (RunResult, summary dict)."""
     from tqdm import tqdm
 
-    from epgsim import report as R
-    from epgsim.loop import SELECTORS, closed_loop
+    from epgsim.closedloop import SELECTORS, closed_loop
+    from epgsim.closedloop import report as R
 
     t0 = time.perf_counter()
     bar = tqdm(total=sc.duration_s, unit="sim-s", desc=desc, disable=not sys.stderr.isatty(), leave=False)
@@ -132,7 +132,8 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
         extra: tuple[str, ...], selectors: str) -> int:
     """The closed loop: at every decision, predict all candidate plans in one batch, branch the
     simulator to play each for real, score them, let each selector pick; compare selectors."""
-    from epgsim import report as R
+    from epgsim.closedloop import figures as F
+    from epgsim.closedloop import report as R
     from planners.base import load_planner
 
     extra_p = _extra_predictors(extra)
@@ -145,9 +146,9 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
                                    sel)
     wall = summ["wall_s"]
     typical = R.typical_decision(result.decisions)
-    R.what_if_figure(typical, out_dir / "what_if.png")
-    R.error_horizon_figure(result.decisions, out_dir / "error_vs_horizon.png")
-    R.safety_timeline_figure(result, out_dir / "safety_timeline.png")
+    F.what_if_figure(typical, out_dir / "what_if.png")
+    F.error_horizon_figure(result.decisions, out_dir / "error_vs_horizon.png")
+    F.safety_timeline_figure(result, out_dir / "safety_timeline.png")
     click.echo(R.plans_table(typical))
     click.echo("")
     click.echo(R.selectors_table(summ["selectors"]))
@@ -175,7 +176,7 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
           extra: tuple[str, ...], selectors: str) -> int:
     """The closed loop of `epgsim run` on several seeds: per seed summary.json and decisions.csv
     in OUT/seed-<n>/, and OUT/selectors.json with the selector outcomes over all of them."""
-    from epgsim import report as R
+    from epgsim.closedloop import report as R
     from planners.base import load_planner
 
     seed_list = _seed_list(seeds)
@@ -215,9 +216,10 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
 def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: str | None,
             workers: int | None) -> int:
     """The what-if at one moment: drive with `keep` until --at, then predict and play every plan."""
-    from epgsim import report as R
     from epgsim.branching import make_runner
-    from epgsim.loop import counterfactual_step, run_backend
+    from epgsim.closedloop import counterfactual_step, run_backend
+    from epgsim.closedloop import figures as F
+    from epgsim.closedloop import report as R
     from epgsim.sim import KEEP, STEP_S
     from planners.base import load_planner
 
@@ -242,7 +244,7 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
         runner.close()
         backend.close()
     out_dir = Path(out) if out else _default_out(sc, "compare")
-    R.what_if_figure(d, out_dir / "what_if.png")
+    F.what_if_figure(d, out_dir / "what_if.png")
     R.write_decisions_csv([d], out_dir / "plans.csv")
     click.echo(R.plans_table(d))
     click.echo(f"wrote {out_dir}/what_if.png, plans.csv")

@@ -181,7 +181,7 @@ def _branch_window(backend, scenes: list[Scene], rng, n_lanes: int, scene_id: st
 def _library_windows(backend, scenes: list[Scene], s: Scenario, scene_id: str) -> list[Window]:
     """One planned window per plan of the scenario's library, all with the main line's history:
     each plan realised from the ego's state with the perceived traffic and played on its own
-    branch for 5 s, exactly as `epgsim.loop` plays its candidate plans."""
+    branch for 5 s, exactly as `epgsim.closedloop` plays its candidate plans."""
     from planners.base import LibraryPlanner
 
     plans = LibraryPlanner(s).propose(None, backend.ego_state, backend.road_geometry, backend.limits,

@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from epgsim.atomic import write_text
-from epgsim.data.tracks import Tracks
 from epgsim.core import STEP_S, Category
+from epgsim.data.tracks import Tracks
 
 #: metres per foot (exact)
 FT = 0.3048

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from epgsim.data.tracks import Tracks
 from epgsim.core import N_FUTURE, N_HISTORY, STEP_S
+from epgsim.data.tracks import Tracks
 
 #: +/-90 ft
 NEIGHBOUR_LONGITUDINAL_M = 27.43

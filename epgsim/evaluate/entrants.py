@@ -7,8 +7,9 @@ collision at 53 s, with a car two lanes over that began its change 0.2 s after t
 decision). Drivers are taught to look at the lane beyond for this reason. With
 ``scoring.entrant_check`` on, every plan whose path ends half a lane or more to one side (its
 target lane: the nearest lane centre there) is also scored against a hypothetical copy of each
-perceived vehicle in the lane beyond its target lane, which changes into the target lane now: its speed along the road kept, its lateral offset
-moved one lane towards the ego along a minimum-jerk profile of the traffic's lane-change
+perceived vehicle in the lane beyond its target lane, which changes into the target lane now:
+its speed along the road kept, its lateral offset moved one lane towards the ego along a
+minimum-jerk profile of the traffic's lane-change
 duration. The copies join the plan's predicted futures only (the other plans' copies are
 invalid), for every predictor alike; the originals stay as predicted. A copy that the plan runs
 into counts like any predicted agent (collision, TTC, gap), so a lane change beside such a

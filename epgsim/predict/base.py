@@ -224,7 +224,7 @@ def plan_effect_loss(pred: torch.Tensor, future: torch.Tensor, future_valid: tor
     Why: the ADE loss asks for each future on its own; the error common to a group's windows
     (what the history leaves open) dominates it, and the plan effect, the part that differs
     between plans, is a small share of it. This loss is the plan-effect error of the closed
-    loop (`epgsim.report.counterfactual_errors`) made differentiable, with any group member,
+    loop (`epgsim.closedloop.report.counterfactual_errors`) made differentiable, with any group member,
     not only `keep`, as the reference.
     """
     m = _point_mask(future_valid, agent_mask, True, torch) & _point_mask(future_valid[ref], agent_mask[ref], True, torch)

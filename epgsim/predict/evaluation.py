@@ -10,7 +10,7 @@ an input). Subsets reported for each model:
   frame; every neighbour is in the ego's or an adjacent lane by construction);
 - ``plan_effect`` (when the windows hold decision groups, `epgsim.data.dataset.decision_groups`:
   a generated set's main-line window and its counterfactual branches): the offline plan-effect
-  error, as the closed loop's (`epgsim.report`) but against each group's first window instead
+  error, as the closed loop's (`epgsim.closedloop.report`) but against each group's first window instead
   of `keep` -- the predicted displacement of every neighbour between a branch and the
   reference, against the true one; ``error_m`` and ``true_m`` are means over the points, and
   ``share`` = error / true effect (1 for a predictor that ignores the plan, such as CV); for
@@ -23,10 +23,10 @@ from typing import Callable
 
 import numpy as np
 
+from epgsim.core import CATEGORY_NAMES
 from epgsim.data.dataset import decision_groups, group_members
 from epgsim.data.windows import WINDOW_KINDS, Window, stack_windows
 from epgsim.evaluate import metrics as M
-from epgsim.core import CATEGORY_NAMES
 
 #: batch (stacked arrays) -> predictions (B, N, 25, 2) in the windows' local frame
 BatchPredictor = Callable[[dict], np.ndarray]

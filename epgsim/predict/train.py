@@ -243,9 +243,8 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
     """Train, write the checkpoint ``out`` (best validation ADE) and ``out.state``; returns the
     checkpoint's metadata. ``init``: start from that checkpoint's weights (fine-tuning; its
     model must match ``cfg``)."""
-    from tqdm import tqdm
-
     from torch.utils.data import DataLoader
+    from tqdm import tqdm
 
     from epgsim.data.dataset import collate_windows, open_windows, split_by_episode
     from epgsim.predict import checkpoint

@@ -2,7 +2,7 @@
 
 The world frame, `Scene` and `EgoCommand` are defined in `epgsim.core` (re-exported here).
 Only the modules under ``epgsim/sim/`` import a simulator. A third backend implements every
-member of `Backend`; the closed loop (`epgsim.loop`, `epgsim.branching`), data generation
+member of `Backend`; the closed loop (`epgsim.closedloop`, `epgsim.branching`), data generation
 (`epgsim.data.episodes`) and the benchmarks use nothing else, and never ask which backend they
 have. `BACKEND_MEMBERS` lists the members (tests check both backends against it).
 """
@@ -30,7 +30,7 @@ class Backend(Protocol):
     original and on the copy give identical scenes, bit for bit); ``close()`` frees the
     simulator (idempotent).
 
-    The closed loop (`epgsim.loop`) configures its world with `configure_closed_loop`, plays
+    The closed loop (`epgsim.closedloop`) configures its world with `configure_closed_loop`, plays
     each candidate plan on a `branch`, keeps a `snapshot` of a branch after one replanning
     period, narrows the rest of a branch with `drop_far_ahead`, goes on from the chosen plan's
     snapshot with `continue_from` and frees the others with `discard`. Backends that need none
@@ -89,7 +89,7 @@ class Backend(Protocol):
 
     # -- the closed loop ---------------------------------------------------------------------
     def configure_closed_loop(self, prune_behind_m: float, far_ahead_m: float, scene_radius_m: float) -> None:
-        """The closed loop's world (`epgsim.loop.run_backend`), set before `reset`: vehicles whose
+        """The closed loop's world (`epgsim.closedloop.run_backend`), set before `reset`: vehicles whose
         front bumper is more than ``prune_behind_m`` behind the ego's centre are taken out (on a
         fixed grid of simulation time: part of the simulated world, inherited by every branch,
         so after `reset` it may only be set again to what it is); `drop_far_ahead` takes out

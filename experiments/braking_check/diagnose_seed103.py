@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from epgsim.cli import _predictors
-from epgsim.loop import closed_loop
+from epgsim.closedloop import closed_loop
 from epgsim.scenario import load_scenario
 from epgsim.sim import STEP_S
 from planners.base import load_planner

@@ -12,7 +12,7 @@ import numpy as np
 from epgsim.cli import _predictor_loader
 from epgsim.data.tracks import Tracks
 from epgsim.evaluate import safety as S
-from epgsim.loop import SELECTORS, closed_loop
+from epgsim.closedloop import SELECTORS, closed_loop
 from epgsim.scenario import load_scenario
 from epgsim.sim.base import STEP_S
 from planners.base import load_planner

@@ -13,7 +13,7 @@ import numpy as np
 from epgsim.branching import make_runner
 from epgsim.cli import _predictors
 from epgsim.evaluate.safety import COMFORT_BOUNDS, plan_comfort
-from epgsim.loop import counterfactual_step, run_backend
+from epgsim.closedloop import counterfactual_step, run_backend
 from epgsim.scenario import load_scenario
 from epgsim.sim import KEEP
 from planners.base import load_planner

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from epgsim.cli import _predictor_loader
-from epgsim.loop import SELECTORS, closed_loop
+from epgsim.closedloop import SELECTORS, closed_loop
 from epgsim.scenario import load_scenario
 from planners.base import load_planner
 

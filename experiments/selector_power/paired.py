@@ -1,7 +1,7 @@
 """Two checkpoints judged at the SAME states: one closed loop of the default scenario with both
 as predictors (the shipped default as ``epg_mgcn``, the other as ``alt``; constant velocity as
 ``cv``) and a selector for each, besides ``keep`` and the oracle. At every state any selector
-reached, each predictor's choice (the best plan by its predicted scores, `epgsim.loop.choose`)
+reached, each predictor's choice (the best plan by its predicted scores, `epgsim.closedloop.choose`)
 is judged on that plan's true branch: unsafe = a collision (overlap or the simulator's event) or
 a TTC violation (< 0.95 s), as `safety_all_states.py` judges them. Printed per seed and in all:
 states, unsafe choices per predictor, the discordant states (one predictor's choice unsafe, the
@@ -17,7 +17,7 @@ import sys
 from analyse import sign_p  # this directory's analyse.py
 from epgsim.cli import _predictor_loader
 from epgsim.evaluate import safety as S
-from epgsim.loop import SELECTORS, choose, closed_loop
+from epgsim.closedloop import SELECTORS, choose, closed_loop
 from epgsim.scenario import load_scenario
 from planners.base import load_planner
 

@@ -108,7 +108,7 @@ class SumoBackend(ReadingMixin):
         self.prune_behind_m: float | None = None
         #: None: `drop_far_ahead` does nothing; else it takes out every vehicle whose front
         #: bumper is more than this far [m] ahead of the ego's centre (`epgsim run`: the tail of a
-        #: counterfactual branch, which no selector continues from, `epgsim.loop.FAR_AHEAD_M`)
+        #: counterfactual branch, which no selector continues from, `epgsim.closedloop.FAR_AHEAD_M`)
         self.far_ahead_m: float | None = None
 
     def configure_closed_loop(self, prune_behind_m: float, far_ahead_m: float, scene_radius_m: float) -> None:

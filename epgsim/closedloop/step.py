@@ -1,4 +1,4 @@
-"""The closed loop and the counterfactual step (`epgsim run`, `epgsim compare`).
+"""The counterfactual step: one what-if decision (`epgsim compare`, and every decision of `epgsim run`).
 
 At each decision (every replanning period once 3 s of history exist):
 
@@ -8,36 +8,28 @@ At each decision (every replanning period once 3 s of history exist):
 4. the simulator is branched K times and each plan is played for 5 s: the K true futures;
 5. every plan is scored (`epgsim.evaluate.scoring`) on each predictor's futures and on the
    true ones; prediction errors and plan-effect errors are recorded.
-
-Selectors (`epg_mgcn`, `cv`, `keep`, `oracle`) each drive their own closed loop: pick the
-best-scoring plan by their futures (`keep` always keeps, `oracle` scores the true branches),
-play it for one period, repeat. They run in lockstep on one tree of exact branches: selectors
-whose choices so far are identical are in the same state (branching is exact), so they share
-the state and its counterfactual step; a group splits when its selectors choose differently.
 """
 
 from __future__ import annotations
 
-from collections import deque
-from dataclasses import dataclass, field, replace
-from typing import Callable
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from epgsim.branching import BranchRunner, make_runner
+from epgsim.branching import BranchRunner
+from epgsim.closedloop.predicted import plan_scores, predicted_safety
+from epgsim.core import N_FUTURE, N_HISTORY, STEP_S, Scene
 from epgsim.data.tracks import Tracks
-from epgsim.data.windows import N_FUTURE, N_HISTORY, Window, neighbours, to_local
+from epgsim.data.windows import Window, neighbours, to_local
 from epgsim.evaluate import safety as S
-from epgsim.evaluate.braking import apply_bounds, braking_bounds
-from epgsim.evaluate.entrants import far_lane_entrants
-from epgsim.evaluate.scoring import best_plan, plan_score
-from epgsim.perception import PERCEPTION_RADIUS_M, SAFETY_RADIUS_M, perceived_traffic
+from epgsim.evaluate.scoring import best_plan
+from epgsim.perception import SAFETY_RADIUS_M, OutsideWindow, perceived_traffic
 from epgsim.scenario import Scenario
-from epgsim.sim import KEEP, STEP_S, Scene, make_backend
+from epgsim.sim import make_backend
 from planners.base import Planner, check_plans, takes_traffic
 from planners.library import EgoPlan
 
-SELECTORS = ("epg_mgcn", "cv", "keep", "oracle")
 #: the world of `epgsim run` / `epgsim compare` (SUMO): vehicles this far [m] behind the ego are
 #: taken out (`SumoBackend.prune_behind_m`). A vehicle 300 m behind would need 55 m/s more
 #: than the ego to reach the 27 m neighbourhood within the 5 s horizon; in the default scenario
@@ -67,27 +59,6 @@ def run_backend(scenario: Scenario):
     backend = make_backend(scenario, collisions="ego")
     backend.configure_closed_loop(PRUNE_BEHIND_M, FAR_AHEAD_M, SCENE_RADIUS_M)
     return backend
-
-@dataclass(frozen=True)
-class OutsideWindow:
-    """Perceived vehicles that are not in the predictors' window, extrapolated at constant
-    velocity, in the window's local frame. Shapes (M vehicles): ids (M,), xy0 (M, 2) [m] now,
-    future (M, F, 2) [m] at t0 + 0.2 s ... t0 + 5 s, size (M, 2) [m]."""
-
-    ids: np.ndarray
-    xy0: np.ndarray
-    future: np.ndarray
-    size: np.ndarray
-
-    @staticmethod
-    def of(window: Window, traffic: Scene) -> OutsideWindow:
-        out = ~np.isin(traffic.ids, window.ids)
-        xy0 = to_local(traffic.xy[out], window.origin, window.heading_rad)
-        vel = to_local(traffic.velocity[out], np.zeros(2), window.heading_rad)  # rotated only
-        t = STEP_S * np.arange(1, N_FUTURE + 1)
-        future = xy0[:, None, :] + vel[:, None, :] * t[None, :, None]
-        return OutsideWindow(traffic.ids[out].astype(np.int64), xy0, future, traffic.size[out].astype(float))
-
 
 #: (window, plans (K, 25, 2) local) -> predicted futures (K, N, 25, 2) local, agent 0 = the plan
 PlanPredictor = Callable[[Window, np.ndarray], np.ndarray]
@@ -229,95 +200,23 @@ def start_counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, 
     comforts = S.plan_comfort(plans_local, np.zeros(2), STEP_S)  # the same on every future
     entrants = ((scenario.road.lane_width_m, scenario.traffic.behaviour.lane_change_duration_s)
                 if scenario.scoring.entrant_check else None)
-    predicted_safety = _predicted_safety(window, plans_local, predicted, OutsideWindow.of(window, traffic), comforts,
-                                         scenario.scoring.braking_check, entrants)
+    on_forecasts = predicted_safety(window, plans_local, predicted, OutsideWindow.of(window, traffic), comforts,
+                                    scenario.scoring.braking_check, entrants)
     if not early:
-        scores = _scores(predicted_safety, scenario.scoring.ttc_soft_s)
+        scores = plan_scores(on_forecasts, scenario.scoring.ttc_soft_s)
         submit({"keep" if sel == "keep" else best_plan(dict(zip(names, scores[sel].tolist())))
                 for sel in selectors})
 
     def finish() -> Decision:
-        return _score_step(window, scene0, plans, plans_local, predicted, predicted_safety,
+        return _score_step(window, scene0, plans, plans_local, predicted, on_forecasts,
                            [pending[n].result() for n in names], selectors, comforts,
                            scenario.scoring.ttc_soft_s)
 
     return PendingStep(finish, pending)
 
 
-def _predicted_safety(window: Window, plans_local: np.ndarray, predicted: dict[str, np.ndarray],
-                      outside: OutsideWindow | None = None, comforts: list[dict] | None = None,
-                      braking_check: bool = False,
-                      entrants: tuple[float, float] | None = None) -> dict[str, list[S.PlanSafety]]:
-    """Per predictor, the safety of every plan on its predicted futures: the window's agents
-    as predicted (with ``braking_check``, the braking agents ahead held to their constant-
-    deceleration bound, `epgsim.evaluate.braking`), then the perceived vehicles ``outside`` the
-    window at constant velocity. ``entrants`` (lane width [m], the traffic's lane-change
-    duration [s]): the far-lane entrant check (`epgsim.evaluate.entrants`), hypothetical copies of
-    the vehicles beyond each lane change's target lane, for that plan alone."""
-    now = window.history_valid[1:, -1]
-    xy0 = np.where(now[:, None], window.history[1:, -1], np.nan)
-    valid = np.repeat(now[:, None], N_FUTURE, axis=1)
-    sizes = window.size[1:]
-    extra = outside is not None and len(outside.ids) > 0
-    if extra:
-        xy0 = np.concatenate([xy0, outside.xy0])
-        valid = np.concatenate([valid, np.ones((len(outside.ids), N_FUTURE), bool)])
-        sizes = np.concatenate([sizes, outside.size])
-    ent = None
-    if entrants is not None:
-        both = now & window.history_valid[1:, -2]
-        v0 = np.where(both[:, None], (window.history[1:, -1] - window.history[1:, -2]) / STEP_S, np.nan)
-        if extra:
-            v0 = np.concatenate([v0, (outside.future[:, 0] - outside.xy0) / STEP_S])
-        ent = far_lane_entrants(plans_local, xy0, v0, entrants[0], entrants[1], STEP_S)
-        valid = np.concatenate([np.broadcast_to(valid, (len(plans_local),) + valid.shape), ent[1]], axis=1)
-        xy0 = np.concatenate([xy0, xy0])
-        sizes = np.concatenate([sizes, sizes])
-    bounds = braking_bounds(window.history, window.history_valid, N_FUTURE, STEP_S) if braking_check else None
-    out = {}
-    for name, pred in predicted.items():
-        if bounds is not None:
-            pred = apply_bounds(pred, *bounds)
-        others = pred[:, 1:]
-        if extra:
-            others = np.concatenate([others, np.broadcast_to(outside.future, (len(pred),) + outside.future.shape)], 1)
-        if ent is not None:
-            others = np.concatenate([others, ent[0]], 1)
-        rows = S.plan_safety_batch(plans_local, window.size[0], others, sizes, valid,
-                                   ego_xy0=np.zeros(2), others_xy0=xy0, dt=STEP_S, ego_comfort=comforts)
-        if ent is not None:
-            _entrants_at_fault(rows, plans_local, window.size[0], ent, sizes, xy0, comforts)
-        out[name] = rows
-    return out
-
-
-def _entrants_at_fault(rows: list[S.PlanSafety], plans_local: np.ndarray, ego_size: np.ndarray, ent: tuple,
-                       sizes: np.ndarray, xy0: np.ndarray, comforts: list[dict] | None) -> None:
-    """Make a plan that meets a far-lane entrant (`epgsim.evaluate.entrants`) an at-fault
-    collision: in a simultaneous merge neither driver has the right of way, and which of two
-    equal lateral speeds is the larger is an accident of rounding. ``sizes`` and ``xy0`` hold
-    the originals then the copies (the second half)."""
-    m = len(sizes) // 2
-    hits = S.plan_safety_batch(plans_local, ego_size, ent[0], sizes[m:], ent[1], ego_xy0=np.zeros(2),
-                               others_xy0=xy0[m:], dt=STEP_S, ego_comfort=comforts)
-    for k, (row, hit, plan_valid) in enumerate(zip(rows, hits, ent[1])):
-        # a plan's copies exist from its first step on (at t0 each copy sits on its original,
-        # which the plan's own safety already has): a hit counts only for a plan with copies
-        # and after t0
-        if hit.collided and hit.collision_step > 0 and plan_valid.any() and not row.at_fault_collision:
-            rows[k] = replace(row, at_fault_collision=True, at_fault_collision_time_s=hit.collision_time_s)
-
-
-def _scores(safety: dict[str, list[S.PlanSafety]], ttc_soft_s: float | None = None) -> dict[str, np.ndarray]:
-    out = {}
-    for src, rows in safety.items():
-        ref = max(r.progress_m for r in rows)
-        out[src] = np.array([plan_score(r, ref, ttc_soft_s) for r in rows])
-    return out
-
-
 def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local: np.ndarray,
-                predicted: dict[str, np.ndarray], predicted_safety: dict[str, list[dict]],
+                predicted: dict[str, np.ndarray], on_forecasts: dict[str, list[S.PlanSafety]],
                 futures: list[list[Scene]], selectors: tuple[str, ...], comforts: list[dict],
                 ttc_soft_s: float | None = None) -> Decision:
     names = tuple(p.name for p in plans)
@@ -352,8 +251,8 @@ def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local
     true_safety = S.plan_safety_batch(plans_local, sizes[0], near_xy, near.size.reshape(-1, 2), near_valid,
                                       ego_xy0=np.zeros(2), dt=STEP_S, ego_comfort=comforts,
                                       others_xy0=to_local(near.xy.reshape(-1, 2), window.origin, window.heading_rad))
-    safety = {**predicted_safety, "true": true_safety}
-    scores = _scores(safety, ttc_soft_s)
+    safety = {**on_forecasts, "true": true_safety}
+    scores = plan_scores(safety, ttc_soft_s)
     flags = plan_flags(plans, comforts)
     return Decision(window.t_s, selectors, window, names, plans_local, flags, true, true_valid, predicted, safety,
                     scores, events, deviation, {p.name: p.commands for p in plans})
@@ -389,136 +288,3 @@ def choose(decision: Decision, selector: str) -> str:
     return best_plan(dict(zip(names, decision.scores[source].tolist())))
 
 
-@dataclass
-class _Group:
-    """Selectors that have chosen alike so far, so they share one simulation."""
-    backend: object
-    scenes: list[Scene]
-    selectors: tuple[str, ...]
-    k: int  # steps played
-
-
-def _continue_from(backend, snap, last: bool):
-    """The handle of a group that goes on from ``snap`` (a snapshot of one of ``backend``'s
-    branches): `Backend.continue_from`."""
-    return backend.continue_from(snap, last)
-
-
-@dataclass
-class RunResult:
-    decisions: list[Decision]
-    trajectories: dict[str, list[Scene]]  # per selector: the main-line scenes it drove through
-    chosen: dict[str, list[tuple[float, str]]]
-
-
-def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: str,
-                predictors: dict[str, PlanPredictor] | Callable[[], dict[str, PlanPredictor]],
-                selectors: tuple[str, ...] = SELECTORS,
-                period_s: float = 1.0, progress: Callable[[float], None] | None = None,
-                workers: int | None = 1) -> RunResult:
-    """Every selector's closed loop over the scenario's duration, on one tree of exact branches.
-
-    Selectors that have chosen alike so far share a simulation (a group). At each decision a
-    group splits by the plans its selectors choose, and each part goes on from the state the
-    chosen plan's branch reached after one period (`PendingStep.snapshot`), so the main line is
-    never played separately. Groups are independent of each other: each starts its next
-    decision as soon as its own is scored, while the others' branches still play, which keeps
-    the workers busy. Decisions come out in time order, the oracle's group first at each time.
-
-    predictors: by name, or a function that loads them (called while another process warms the
-    traffic up). workers: simulation jobs at once (`epgsim.branching.make_runner`; on SUMO the
-    world lives in forked node processes, `epgsim.branching.nodes`). The result does not depend on it.
-    The world is `run_backend`'s.
-    """
-    decisions: list[Decision] = []
-    chosen: dict[str, list[tuple[float, str]]] = {s: [] for s in selectors}
-    period = round(period_s / STEP_S)
-    n_steps = round(scenario.duration_s / STEP_S)
-    if not 1 <= period <= N_FUTURE:
-        raise ValueError(f"period_s must be between {STEP_S} and {N_FUTURE * STEP_S} s, got {period_s}")
-
-    def is_decision(k: int) -> bool:
-        return k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps
-
-    runner = make_runner(workers, scenario.backend)
-    in_flight: deque[tuple[_Group, PendingStep]] = deque()
-    tails: list[_Group] = []  # groups past their last decision
-    alive: list[_Group] = []  # every group whose handle is still to be closed here
-    reported = 0
-
-    def report(k: int) -> None:
-        nonlocal reported
-        if progress and k > reported:
-            progress((k - reported) * STEP_S)
-        reported = max(reported, k)
-
-    def go_on(g: _Group) -> None:
-        if is_decision(g.k):
-            in_flight.append((g, start_counterfactual_step(g.backend, g.scenes, scenario, planner, planner_name,
-                                                           predictors, g.selectors, runner, snapshot_at=period)))
-        else:
-            tails.append(g)
-
-    world = None
-    try:
-        runner.start()
-        world = run_backend(scenario)  # owns the work directory; its simulation runs elsewhere
-        first = runner.reset(world, seed)  # the traffic warms up in another process ...
-        if callable(predictors):
-            predictors = predictors()  # ... while the predictors load here
-        g0 = _Group(first.handle(), [first.result()], tuple(selectors), 0)
-        alive.append(g0)
-        k = 0
-        while k < n_steps and not is_decision(k):  # up to the first decision
-            k += 1
-        if k:
-            g0.scenes.extend(runner.advance(g0.backend, [KEEP] * k).result())
-            g0.k = k
-        report(g0.k)
-        go_on(g0)
-        while in_flight:
-            g, step = in_flight.popleft()
-            try:
-                d = step.finish()
-                by_plan: dict[str, list[str]] = {}
-                for sel in g.selectors:
-                    name = choose(d, sel)
-                    d.chosen[sel] = name
-                    chosen[sel].append((d.t_s, name))
-                    by_plan.setdefault(name, []).append(sel)
-                decisions.append(d)
-                # the oracle's part first: its next branches can start before any prediction
-                items = sorted(by_plan.items(), key=lambda item: "oracle" not in item[1])
-                parts = []
-                for i, (name, sels) in enumerate(items):
-                    snap, branch_scenes = step.snapshot(name)
-                    parts.append(_Group(_continue_from(g.backend, snap, last=i == len(items) - 1),
-                                        g.scenes + branch_scenes[:period], tuple(sels), g.k + period))
-                    alive.append(parts[-1])
-                alive.remove(g)  # its handle went on in the last part
-            finally:
-                step.close()
-            for part in parts:
-                go_on(part)
-            report(min(h.k for h in [*(h for h, _ in in_flight), *tails]))
-        # after the last decision: every group at once, one period at a time
-        while any(g.k < n_steps for g in tails):
-            moving = [g for g in tails if g.k < n_steps]
-            n = [min(period, n_steps - g.k) for g in moving]
-            moves = [runner.advance(g.backend, [KEEP] * m) for g, m in zip(moving, n)]
-            for g, m, mv in zip(moving, n, moves):
-                g.scenes.extend(mv.result())
-                g.k += m
-            report(min(g.k for g in tails))
-        finished = {sel: g.scenes for g in tails for sel in g.selectors}
-    finally:  # normally only the groups' handles; after an error also what a decision had made
-        try:
-            runner.close()
-        finally:
-            for _, step in in_flight:
-                step.close()
-            for g in alive:
-                g.backend.close()
-            if world is not None:
-                world.close()
-    return RunResult(decisions, finished, chosen)
