@@ -22,9 +22,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from epgsim.core import N_FUTURE, STEP_S, Scene
 from epgsim.data.windows import Window, to_world
 from epgsim.errors import UserError
-from epgsim.sim.base import STEP_S, Scene
 from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry
 from planners.library import EgoPlan, Plan, realise
 
@@ -199,6 +199,6 @@ def check_plans(plans: object, spec: str) -> list[EgoPlan]:
     if "keep" not in names:
         raise UserError(f"planner: {spec}.propose must include a plan named 'keep' (the reference for plan effects)")
     for p in plans:
-        if p.future.shape != (25, 2):
-            raise UserError(f"planner: plan {p.name!r} has a future of shape {p.future.shape}, expected (25, 2)")
+        if p.future.shape != (N_FUTURE, 2):
+            raise UserError(f"planner: plan {p.name!r} has a future of shape {p.future.shape}, expected ({N_FUTURE}, 2)")
     return plans

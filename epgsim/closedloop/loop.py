@@ -37,8 +37,11 @@ def _continue_from(backend, snap, last: bool):
     return backend.continue_from(snap, last)
 
 
-@dataclass
+@dataclass(frozen=True)
 class RunResult:
+    """Every decision of a run (in time order, the oracle's group first at each time), each
+    selector's main line and its choices [(t [s], plan name)]."""
+
     decisions: list[Decision]
     trajectories: dict[str, list[Scene]]  # per selector: the main-line scenes it drove through
     chosen: dict[str, list[tuple[float, str]]]

@@ -85,7 +85,7 @@ def current_window(scenes: list[Scene], scenario: Scenario, scene_id: str = "") 
     )
 
 
-@dataclass
+@dataclass(frozen=True)
 class Decision:
     """One counterfactual step. Shapes: K plans, N window agents (agent 0 = ego), F = 25.
 

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from epgsim.core import N_FUTURE
+from epgsim.core import N_FUTURE, STEP_S
 from epgsim.predict.layers import POS_SCALE_M, VEL_SCALE_MPS
 
 #: CV filter defaults: white-noise acceleration [m/s^2] and position noise [m] (1 sigma)
@@ -24,7 +24,7 @@ CV_POS_NOISE_M = 0.3
 
 
 def constant_velocity_kalman(history: np.ndarray, history_valid: np.ndarray, future_steps: int = N_FUTURE,
-                             dt_s: float = 0.2, accel_noise_mps2: float = CV_ACCEL_NOISE_MPS2,
+                             dt_s: float = STEP_S, accel_noise_mps2: float = CV_ACCEL_NOISE_MPS2,
                              pos_noise_m: float = CV_POS_NOISE_M) -> np.ndarray:
     """Constant-velocity Kalman filter over each agent's history, then CV extrapolation.
 

@@ -16,10 +16,11 @@ from xml.sax.saxutils import quoteattr
 
 import sumolib
 
-from epgsim.core import Category
+from epgsim.core import STEP_S, Category
 from epgsim.scenario import Scenario, demand_per_lane_vph
 
-SIM_STEP_S = 0.2  # SUMO step [s]: one per epgsim step (Krauss and LC2013 at 5 Hz; lane changes still take 3 s)
+#: SUMO's own step [s]: one per epgsim step (Krauss and LC2013 at 5 Hz; lane changes still take 3 s)
+SIM_STEP_S = STEP_S
 
 
 @dataclass(frozen=True)
