@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The braking-leader plan check (2026-12-14; the check: README "The closed loop"; the experiment: EXPERIMENTS.md;
+# The braking-leader plan check (2026-12-14; the check: docs/closed_loop.md; the experiment: docs/experiments.md;
 # the rule fixed before any run: adoption_rule.txt). The check is on in the default scenario
 # (and by default in every scenario) since it was adopted; us101_onramp_no_braking.yaml is the
 # default scenario with it off.

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The soft-TTC-margin experiment (2026-12-14; EXPERIMENTS.md, "The closed loop on the default scenario").
+# The soft-TTC-margin experiment (2026-12-14; docs/experiments.md, "Does a soft TTC margin help selection?").
 # The default scenario's seeds 101-105 are results/seeds_default/selectors.json.
 set -euo pipefail
 E=.venv/bin/epgsim; D=results/benchmarks/soft_ttc; T=$(mktemp -d)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The 2026-12-17 probe (EXPERIMENTS.md, "Speed of `epgsim run`"): fresh runs of the default
+# The 2026-12-17 probe (docs/experiments.md, "Speed of `epgsim run` and of training"): fresh runs of the default
 # scenario, alternating the tree at REV unchanged ("base") and with gc_disable.patch ("gc"),
 # under /usr/bin/time (wall s, user s, sys s, minor page faults). times.txt: its first two pairs
 # (the third was aborted), run at commit 0957cb5.
