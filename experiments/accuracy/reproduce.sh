@@ -60,7 +60,7 @@ epgsim eval --data data/test_us101 --checkpoint epg_mgcn=epgsim/checkpoints/defa
   --checkpoint lib=$M/epg_mgcn_lib.pt --checkpoint no_plan=$M/no_plan.pt --json $B/exp_library_finetune_eval.json
 epgsim run experiments/accuracy/us101_onramp_lib_ft.yaml --out /tmp/run_lib && cp /tmp/run_lib/summary.json $B/exp_library_finetune_run.json
 
-# an experiment, not adopted (2026-12-14; docs/experiments.md, "Does a fifth epoch help?"): one more epoch from the
+# an experiment, not adopted (2026-12-14; docs/experiments.md, "Does weighting the neighbours behind the ego help?"): one more epoch from the
 # default checkpoint with the loss of the neighbours behind the ego in planned windows weighted x4
 epgsim train --data data/train_us101_v2 --config configs/behind_weighted_finetune.yaml --model epg_mgcn \
   --init epgsim/checkpoints/default.pt --out $M/epg_mgcn_behind_ft.pt
