@@ -19,6 +19,7 @@ run: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check epgsim planners tests
+	$(BIN)/ruff check --select F experiments
 
 test: lint
 	$(BIN)/python -m pytest tests

@@ -15,19 +15,16 @@ Heavy modules (torch, the simulators) are imported only when a function needs th
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from epgsim.closedloop import Decision, RunResult
+    from epgsim.closedloop import Decision, PlanPredictor, RunResult
     from epgsim.core import Scene
     from epgsim.scenario import Scenario
     from epgsim.sim.base import Backend
     from planners.base import Planner
-
-#: (window, plans (K, 25, 2) in the window's local frame) -> futures (K, N, 25, 2) [m]
-PlanPredictor = Callable[..., "object"]
 
 
 def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:

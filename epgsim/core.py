@@ -31,6 +31,8 @@ STEP_S = 0.2
 N_HISTORY = 16
 #: future points of a window after the current one (5 s at 5 Hz)
 N_FUTURE = 25
+#: a window's neighbours: at most this far [m] ahead of or behind the ego (+/-90 ft, the paper's)
+NEIGHBOUR_LONGITUDINAL_M = 27.43
 
 
 class Category(enum.IntEnum):

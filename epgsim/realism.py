@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from epgsim.core import STEP_S
 from epgsim.data.windows import Window, stack_windows
 
-DT = 0.2
 QUANTITIES = ("speed", "acceleration", "time_headway", "space_headway", "lane_change_rate", "lateral_speed")
 UNITS = {"speed": "m/s", "acceleration": "m/s^2", "time_headway": "s", "space_headway": "m",
          "lane_change_rate": "1/km", "lateral_speed": "m/s"}
@@ -56,13 +56,13 @@ def _accumulate(b: dict, lane_width_m: float, out: dict) -> None:
     f, fv = b["future"].astype(float), b["future_valid"]
     agent = b["agent_mask"]
     ok2 = agent & hv[..., -1] & hv[..., -2]
-    d1 = (h[..., -1, :] - h[..., -2, :]) / DT
+    d1 = (h[..., -1, :] - h[..., -2, :]) / STEP_S
     speed = np.hypot(d1[..., 0], d1[..., 1])
     out["speed"].append(speed[ok2])
     out["lateral_speed"].append(np.abs(d1[..., 1])[ok2])
     ok3 = ok2 & hv[..., -3]
-    d0 = (h[..., -2, :] - h[..., -3, :]) / DT
-    out["acceleration"].append(((d1[..., 0] - d0[..., 0]) / DT)[ok3])
+    d0 = (h[..., -2, :] - h[..., -3, :]) / STEP_S
+    out["acceleration"].append(((d1[..., 0] - d0[..., 0]) / STEP_S)[ok3])
 
     # headways at the current frame, same lane, front to front
     x = h[..., -1, 0] + b["size"][..., 0] / 2.0
@@ -90,7 +90,7 @@ def _accumulate(b: dict, lane_width_m: float, out: dict) -> None:
 
     # constant velocity over 5 s
     okf = ok2 & fv.all(axis=-1)
-    steps = np.arange(1, f.shape[-2] + 1)[:, None] * DT
+    steps = np.arange(1, f.shape[-2] + 1)[:, None] * STEP_S
     pred = h[..., -1, None, :] + d1[..., None, :] * steps
     err = np.linalg.norm(pred - f, axis=-1)
     out["cv_ade"].append(err.mean(axis=-1)[okf])

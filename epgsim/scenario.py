@@ -22,6 +22,8 @@ from typing import Annotated, Literal
 import yaml
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr, ValidationError
 
+from epgsim.core import NEIGHBOUR_LONGITUDINAL_M
+
 
 class ScenarioError(Exception):
     """A scenario file that cannot be used; ``errors`` are ``"field.path: message"`` lines."""
@@ -216,7 +218,7 @@ class Neighbourhood(_Model):
     """Which vehicles around the ego the predictor forecasts (`epgsim.data.windows.neighbours`)."""
 
     longitudinal_m: Range(1.0, 300.0) = Field(
-        27.43, description="Vehicles at most this far ahead of or behind the ego (centre to centre), in "
+        NEIGHBOUR_LONGITUDINAL_M, description="Vehicles at most this far ahead of or behind the ego (centre to centre), in "
         "metres (27.43 m = 90 ft) ...")
     adjacent_lanes: Range(0, 3, int) = Field(
         1, description="... and at most this many lanes left or right of the ego's lane.")

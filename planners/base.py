@@ -37,7 +37,7 @@ class Planner(Protocol):
 
     A planner may also take a keyword ``traffic=None``: the closed loop then passes a Scene of
     every vehicle the ego perceives now (world frame, the ego not among them;
-    `epgsim.closedloop.perceived_traffic`: within 60 m, further than the window's +/-27 m)."""
+    `epgsim.perception.perceived_traffic`: within 60 m, further than the window's +/-27 m)."""
 
     def propose(self, window: Window, ego: EgoState, road: RoadGeometry, limits: EgoLimits) -> list[EgoPlan]: ...
 

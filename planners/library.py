@@ -12,10 +12,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from epgsim.sim.base import STEP_S, EgoCommand, Scene
+from epgsim.core import N_FUTURE, STEP_S, EgoCommand, Scene
 from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry, leader_gap_of, step_ego
-
-HORIZON_STEPS = 25  # 5 s at 5 Hz
 
 #: kind -> (default acceleration [m/s^2], lane change: +1 left, -1 right, 0 none)
 KINDS: dict[str, tuple[float, int]] = {
@@ -53,7 +51,7 @@ class Plan:
         a, lc = KINDS[kind] if kind in KINDS else (0.0, 0)
         return cls(name=name or kind, kind=kind, accel_mps2=a if accel_mps2 is None else accel_mps2, lane_change=lc, **kw)
 
-    def commands(self, n_steps: int = HORIZON_STEPS) -> list[EgoCommand]:
+    def commands(self, n_steps: int = N_FUTURE) -> list[EgoCommand]:
         """The backend commands, one per 0.2 s step."""
         lc_step = round(self.lane_change_at_s / STEP_S)
         accel_steps = round(self.accel_duration_s / STEP_S)
@@ -87,7 +85,7 @@ class EgoPlan:
 
 
 def realise(plan: Plan, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
-            n_steps: int = HORIZON_STEPS, traffic: Scene | None = None) -> EgoPlan:
+            n_steps: int = N_FUTURE, traffic: Scene | None = None) -> EgoPlan:
     """Play ``plan`` on the ego's own kinematics: the exact path a backend drives.
 
     With ``traffic`` (the other vehicles now, world frame, the ego not among them), the plan's acceleration is also

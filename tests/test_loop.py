@@ -445,18 +445,19 @@ def test_braking_makes_the_follower_brake_truly_and_in_the_trained_forecast():
     from backend_checks import TINY_ONRAMP
 
     from epgsim.branching import make_runner
-    from epgsim.cli import _predictors
+    from epgsim.cli.loop_cmds import loop_predictors
     from epgsim.closedloop import counterfactual_step, run_backend
     from epgsim.sim import KEEP
 
     sc = parse_scenario({**TINY_ONRAMP, "plans": [{"name": "keep", "kind": "keep"},
                                                   {"name": "decelerate", "kind": "decelerate", "accel_mps2": -2.0}]})
-    backend, runner = run_backend(sc), make_runner(1, sc.backend)
+    backend = run_backend(sc)
+    runner = make_runner(1, backend.forks_live)
     try:
         first = runner.reset(backend, 3)
         scenes, live = [first.result()], first.handle()
         scenes.extend(runner.advance(live, [KEEP] * 15).result())
-        d = counterfactual_step(live, scenes, sc, load_planner(None, sc), "library", _predictors(sc), runner=runner)
+        d = counterfactual_step(live, scenes, sc, load_planner(None, sc), "library", loop_predictors(sc), runner=runner)
     finally:
         runner.close()
         backend.close()

@@ -15,18 +15,19 @@ import os
 
 from epgsim.branching import nodes
 from epgsim.branching.processes import ProcessBranchRunner
-from epgsim.branching.runner import BranchRunner, Pending, play, snapshot
+from epgsim.branching.runner import BranchRunner, Pending, World, play, snapshot
 
-__all__ = ["BranchRunner", "Pending", "ProcessBranchRunner", "make_runner", "play", "snapshot"]
+__all__ = ["BranchRunner", "Pending", "ProcessBranchRunner", "World", "make_runner", "play", "snapshot"]
 
 
-def make_runner(workers: int | None, backend: str = "sumo") -> BranchRunner:
-    """The runner of the closed loop. SUMO: live simulations that branch by fork
-    (`epgsim.branching.nodes.NodeRunner`, Linux), ``workers`` jobs at once (None: one per CPU core, at most
-    4); where that is not available, reloads of saved states (which restart the other vehicles'
-    lane changes under way, see `epgsim.branching.nodes`) in ``workers`` processes (1: in this process).
-    Other backends (highway-env's deep copies) always play here."""
-    if backend != "sumo":
+def make_runner(workers: int | None, forks_live: bool) -> BranchRunner:
+    """The runner of the closed loop for a backend with `Backend.forks_live` as given. Such a
+    backend (SUMO): live simulations that branch by fork (`epgsim.branching.nodes.NodeRunner`,
+    Linux), ``workers`` jobs at once (None: one per CPU core, at most 4); where that is not
+    available, reloads of saved states (which restart the other vehicles' lane changes under
+    way, see `epgsim.branching.nodes`) in ``workers`` processes (1: in this process). Other
+    backends (highway-env's deep copies) always play here."""
+    if not forks_live:
         return BranchRunner()
     if workers is None:
         workers = min(4, os.cpu_count() or 1)

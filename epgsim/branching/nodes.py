@@ -208,7 +208,7 @@ def _play_branch(handle, commands: Sequence[EgoCommand], snapshot_at: int | None
 
 
 def _fork_branch(handle, commands, snapshot_at, narrow_at, owner_pid) -> tuple[int, int]:
-    """`_play_branch` in a forked child (`epgsim.branching.fork_call`); a continuation it forked
+    """`_play_branch` in a forked child (`epgsim.branching.forking.fork_call`); a continuation it forked
     on the way is closed if the branch then fails, and unwinds past the child's reporting."""
 
     def play_here(w: int):

@@ -42,7 +42,7 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Sequence
 
 from epgsim.branching.forking import collect, fork_call, one_thread_env
-from epgsim.branching.runner import BranchRunner, Pending, _advance, play
+from epgsim.branching.runner import BranchRunner, Pending, advance_and_rebase, play
 from epgsim.core import EgoCommand, Scene
 
 
@@ -98,7 +98,7 @@ def _reset_pickled(handle_bytes: bytes, seed: int) -> tuple[Scene, bytes]:
 
 def _advance_pickled(handle_bytes: bytes, commands: Sequence[EgoCommand]) -> tuple[list[Scene], bytes]:
     handle = pickle.loads(handle_bytes)
-    scenes = _advance(handle, commands)
+    scenes = advance_and_rebase(handle, commands)
     payload = pickle.dumps(handle)
     handle.close()
     return scenes, payload

@@ -89,7 +89,9 @@ def snapshot(handle):
     return handle.snapshot()
 
 
-def _advance(handle, commands: Sequence[EgoCommand]) -> list[Scene]:
+def advance_and_rebase(handle, commands: Sequence[EgoCommand]) -> list[Scene]:
+    """Step ``handle`` through ``commands`` (it lives on) and make its state its origin
+    (`Backend.rebase`): the runners' ``advance``. Its Scenes."""
     scenes = [handle.step(c) for c in commands]
     handle.rebase()
     return scenes
@@ -130,7 +132,7 @@ class BranchRunner:
         return [self.submit(h, c, s, narrow_at) for h, c, s in zip(handles, commands, snapshot_at)]
 
     def advance(self, handle, commands: Sequence[EgoCommand]) -> Pending:
-        return _Done(_advance(handle, commands))
+        return _Done(advance_and_rebase(handle, commands))
 
     def reset(self, handle, seed: int) -> Pending:
         """``handle.reset(seed)``; ``result()`` is its first Scene (the handle is then reset)."""

@@ -10,7 +10,6 @@ import sys
 import click
 
 from epgsim.cli import bench_cmds, data_cmds, loop_cmds, model_cmds, scenario_cmds
-from epgsim.cli.loop_cmds import _predictor_loader, _predictors  # noqa: F401 - tests and scripts under results/ import them from here
 from epgsim.errors import UserError
 from epgsim.scenario import ScenarioError
 

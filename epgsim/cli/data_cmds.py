@@ -58,12 +58,13 @@ def realism(data: str, reference: str, out: str, episodes: int, seed: int | None
     """Compare synthetic traffic (DATA: a scenario file, a generated dataset or NGSIM CSV) with
     real NGSIM traffic: Wasserstein distances and constant-velocity predictability."""
     from epgsim import realism as R
+    from epgsim.scenario import Road
 
     real_w = _reference_windows(reference)
-    real = R.traffic_samples(real_w, lane_width_m=3.6576)
+    real = R.traffic_samples(real_w, lane_width_m=3.6576)  # NGSIM's 12 ft lanes, as the real files measure them
     out_dir = Path(out)
     runs: dict[str, list] = {}
-    lane_width = 3.7
+    lane_width = Road.model_fields["lane_width_m"].default  # datasets of the default road
     if data.endswith((".yaml", ".yml")):
         sc = load_scenario(data)
         seed = sc.seed if seed is None else seed

@@ -16,37 +16,34 @@ from epgsim.errors import UserError
 from epgsim.scenario import load_scenario
 
 
-def _predictors(sc, extra: tuple[tuple[str, str], ...] = ()) -> dict:
-    """The closed loop's predictors: the scenario's checkpoint as ``epg_mgcn``, constant velocity
-    as ``cv``, and ``extra`` checkpoints by name (``--predictor``). One torch thread: the
-    simulation processes take the cores, and the predictions are the same whatever ``--workers`` is."""
-    import torch
-
-    from epgsim.predict import checkpoint as ck
-    from epgsim.predict.base import ConstantVelocityPredictor, TorchPredictor
-
-    torch.set_num_threads(1)
+def loop_predictors(sc, extra: tuple[tuple[str, str], ...] = ()) -> dict:
+    """The closed loop's predictors (`epgsim.api.load_predictor`): the scenario's checkpoint as
+    ``epg_mgcn``, constant velocity as ``cv``, and ``extra`` checkpoints by name (``--predictor``).
+    One torch thread: the simulation processes take the cores, and the predictions are the same
+    whatever ``--workers`` is. A checkpoint that does not load: one message naming its field."""
+    from epgsim.api import load_predictor
+    from epgsim.predict.checkpoint import CheckpointError
 
     def load(path: str, field: str):
         try:
-            return TorchPredictor(ck.load(ck.resolve(path))[0]).predict
-        except ck.CheckpointError as e:
+            return load_predictor(path, threads=1)
+        except CheckpointError as e:
             raise UserError(f"{field}: {e}") from None
 
-    out = {"epg_mgcn": load(sc.predictor.checkpoint, "predictor.checkpoint"), "cv": ConstantVelocityPredictor().predict}
+    out = {"epg_mgcn": load(sc.predictor.checkpoint, "predictor.checkpoint"), "cv": load_predictor("cv")}
     for name, path in extra:
         out[name] = load(path, f"--predictor {name}")
     return out
 
 
-def _predictor_loader(sc, extra: tuple[tuple[str, str], ...] = ()) -> Callable[[], dict]:
-    """`_predictors`, loaded on the first call (the closed loop calls it while a worker warms
+def loop_predictor_loader(sc, extra: tuple[tuple[str, str], ...] = ()) -> Callable[[], dict]:
+    """`loop_predictors`, loaded on the first call (the closed loop calls it while a worker warms
     the traffic up: torch's import and the checkpoint cost seconds), the same dict after."""
     loaded: dict = {}
 
     def load() -> dict:
         if not loaded:
-            loaded.update(_predictors(sc, extra))
+            loaded.update(loop_predictors(sc, extra))
         return loaded
 
     return load
@@ -58,7 +55,7 @@ _RESERVED = ("epg_mgcn", "cv", "keep", "oracle", "true", "decisions")  # "decisi
 
 def _extra_predictors(specs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
     """``--predictor NAME=CKPT`` (repeatable): (name, checkpoint) pairs, or one clear error. The
-    checkpoints are checked when they load (`_predictors`)."""
+    checkpoints are checked when they load (`loop_predictors`)."""
     import re
 
     out: list[tuple[str, str]] = []
@@ -142,7 +139,7 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
     seed = sc.seed if seed is None else seed
     out_dir = Path(out) if out else Path(sc.output.dir) / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     planner = load_planner(sc.planner, sc)
-    result, summ = _closed_loop_to(out_dir, file, sc, seed, planner, _predictor_loader(sc, extra_p), workers, "run",
+    result, summ = _closed_loop_to(out_dir, file, sc, seed, planner, loop_predictor_loader(sc, extra_p), workers, "run",
                                    sel)
     wall = summ["wall_s"]
     typical = R.typical_decision(result.decisions)
@@ -184,7 +181,7 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
     sel = _selector_list(selectors, extra_p)
     sc = load_scenario(file, overrides={"duration_s": seconds} if seconds else None)
     planner = load_planner(sc.planner, sc)
-    predictors = _predictor_loader(sc, extra_p)
+    predictors = loop_predictor_loader(sc, extra_p)
     out_dir = Path(out)
     summaries = []
     for seed in seed_list:
@@ -220,7 +217,7 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
     from epgsim.closedloop import counterfactual_step, run_backend
     from epgsim.closedloop import figures as F
     from epgsim.closedloop import report as R
-    from epgsim.sim import KEEP, STEP_S
+    from epgsim.sim import KEEP, STEP_S, backend_class
     from planners.base import load_planner
 
     sc = load_scenario(file)
@@ -229,9 +226,9 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
     planner = load_planner(sc.planner, sc, names)
     if names and "keep" not in names:
         raise UserError("--plans: must include 'keep' (the reference for plan effects)")
-    predictors = _predictors(sc)
+    predictors = loop_predictors(sc)
     backend = run_backend(sc)
-    runner = make_runner(workers, sc.backend)
+    runner = make_runner(workers, backend_class(sc.backend).forks_live)
     try:
         first = runner.reset(backend, seed)
         scenes = [first.result()]

@@ -13,6 +13,7 @@ import numpy as np
 from epgsim.closedloop.loop import RunResult
 from epgsim.closedloop.step import Decision
 from epgsim.core import STEP_S
+from epgsim.evaluate.safety import TTC_THRESHOLD_S
 
 
 def what_if_figure(d: Decision, path: Path, predictor: str = "epg_mgcn") -> None:
@@ -86,7 +87,7 @@ def safety_timeline_figure(result: RunResult, path: Path) -> None:
                 ts.append(d.t_s)
                 ttc.append(min(d.safety["true"][k].min_ttc_s, 10.0))
         ax.plot(ts, ttc, ".-", label=sel)
-    ax.axhline(0.95, color="r", lw=1, ls="--", label="TTC bound 0.95 s")
+    ax.axhline(TTC_THRESHOLD_S, color="r", lw=1, ls="--", label=f"TTC bound {TTC_THRESHOLD_S} s")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("true min TTC of the chosen plan [s] (capped at 10)")
     ax.legend(fontsize=8)

@@ -17,6 +17,7 @@ from epgsim.branching import make_runner
 from epgsim.closedloop.step import Decision, PendingStep, PlanPredictor, choose, run_backend, start_counterfactual_step
 from epgsim.core import KEEP, N_FUTURE, N_HISTORY, STEP_S, Scene
 from epgsim.scenario import Scenario
+from epgsim.sim import backend_class
 from planners.base import Planner
 
 SELECTORS = ("epg_mgcn", "cv", "keep", "oracle")
@@ -76,7 +77,7 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
     def is_decision(k: int) -> bool:
         return k % period == 0 and k >= N_HISTORY - 1 and k + N_FUTURE <= n_steps
 
-    runner = make_runner(workers, scenario.backend)
+    runner = make_runner(workers, backend_class(scenario.backend).forks_live)
     in_flight: deque[tuple[_Group, PendingStep]] = deque()
     tails: list[_Group] = []  # groups past their last decision
     alive: list[_Group] = []  # every group whose handle is still to be closed here

@@ -103,7 +103,7 @@ class Decision:
     true: np.ndarray
     true_valid: np.ndarray
     predicted: dict[str, np.ndarray]
-    safety: dict[str, list[dict]]
+    safety: dict[str, list[S.PlanSafety]]
     scores: dict[str, np.ndarray]
     true_collision_event: np.ndarray  # (K,) the simulator reported an ego collision in the branch
     ego_path_deviation_m: float  # largest distance between a plan's path and the ego's driven path

@@ -19,11 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from epgsim.core import N_FUTURE, N_HISTORY, STEP_S
+from epgsim.core import N_FUTURE, N_HISTORY, NEIGHBOUR_LONGITUDINAL_M, STEP_S
 from epgsim.data.tracks import Tracks
 
-#: +/-90 ft
-NEIGHBOUR_LONGITUDINAL_M = 27.43
 WINDOW_KINDS = ("natural", "planned")
 
 _BOUNDARY_TOL_M = 1e-9  # the longitudinal boundary is inclusive up to float rounding

@@ -11,7 +11,7 @@ ego (local x > 0 now) and braking in its observed history (fitted longitudinal a
 below ``-BRAKING_MIN_MPS2``) is held to no more than its constant-deceleration extrapolation:
 its forecast x becomes min(forecast x, x0 + v0 t + a t^2 / 2 until it stops); y stays as
 forecast. The predictions themselves (and every prediction error) are unchanged. The perceived
-vehicles outside the window (`epgsim.closedloop.OutsideWindow`) have no history here and stay at
+vehicles outside the window (`epgsim.perception.OutsideWindow`) have no history here and stay at
 constant velocity.
 
 Motion from the history: a least-squares quadratic in time through the agent's last

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from epgsim.core import N_FUTURE, STEP_S
+from epgsim.core import N_FUTURE, N_HISTORY, STEP_S
 from epgsim.predict.layers import POS_SCALE_M, VEL_SCALE_MPS
 
 #: CV filter defaults: white-noise acceleration [m/s^2] and position noise [m] (1 sigma)
@@ -95,9 +95,9 @@ class VLSTMConfig:
     """V-LSTM: hidden size and horizons (no interaction, no plan)."""
 
     hidden: int = 64
-    history_steps: int = 16
+    history_steps: int = N_HISTORY
     future_steps: int = N_FUTURE
-    dt_s: float = 0.2
+    dt_s: float = STEP_S
 
     def __post_init__(self) -> None:
         for name in ("hidden", "history_steps", "future_steps"):

@@ -10,6 +10,7 @@ import time
 import numpy as np
 import torch
 
+from epgsim.core import N_FUTURE, N_HISTORY, STEP_S
 from epgsim.predict.model import EPGMGCN, ModelConfig
 
 
@@ -21,10 +22,10 @@ def synthetic_scene(n_agents: int = 30, n_plans: int = 10, seed: int = 0):
     x0 = rng.uniform(-27, 27, n_agents)
     x0[0], lane[0] = 0.0, 1
     speed = rng.uniform(20, 30, n_agents)
-    t = (np.arange(16) - 15) * 0.2
-    hist = np.stack([x0[:, None] + speed[:, None] * t, np.broadcast_to(3.7 * (lane - 1.0)[:, None], (n_agents, 16))], -1)
+    t = (np.arange(N_HISTORY) - (N_HISTORY - 1)) * STEP_S
+    hist = np.stack([x0[:, None] + speed[:, None] * t, np.broadcast_to(3.7 * (lane - 1.0)[:, None], (n_agents, N_HISTORY))], -1)
     hist = hist - hist[0, -1]
-    tf = np.arange(1, 26) * 0.2
+    tf = np.arange(1, N_FUTURE + 1) * STEP_S
     v = rng.uniform(18, 30, n_plans)
     lat = rng.choice([-3.7, 0.0, 3.7], n_plans)
     plans = np.stack([np.stack([v[k] * tf, lat[k] * np.clip(tf / 3.0, 0, 1)], -1) for k in range(n_plans)])

@@ -23,7 +23,7 @@ from typing import Callable
 
 import numpy as np
 
-from epgsim.core import CATEGORY_NAMES
+from epgsim.core import CATEGORY_NAMES, N_FUTURE, STEP_S
 from epgsim.data.dataset import decision_groups, group_members
 from epgsim.data.windows import WINDOW_KINDS, Window, stack_windows
 from epgsim.evaluate import metrics as M
@@ -142,7 +142,7 @@ def plot_error_vs_horizon(report: dict, path, title: str = "") -> None:
     from epgsim.plots import plt, save_figure
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    t = np.arange(1, 26) * 0.2
+    t = np.arange(1, N_FUTURE + 1) * STEP_S
     for name, r in report["models"].items():
         ax[0].plot(t, r["error_by_step"], label=name)
         ks = sorted(r["rmse_s"], key=int)

@@ -1,11 +1,31 @@
-"""Simulator backends behind one protocol (`epgsim.sim.base.Backend`)."""
+"""Simulator backends behind one protocol (`epgsim.sim.base.Backend`).
+
+`BACKENDS` names every backend a scenario's ``backend`` field may name, as ``module:Class``;
+the class is imported only when a scenario uses it (`backend_class`). A third backend is one
+more entry here and one more value of the scenario schema's ``backend`` field.
+"""
 
 from __future__ import annotations
+
+import importlib
 
 from epgsim.scenario import Scenario
 from epgsim.sim.base import KEEP, STEP_S, Backend, Category, EgoCommand, Scene
 
-__all__ = ["Backend", "Category", "EgoCommand", "KEEP", "STEP_S", "Scene", "make_backend"]
+__all__ = ["BACKENDS", "Backend", "Category", "EgoCommand", "KEEP", "STEP_S", "Scene", "backend_class", "make_backend",
+           "warmup_seconds"]
+
+#: scenario ``backend`` name -> the class implementing `Backend`
+BACKENDS: dict[str, str] = {
+    "sumo": "epgsim.sim.sumo:SumoBackend",
+    "highway_env": "epgsim.sim.highway:HighwayBackend",
+}
+
+
+def backend_class(name: str) -> type:
+    """The class of backend ``name`` (imports its simulator)."""
+    module, _, cls = BACKENDS[name].partition(":")
+    return getattr(importlib.import_module(module), cls)
 
 
 def make_backend(scenario: Scenario, collisions: str = "all") -> Backend:
@@ -14,19 +34,9 @@ def make_backend(scenario: Scenario, collisions: str = "all") -> Backend:
     collisions: "all" reports every collision in `Scene.collisions`; "ego" only those of the
     ego (SUMO then skips its own all-vehicle check: faster, same motion). highway-env always
     reports every collision."""
-    if scenario.backend == "sumo":
-        from epgsim.sim.sumo import SumoBackend
-
-        return SumoBackend(scenario, collisions=collisions)
-    from epgsim.sim.highway import HighwayBackend
-
-    return HighwayBackend(scenario)
+    return backend_class(scenario.backend)(scenario, collisions=collisions)
 
 
 def warmup_seconds(scenario: Scenario) -> float:
     """Seconds the backend simulates in `reset` before the first Scene."""
-    if scenario.backend == "sumo":
-        return scenario.traffic.warmup_s
-    from epgsim.sim.highway import MAX_WARMUP_S
-
-    return min(scenario.traffic.warmup_s, MAX_WARMUP_S)
+    return backend_class(scenario.backend).warmup_seconds(scenario)

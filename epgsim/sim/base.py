@@ -2,9 +2,13 @@
 
 The world frame, `Scene` and `EgoCommand` are defined in `epgsim.core` (re-exported here).
 Only the modules under ``epgsim/sim/`` import a simulator. A third backend implements every
-member of `Backend`; the closed loop (`epgsim.closedloop`, `epgsim.branching`), data generation
-(`epgsim.data.episodes`) and the benchmarks use nothing else, and never ask which backend they
-have. `BACKEND_MEMBERS` lists the members (tests check both backends against it).
+member of `Backend` (its constructor: ``Backend(scenario, collisions="all")``); the closed loop
+(`epgsim.closedloop`, `epgsim.branching`), data generation (`epgsim.data.episodes`) and the
+benchmarks use nothing else, and never ask which backend they have. To add one: implement the
+class, name it in `epgsim.sim.BACKENDS`, and add its name to the values of the scenario
+schema's ``backend`` field (`epgsim.scenario`). `BACKEND_MEMBERS` lists the members (tests
+check both backends against it). Benchmarks of SUMO's own noise (`epgsim bench noise`) also use
+`SumoBackend.reseeded`, which is not part of the contract.
 """
 
 from __future__ import annotations
@@ -52,6 +56,15 @@ class Backend(Protocol):
     #: it changes no motion and may be set at any time (a branch inherits it). A backend may
     #: hold more: highway-env always holds its whole moving window and ignores the value.
     scene_radius_m: float
+
+    #: a directory of this simulation's own files (state files, the closed loop's node sockets),
+    #: None for a backend that keeps none (highway-env)
+    workdir: Path | None
+
+    @staticmethod
+    def warmup_seconds(scenario) -> float:
+        """Seconds of traffic that `reset` simulates before the first Scene (the scenario's
+        ``traffic.warmup_s``, or less where the backend bounds it)."""
 
     @property
     def ego_state(self) -> EgoState:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from epgsim.cli import _predictors
+from epgsim.cli.loop_cmds import loop_predictors
 from epgsim.closedloop import closed_loop
 from epgsim.scenario import load_scenario
 from epgsim.sim import STEP_S
@@ -25,7 +25,7 @@ OUT = Path(__file__).resolve().parents[2] / "results" / "benchmarks" / "braking_
 
 if __name__ == "__main__":
     sc = load_scenario(Path(__file__).with_name("us101_onramp_no_braking.yaml"))
-    res = closed_loop(sc, 103, load_planner(sc.planner, sc), "library", lambda: _predictors(sc), ("epg_mgcn",),
+    res = closed_loop(sc, 103, load_planner(sc.planner, sc), "library", lambda: loop_predictors(sc), ("epg_mgcn",),
                       workers=2)
     out: dict = {"seed": 103, "braking_check": False, "decisions": len(res.decisions)}
     d = next(d for d in res.decisions if abs(d.t_s - 51.0) < 1e-6)

@@ -9,7 +9,7 @@ selectors, about a minute).
 
 import numpy as np
 
-from epgsim.cli import _predictor_loader
+from epgsim.cli.loop_cmds import loop_predictor_loader
 from epgsim.data.tracks import Tracks
 from epgsim.evaluate import safety as S
 from epgsim.closedloop import SELECTORS, closed_loop
@@ -22,7 +22,7 @@ SEED, SELECTOR, FROM_S, TO_S = 101, "epg_mgcn", 51.9, 55.5
 
 def main() -> None:
     sc = load_scenario("scenarios/us101_onramp.yaml")
-    res = closed_loop(sc, SEED, load_planner(sc.planner, sc), "library", _predictor_loader(sc), SELECTORS,
+    res = closed_loop(sc, SEED, load_planner(sc.planner, sc), "library", loop_predictor_loader(sc), SELECTORS,
                       workers=None)
     scenes = res.trajectories[SELECTOR]
     tk = Tracks.from_scenes(scenes, STEP_S)

@@ -11,7 +11,7 @@ from collections import Counter
 import numpy as np
 
 from epgsim.branching import make_runner
-from epgsim.cli import _predictors
+from epgsim.cli.loop_cmds import loop_predictors
 from epgsim.evaluate.safety import COMFORT_BOUNDS, plan_comfort
 from epgsim.closedloop import counterfactual_step, run_backend
 from epgsim.scenario import load_scenario
@@ -33,7 +33,7 @@ def main() -> None:
         first = runner.reset(backend, 101)
         scenes, live = [first.result()], first.handle()
         scenes.extend(runner.advance(live, [KEEP] * 25).result())
-        d = counterfactual_step(live, scenes, sc, load_planner(None, sc), "library", _predictors(sc), runner=runner)
+        d = counterfactual_step(live, scenes, sc, load_planner(None, sc), "library", loop_predictors(sc), runner=runner)
     finally:
         runner.close()
         backend.close()

@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from epgsim.cli import _predictor_loader
+from epgsim.cli.loop_cmds import loop_predictor_loader
 from epgsim.closedloop import SELECTORS, closed_loop
 from epgsim.scenario import load_scenario
 from planners.base import load_planner
@@ -22,7 +22,7 @@ def main(seeds: str, out: str) -> None:
     Path(out).mkdir(parents=True, exist_ok=True)
     for seed in map(int, seeds.split(",")):
         t = time.time()
-        res = closed_loop(sc, seed, load_planner(sc.planner, sc), sc.planner or "library", _predictor_loader(sc),
+        res = closed_loop(sc, seed, load_planner(sc.planner, sc), sc.planner or "library", loop_predictor_loader(sc),
                           SELECTORS, workers=2)
         slim = [dict(t_s=d.t_s, selectors=d.selectors, plan_names=d.plan_names, true=d.true, true_valid=d.true_valid,
                      predicted=d.predicted, history=d.window.history, history_valid=d.window.history_valid,

@@ -15,7 +15,7 @@ one conflict are not independent), the choices that differ between the two check
 import sys
 
 from analyse import sign_p  # this directory's analyse.py
-from epgsim.cli import _predictor_loader
+from epgsim.cli.loop_cmds import loop_predictor_loader
 from epgsim.evaluate import safety as S
 from epgsim.closedloop import SELECTORS, choose, closed_loop
 from epgsim.scenario import load_scenario
@@ -41,7 +41,7 @@ def main(ckpt: str, seeds: str) -> None:
     from epgsim.predict.base import TorchPredictor
 
     sc = load_scenario("scenarios/us101_onramp.yaml")
-    base = _predictor_loader(sc)
+    base = loop_predictor_loader(sc)
 
     def load() -> dict:
         preds = dict(base())

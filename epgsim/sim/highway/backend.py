@@ -64,8 +64,16 @@ class HighwayBackend(TrafficMixin, SceneMixin):
     #: Scenes hold the whole moving window (`WINDOW_BACK_M` behind to `WINDOW_FRONT_M` ahead of
     #: the ego) whatever this is set to: highway-env simulates no more than that
     scene_radius_m = math.inf
+    #: no files of its own
+    workdir = None
 
-    def __init__(self, scenario: Scenario, *, fast_road: bool = True):
+    @staticmethod
+    def warmup_seconds(scenario: Scenario) -> float:
+        """The scenario's warm-up, at most `MAX_WARMUP_S` (the moving window fills quickly)."""
+        return min(scenario.traffic.warmup_s, MAX_WARMUP_S)
+
+    def __init__(self, scenario: Scenario, collisions: str = "all", *, fast_road: bool = True):
+        """``collisions``: accepted for the protocol; highway-env always reports every collision."""
         self.scenario = scenario
         self.fast_road = fast_road
         s = scenario

@@ -67,6 +67,11 @@ class SumoBackend(ReadingMixin):
     #: libsumo holds one simulation per process: a forked child holds the live one, bit for bit
     forks_live = True
 
+    @staticmethod
+    def warmup_seconds(scenario: Scenario) -> float:
+        """The scenario's ``traffic.warmup_s`` in full."""
+        return scenario.traffic.warmup_s
+
     def __init__(self, scenario: Scenario, workdir: str | Path | None = None, collisions: str = "all"):
         """collisions: "all" -- SUMO's collision check reports every collision; "ego" -- only
         the ego's, by epgsim's own footprint check (SUMO's check off: faster, same motion)."""
