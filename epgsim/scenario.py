@@ -19,10 +19,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal
 
-import yaml
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr, ValidationError
 
 from epgsim.core import NEIGHBOUR_LONGITUDINAL_M
+from epgsim.inputs import InputError, load_yaml
 
 
 class ScenarioError(Exception):
@@ -59,7 +59,7 @@ def Range(lo: float, hi: float, kind=float):  # noqa: N802 - reads like a type
 def _pair(v):
     if not isinstance(v, (list, tuple)) or len(v) != 2:
         raise ValueError(f"must be two numbers [lo, hi], got {v!r}")
-    return v
+    return tuple(v)
 
 
 def _ordered(lo_hi: tuple[float, float]) -> tuple[float, float]:
@@ -224,8 +224,11 @@ class Neighbourhood(_Model):
         1, description="... and at most this many lanes left or right of the ego's lane.")
 
 
-PLAN_KINDS = ("keep", "accelerate", "decelerate", "change_left", "change_right", "decelerate_left",
-              "decelerate_right", "accelerate_left", "accelerate_right")
+#: the plan kinds, and the sign of each one's acceleration: +1 speeds up, -1 slows down, 0 holds
+#: the speed (`planners.library.KINDS` has their defaults)
+KIND_SIGN = {"keep": 0, "accelerate": 1, "decelerate": -1, "change_left": 0, "change_right": 0,
+             "decelerate_left": -1, "decelerate_right": -1, "accelerate_left": 1, "accelerate_right": 1}
+PLAN_KINDS = tuple(KIND_SIGN)
 
 
 class PlanSpec(_Model):
@@ -301,7 +304,8 @@ class Predictor(_Model):
     """The trajectory predictor of the closed loop."""
 
     checkpoint: str = Field("default", description="The predictor's checkpoint: `default` (the shipped one) "
-                            "or a path to a checkpoint file.")
+                            "or a path to a checkpoint file (relative to the working directory); "
+                            "`epgsim validate` loads it.")
 
 
 class Output(_Model):
@@ -314,7 +318,10 @@ class Output(_Model):
 class Scenario(_Model):
     """A scenario file (`load_scenario`)."""
 
-    name: str = Field(min_length=1, description="The scenario's name: it names the output folders.")
+    name: str = Field(min_length=1, max_length=80, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$",
+                      description="The scenario's name: it names the output folders, so it is a plain file "
+                      "name: letters, digits, `_`, `-` and `.`, starting with a letter or digit, at most 80 "
+                      "characters.")
     seed: Range(0, 2**31 - 1, int) = Field(0, description="The seed that fixes everything random in a run.")
     duration_s: Range(1.0, 3600.0) = Field(60.0, description="Simulated time after the warm-up, in seconds.")
     backend: Literal["sumo", "highway_env"] = Field(
@@ -333,7 +340,8 @@ class Scenario(_Model):
         "scenario. The module is looked up first relative to the directory of the scenario file, so no "
         "PYTHONPATH is needed: `module.py` beside it, or a dotted path such as `pkg.mod` for `pkg/mod.py`; "
         "then as a normal import (`planners.library`, an installed module). Unset: the plan library with "
-        "`plans`.")
+        "`plans`. A scenario that names a planner runs its code (on `epgsim validate` too, which imports "
+        "and constructs it): use only scenarios whose planner you trust.")
     generation: Generation = Field(Generation(), description="Training-data generation (`epgsim generate` only).")
     predictor: Predictor = Field(Predictor(), description="The trajectory predictor.")
     scoring: Scoring = Field(Scoring(), description="The plan score's options.")
@@ -375,9 +383,12 @@ def _format_loc(loc: tuple) -> str:
     return "".join(parts) or "(top level)"
 
 
-def _format_error(err: dict) -> str:
+def format_validation_error(err: dict) -> str:
+    """One pydantic error as ``field.path: message`` (the project's wording)."""
     loc = _format_loc(err["loc"])
     kind = err["type"]
+    if kind == "string_pattern_mismatch" and loc == "name":
+        return f"{loc}: must be a plain file name (letters, digits, '_', '-', '.'; starting with a letter or digit)"
     if kind == "extra_forbidden":
         return f"{loc}: unknown key"
     if kind == "missing":
@@ -388,6 +399,20 @@ def _format_error(err: dict) -> str:
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
     return f"{loc}: {msg[0].lower() + msg[1:]}"
+
+
+def _kind_contradiction(p: PlanSpec) -> str | None:
+    """Why plan ``p``'s acceleration contradicts its kind, or None: a plan does what its name
+    says (`keep` is the reference of every plan effect, so it holds its speed)."""
+    a, sign = p.accel_mps2, KIND_SIGN[p.kind]
+    if a is None:
+        return None
+    if sign == 0 and a != 0:
+        return f"{a:g} m/s^2 contradicts kind {p.kind!r}, which holds its speed (leave it unset or 0)"
+    if sign * a <= 0 and sign != 0:
+        want = "positive" if sign > 0 else "negative"
+        return f"{a:g} m/s^2 contradicts kind {p.kind!r}: must be {want}"
+    return None
 
 
 def _cross_checks(s: Scenario) -> list[str]:
@@ -409,14 +434,24 @@ def _cross_checks(s: Scenario) -> list[str]:
         errs.append("road.ramp.merge_x_m: the acceleration lane must end at least 50 m before road.length_m")
     if s.ego_start_x_m >= s.road.length_m - 100:
         errs.append("ego.start_x_m: must be at least 100 m before the end of the road")
-    if s.road.bottleneck is not None and s.road.bottleneck.start_x_m >= s.road.length_m:
+    b = s.road.bottleneck
+    if b is not None and b.start_x_m >= s.road.length_m:
         errs.append("road.bottleneck.start_x_m: must lie on the road")
+    elif b is not None and b.start_x_m + b.length_m > s.road.length_m:
+        errs.append(f"road.bottleneck.length_m: the slow zone ends at {b.start_x_m + b.length_m:g} m, beyond the "
+                    f"road's end at {s.road.length_m:g} m")
     names = [p.name for p in s.plans]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         errs.append(f"plans: duplicate plan names {dup}")
     if not s.plans:
         errs.append("plans: at least one plan is needed")
+    elif s.planner is None and "keep" not in names:
+        errs.append("plans: the plan library needs a plan named 'keep' (the reference of every plan effect)")
+    for i, p in enumerate(s.plans):
+        err = _kind_contradiction(p)
+        if err:
+            errs.append(f"plans[{i}].accel_mps2: {err}")
     if s.planner is not None and ":" not in s.planner:
         errs.append("planner: must be 'module:Class'")
     g = s.generation
@@ -431,9 +466,11 @@ def parse_scenario(data: object, path: str | Path = "<scenario>") -> Scenario:
     if not isinstance(data, dict):
         raise ScenarioError(path, ["(top level): must be a mapping of keys to values"])
     try:
-        s = Scenario.model_validate(data)
+        # strict types as JSON has them: no bool or string for a number, no number for a string;
+        # a YAML value JSON has no type for (a date) goes in as its text, for the field to reject
+        s = Scenario.model_validate_json(json.dumps(data, default=str), strict=True)
     except ValidationError as e:
-        raise ScenarioError(path, [_format_error(err) for err in e.errors()]) from None
+        raise ScenarioError(path, [format_validation_error(err) for err in e.errors()]) from None
     errs = _cross_checks(s)
     if errs:
         raise ScenarioError(path, errs)
@@ -445,15 +482,9 @@ def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
     remembers the file's directory (`Scenario.source_dir`: where `planner` modules are found)."""
     p = Path(path)
     try:
-        text = p.read_text()
-    except OSError as e:
-        raise ScenarioError(p, [f"(file): cannot read: {e.strerror}"]) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ScenarioError(p, [f"(file): YAML syntax error{where}: {getattr(e, 'problem', e)}"]) from None
+        data = load_yaml(p)
+    except InputError as e:
+        raise ScenarioError(p, [f"(file): {e.message}"]) from None
     if overrides and isinstance(data, dict):
         data = {**data, **overrides}
     s = parse_scenario(data, p)

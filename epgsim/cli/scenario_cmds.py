@@ -13,19 +13,46 @@ from epgsim.cli.common import _default_out
 from epgsim.scenario import ScenarioError, load_scenario
 
 
+def usable(sc) -> list[str]:
+    """What a valid scenario names but cannot be used, as ``field: message`` lines: a planner
+    that does not import or construct (`planners.base.load_planner`: this runs its code), a
+    checkpoint that does not load."""
+    from epgsim.errors import UserError
+    from planners.base import load_planner
+
+    errs = []
+    if sc.planner is not None:
+        try:
+            load_planner(sc.planner, sc)
+        except UserError as e:
+            errs.append(str(e))
+    if sc.predictor.checkpoint != "default":
+        from epgsim.predict import checkpoint as ck
+
+        try:
+            ck.load(ck.resolve(sc.predictor.checkpoint))
+        except ck.CheckpointError as e:
+            errs.append(f"predictor.checkpoint: {e}")
+    return errs
+
+
 @click.command()
 @click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False))
 def validate(files: tuple[str, ...]) -> int:
-    """Check scenario FILES: `ok` per file, or every error with its field path."""
+    """Check scenario FILES: `ok` per file, or every error with its field path. Also imports the
+    planner a file names (which runs its code) and loads the checkpoint it names."""
     bad = False
     for f in files:
         try:
-            load_scenario(f)
-            click.echo(f"{f}: ok")
+            errors = usable(load_scenario(f))
         except ScenarioError as e:
+            errors = e.errors
+        for line in errors:
+            click.echo(f"{f}: {line}", err=True)
+        if errors:
             bad = True
-            for line in e.errors:
-                click.echo(f"{f}: {line}", err=True)
+        else:
+            click.echo(f"{f}: ok")
     return 2 if bad else 0
 
 

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-STEPS_PER_S = 5
+from epgsim.core import STEP_S
+
+STEPS_PER_S = round(1 / STEP_S)
 HORIZONS_S = (1, 2, 3, 4, 5)
 
 

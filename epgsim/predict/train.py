@@ -9,6 +9,7 @@ carries the training config, the training data's content hash and the validation
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import os
 import time
@@ -17,11 +18,11 @@ from typing import Callable, Literal
 
 import numpy as np
 import torch
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from epgsim.errors import UserError
 from epgsim.evaluate.metrics import STEPS_PER_S
+from epgsim.inputs import load_yaml
 
 #: epg_mgcn_plan_decoder: EPG-MGCN plus epgsim's plan-reading decoders (`ModelConfig.use_plan_decoder`)
 #: epg_mgcn_plan_kind: EPG-MGCN whose plan encoder reads the plan's kind (`ModelConfig.use_plan_kind`)
@@ -80,19 +81,17 @@ class TrainConfig(BaseModel):
 def load_train_config(path: str | None, **overrides) -> TrainConfig:
     data: dict = {}
     if path:
-        try:
-            data = yaml.safe_load(Path(path).read_text()) or {}
-        except (OSError, yaml.YAMLError) as e:
-            raise UserError(f"{path}: cannot read the training config: {e}") from None
+        data = load_yaml(path) or {}  # InputError (a UserError) naming the file
         if not isinstance(data, dict):
             raise UserError(f"{path}: must be a mapping of keys to values")
     data.update({k: v for k, v in overrides.items() if v is not None})
     try:
-        return TrainConfig.model_validate(data)
+        # strict types as JSON has them (no bool for a number), as for scenarios
+        return TrainConfig.model_validate_json(json.dumps(data, default=str), strict=True)
     except ValidationError as e:
-        from epgsim.scenario import _format_error
+        from epgsim.scenario import format_validation_error
 
-        raise UserError("\n".join(f"{path or '<options>'}: {_format_error(err)}" for err in e.errors())) from None
+        raise UserError("\n".join(f"{path or '<options>'}: {format_validation_error(err)}" for err in e.errors())) from None
 
 
 def build_model(cfg: TrainConfig):

@@ -1,0 +1,204 @@
+"""The input boundary (`epgsim.inputs`) and the scenario checks behind it: bad files and bad
+meanings give one message naming the file and the field, never a traceback, a hang or a silent
+wrong value."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from epgsim.errors import UserError
+from epgsim.inputs import MAX_DEPTH, InputError, load_json, load_yaml, read_text
+from epgsim.predict.train import load_train_config
+from epgsim.scenario import ScenarioError, load_scenario, parse_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+BASE = yaml.safe_load((ROOT / "scenarios" / "us101_onramp.yaml").read_text())
+
+
+def _errors(tmp_path: Path, text: str | bytes) -> list[str]:
+    f = tmp_path / "s.yaml"
+    f.write_bytes(text if isinstance(text, bytes) else text.encode())
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(f)
+    return e.value.errors
+
+
+def test_binary_bytes_and_nul_bytes(tmp_path):
+    assert _errors(tmp_path, b"\xff\xfename: x\n") == ["(file): not UTF-8 text (byte 0)"]
+    assert _errors(tmp_path, "name: a\x00b\n") == ["(file): not text: a NUL byte at character 7"]
+
+
+def test_too_large_file(tmp_path):
+    f = tmp_path / "big.yaml"
+    f.write_text("# " + "x" * 100 + "\n")
+    with pytest.raises(InputError, match=r"too large \(103 bytes; at most 50\)"):
+        read_text(f, max_bytes=50)
+
+
+def test_missing_file_and_directory(tmp_path):
+    with pytest.raises(InputError, match="no such file"):
+        read_text(tmp_path / "none.yaml")
+    with pytest.raises(InputError, match="not a regular file"):
+        read_text(tmp_path)
+
+
+def test_duplicate_keys_name_both_lines(tmp_path):
+    assert _errors(tmp_path, "name: a\nseed: 1\nseed: 2\nbackend: sumo\n") == [
+        "(file): YAML error at line 3, column 1: duplicate key 'seed' (also at line 2)"]
+    nested = "name: a\nbackend: sumo\nego:\n  lane: 1\n  lane: 3\n"
+    assert _errors(tmp_path, nested) == ["(file): YAML error at line 5, column 3: duplicate key 'lane' (also at line 4)"]
+
+
+def test_deep_nesting_is_bounded(tmp_path):
+    ok = "a: " + "[" * (MAX_DEPTH - 1) + "]" * (MAX_DEPTH - 1) + "\n"  # the mapping is the first level
+    assert load_yaml_text(tmp_path, ok) == {"a": _nested(MAX_DEPTH - 2)}
+    too_deep = "a: " + "[" * MAX_DEPTH + "]" * MAX_DEPTH + "\n"
+    at = f"(file): YAML error at line 1, column {3 + MAX_DEPTH}: nested deeper than {MAX_DEPTH} levels"
+    assert _errors(tmp_path, too_deep) == [at]
+    # far past Python's recursion limit: the same message, no RecursionError
+    assert _errors(tmp_path, "a: " + "[" * 5000 + "]" * 5000 + "\n") == [at]
+
+
+def _nested(n: int) -> list:
+    out: list = []
+    for _ in range(n):
+        out = [out]
+    return out
+
+
+def load_yaml_text(tmp_path: Path, text: str):
+    f = tmp_path / "t.yaml"
+    f.write_text(text)
+    return load_yaml(f)
+
+
+def test_alias_bomb_is_refused_quickly_without_printing_its_value(tmp_path):
+    levels = ["a: &a [" + ",".join(['"lol"'] * 9) + "]"]
+    for i, name in enumerate("bcdefghi"):
+        prev = "abcdefghi"[i]
+        levels.append(f"{name}: &{name} [" + ",".join([f"*{prev}"] * 9) + "]")
+    text = "\n".join(levels) + "\ngeneration:\n  imperfection_range: *i\n"
+    assert len(text) < 2500  # 9^9 strings once expanded
+    t0 = time.perf_counter()
+    errs = _errors(tmp_path, text)
+    assert time.perf_counter() - t0 < 5.0
+    assert errs == ["(file): YAML error: more than 100,000 values once its aliases are expanded"]
+    many = "a: &a 1\nb: [" + ", ".join(["*a"] * 101) + "]\n"
+    assert _errors(tmp_path, many) == ["(file): YAML error at line 2, column 405: more than 100 aliases"]
+
+
+def test_strict_types(tmp_path):
+    def errs(**changes):
+        with pytest.raises(ScenarioError) as e:
+            parse_scenario({**BASE, **changes})
+        return e.value.errors
+
+    assert errs(road={**BASE["road"], "lanes": True}) == ["road.lanes: input should be a valid integer"]
+    assert errs(seed="5") == ["seed: input should be a valid integer"]
+    assert errs(seed=3.0) == ["seed: input should be a valid integer"]
+    assert errs(duration_s=True) == ["duration_s: input should be a valid number"]
+    # an int where a float is meant, and a list for a pair, are fine
+    s = parse_scenario({**BASE, "duration_s": 30, "generation": {"imperfection_range": [0.2, 0.7]}})
+    assert s.duration_s == 30.0 and s.generation.imperfection_range == (0.2, 0.7)
+
+
+@pytest.mark.parametrize("name", ["../escaped", "a/b", "a\x00b", ".hidden", "x" * 81, "with space"])
+def test_unsafe_names_are_refused(name):
+    with pytest.raises(ScenarioError) as e:
+        parse_scenario({**BASE, "name": name})
+    assert len(e.value.errors) == 1 and e.value.errors[0].startswith("name: ")
+
+
+def test_plans_do_what_their_kind_says():
+    def errs(plans):
+        with pytest.raises(ScenarioError) as e:
+            parse_scenario({**BASE, "plans": plans})
+        return e.value.errors
+
+    keep = {"name": "keep", "kind": "keep"}
+    assert errs([{**keep, "accel_mps2": 3.5}]) == [
+        "plans[0].accel_mps2: 3.5 m/s^2 contradicts kind 'keep', which holds its speed (leave it unset or 0)"]
+    assert errs([keep, {"name": "a", "kind": "accelerate", "accel_mps2": -4.0}]) == [
+        "plans[1].accel_mps2: -4 m/s^2 contradicts kind 'accelerate': must be positive"]
+    assert errs([keep, {"name": "d", "kind": "decelerate_left", "accel_mps2": 2.0}]) == [
+        "plans[1].accel_mps2: 2 m/s^2 contradicts kind 'decelerate_left': must be negative"]
+    assert errs([{"name": "d", "kind": "decelerate"}]) == [
+        "plans: the plan library needs a plan named 'keep' (the reference of every plan effect)"]
+    parse_scenario({**BASE, "plans": [keep, {"name": "d", "kind": "decelerate", "accel_mps2": -3.0}]})
+    # a user planner proposes its own plans: the library's list may lack keep
+    parse_scenario({**BASE, "planner": "planners.library:X", "plans": [{"name": "d", "kind": "decelerate"}]})
+
+
+def test_bottleneck_must_end_on_the_road():
+    road = {**BASE["road"], "length_m": 2000.0, "bottleneck": {"start_x_m": 1900.0, "length_m": 200.0}}
+    with pytest.raises(ScenarioError) as e:
+        parse_scenario({**BASE, "road": road})
+    assert e.value.errors == ["road.bottleneck.length_m: the slow zone ends at 2100 m, beyond the road's end at 2000 m"]
+
+
+def test_training_config_through_the_boundary(tmp_path):
+    f = tmp_path / "t.yaml"
+    f.write_text("epochs: 2\nepochs: 3\n")
+    with pytest.raises(InputError, match="duplicate key 'epochs'"):
+        load_train_config(str(f))
+    f.write_bytes(b"\x89PNG\r\n")
+    with pytest.raises(InputError, match="not UTF-8 text"):
+        load_train_config(str(f))
+    f.write_text("epochs: true\n")
+    with pytest.raises(UserError, match="epochs: input should be a valid integer"):
+        load_train_config(str(f))
+    assert load_train_config(None, epochs=2).epochs == 2
+
+
+def test_json_boundary(tmp_path):
+    f = tmp_path / "m.json"
+    f.write_text('{"a": 1, "a": 2}')
+    with pytest.raises(InputError, match="duplicate key 'a'"):
+        load_json(f)
+    f.write_text('{"a": NaN}')
+    with pytest.raises(InputError, match="not standard JSON: NaN"):
+        load_json(f)
+    f.write_text("[" * (MAX_DEPTH + 1) + "]" * (MAX_DEPTH + 1))
+    with pytest.raises(InputError, match="nested deeper"):
+        load_json(f)
+    f.write_text('{"a": [1, 2.5, "x"]}')
+    assert load_json(f) == {"a": [1, 2.5, "x"]}
+
+
+def test_yaml_loads_what_safe_load_loads():
+    for f in sorted((ROOT / "scenarios").glob("*.yaml")) + sorted((ROOT / "configs").glob("*.yaml")):
+        assert load_yaml(f) == yaml.safe_load(f.read_text()), f
+
+
+def _validate(*files) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "epgsim.cli", "validate", *map(str, files)], capture_output=True,
+                          text=True, cwd=ROOT)
+
+
+@pytest.mark.slow
+def test_validate_checks_the_planner_and_the_checkpoint(tmp_path):
+    planner = tmp_path / "p.yaml"
+    planner.write_text(yaml.safe_dump({**BASE, "planner": "nosuchmodule:Planner"}))
+    ckpt = tmp_path / "c.yaml"
+    ckpt.write_text(yaml.safe_dump({**BASE, "predictor": {"checkpoint": str(tmp_path / "missing.pt")}}))
+    out = _validate(planner, ckpt, ROOT / "scenarios" / "us101_onramp.yaml")
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 2
+    assert lines[0].startswith(f"{planner}: planner: cannot import module 'nosuchmodule'")
+    assert lines[1] == f"{ckpt}: predictor.checkpoint: {tmp_path / 'missing.pt'}: no such checkpoint file"
+    assert out.stdout.strip() == f"{ROOT / 'scenarios' / 'us101_onramp.yaml'}: ok"
+
+
+def test_validate_gives_one_message_for_a_binary_file(tmp_path):
+    f = tmp_path / "b.yaml"
+    f.write_bytes(bytes(range(256)))
+    out = _validate(f)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert out.stderr.strip() == f"{f}: (file): not UTF-8 text (byte 128)"
