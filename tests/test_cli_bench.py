@@ -92,21 +92,39 @@ def test_bench_noise_passes_the_seed_list_and_prints_its_summary(tmp_path, capsy
 def test_tables_writes_the_accuracy_tables_of_dir(tmp_path, capsys, monkeypatch):
     import epgsim.predict.tables as T
 
-    dirs = []
+    calls = []
 
-    def write(d):
-        dirs.append(d)
+    def write(d, sections):
+        calls.append((d, sections))
         return d / "accuracy.md", d / "accuracy.json"
 
     monkeypatch.setattr(T, "write_accuracy_tables", write)
     rc, stdout, _ = _run(["tables"], capsys)
-    assert rc == 0 and str(dirs[-1]) == "results/benchmarks"
+    assert rc == 0 and [str(p) for p in calls[-1]] == ["results/benchmarks", "configs/accuracy_tables.yaml"]
     assert stdout == "wrote results/benchmarks/accuracy.md, results/benchmarks/accuracy.json\n"
-    rc, _, _ = _run(["tables", str(tmp_path)], capsys)
-    assert rc == 0 and dirs[-1] == tmp_path
+    rc, _, _ = _run(["tables", str(tmp_path), "--sections", str(tmp_path / "s.yaml")], capsys)
+    assert rc == 0 and calls[-1] == (tmp_path, tmp_path / "s.yaml")
 
 
-def test_tables_without_a_sections_file_is_one_error(tmp_path, capsys):
-    rc, stdout, err = _run(["tables", str(tmp_path)], capsys)
+def test_tables_default_sections_file_is_the_projects():
+    """`--sections`' default, relative to the repository root as DIR's default is, exists there."""
+    from pathlib import Path
+
+    from epgsim.predict.tables import DEFAULT_SECTIONS, load_sections
+
+    root = Path(__file__).resolve().parents[1]
+    assert str(DEFAULT_SECTIONS) == "configs/accuracy_tables.yaml"
+    assert load_sections(root / DEFAULT_SECTIONS).rows
+
+
+@pytest.mark.parametrize("content", [None, "rows: [cv\n", "rows: []\n", "- a list\n", "dir"])
+def test_tables_with_a_missing_or_bad_sections_file_is_one_error(tmp_path, capsys, content):
+    sections = tmp_path / "sections.yaml"
+    if content == "dir":
+        sections.mkdir()
+    elif content is not None:
+        sections.write_text(content)
+    rc, stdout, err = _run(["tables", str(tmp_path), "--sections", str(sections)], capsys)
     assert rc == 2 and stdout == "" and "Traceback" not in err
-    assert err.startswith(f"error: {tmp_path / 'accuracy_sections.yaml'}: ") and len(err.strip().splitlines()) == 1
+    assert err.startswith(f"error: {sections}: ") and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "accuracy.md").exists()

@@ -342,8 +342,9 @@ def test_accuracy_sections_merge_the_reports_of_one_test_set(tmp_path):
 
 
 def test_accuracy_tables_show_what_the_sections_file_lists(tmp_path):
-    """`write_accuracy_tables`: the sections, rows and titles come from accuracy_sections.yaml;
-    a section whose file is missing is left out; a bad sections file names the file and field."""
+    """`write_accuracy_tables`: the sections, rows and titles come from the sections file (its
+    eval files relative to DIR); a section whose file is missing is left out; a bad sections file
+    names the file and field."""
     from epgsim.errors import UserError
     from epgsim.predict.tables import write_accuracy_tables
 
@@ -354,21 +355,44 @@ def test_accuracy_tables_show_what_the_sections_file_lists(tmp_path):
     (tmp_path / "eval_a.json").write_text(json.dumps(
         {"windows": 10, "windows_planned": 0, "models": {"cv": model(2.0), "epg_mgcn": model(1.0), "other": model(9.0)}}))
     (tmp_path / "eval_abl.json").write_text(json.dumps({"windows": 10, "models": {"A2": model(1.5), "A1": model(1.6)}}))
-    (tmp_path / "accuracy_sections.yaml").write_text(
+    sections = tmp_path / "config" / "tables.yaml"
+    sections.parent.mkdir()
+    sections.write_text(
         "intro: Some words.\nrows: [epg_mgcn, cv]\ncomponents: {A1: base, A2: more}\n"
         "test_sets:\n  - {key: set_a, title: The A set, files: [eval_a.json]}\n"
         "  - {key: gone, title: Missing, files: [eval_missing.json]}\n"
         "ablations:\n  - {key: abl, title: The ablation, file: eval_abl.json}\n")
-    md, js = write_accuracy_tables(tmp_path)
+    md, js = write_accuracy_tables(tmp_path, sections=sections)
     text, out = md.read_text(), json.loads(js.read_text())
-    assert (md.name, js.name) == ("accuracy.md", "accuracy.json")
+    assert (md, js) == (tmp_path / "accuracy.md", tmp_path / "accuracy.json")
+    assert f"--sections {sections.as_posix()}`" in text.splitlines()[2]
     assert "Some words." in text and "## The A set" in text and "Missing" not in text
     assert text.index("| epg_mgcn | 1.000") < text.index("| cv | 2.000") and "other" not in text
     assert "EPG-MGCN / CV: ADE 0.500" in text and text.index("| A1 | base |") < text.index("| A2 | more |")
     assert set(out) == {"set_a", "abl"} and list(out["set_a"]["models"]) == ["cv", "epg_mgcn"]  # sorted keys
-    (tmp_path / "accuracy_sections.yaml").write_text("rows: [cv]\ntest_sets: [{key: a, files: [eval_a.json]}]\n")
-    with pytest.raises(UserError, match=r"accuracy_sections.yaml: test_sets\[0\]\.title: required"):
-        write_accuracy_tables(tmp_path)
+    sections.write_text("rows: [cv]\ntest_sets: [{key: a, files: [eval_a.json]}]\n")
+    with pytest.raises(UserError, match=r"tables.yaml: test_sets\[0\]\.title: required"):
+        write_accuracy_tables(tmp_path, sections=sections)
+    with pytest.raises(UserError, match=r"missing.yaml: cannot read"):
+        write_accuracy_tables(tmp_path, sections=tmp_path / "missing.yaml")
+
+
+def test_tables_module_table_takes_dir_and_sections(tmp_path, capsys):
+    """``python -m epgsim.predict.tables table DIR --sections FILE``: as `epgsim tables`; a
+    missing or bad sections file is one message naming it, exit 2."""
+    from epgsim.predict.tables import main
+
+    (tmp_path / "eval_a.json").write_text(json.dumps({"windows": 3, "windows_planned": 0, "models": {}}))
+    sections = tmp_path / "s.yaml"
+    sections.write_text("rows: [cv]\ntest_sets: [{key: a, title: A, files: [eval_a.json]}]\n")
+    main(["table", str(tmp_path), "--sections", str(sections)])
+    assert capsys.readouterr().out.split() == [str(tmp_path / "accuracy.md"), str(tmp_path / "accuracy.json")]
+    assert json.loads((tmp_path / "accuracy.json").read_text()) == {"a": {"windows": 3, "windows_planned": 0, "models": {}}}
+    for bad in (tmp_path / "missing.yaml", tmp_path / "eval_a.json"):
+        with pytest.raises(SystemExit) as e:
+            main(["table", str(tmp_path), "--sections", str(bad)])
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and err.startswith(f"error: {bad}: ") and len(err.strip().splitlines()) == 1
 
 
 def test_subsample_episodes_keeps_whole_episodes():

@@ -73,12 +73,15 @@ def eval_cmd(checkpoints, data, json_out, plots, max_windows) -> int:
 
 @click.command()
 @click.argument("directory", metavar="[DIR]", type=click.Path(file_okay=False), default="results/benchmarks")
-def tables(directory: str) -> int:
+@click.option("--sections", metavar="FILE", default="configs/accuracy_tables.yaml", show_default=True,
+              help="the YAML of the sections, rows, titles and eval files of DIR the tables show")
+def tables(directory: str, sections: str) -> int:
     """Write DIR/accuracy.md and DIR/accuracy.json, the accuracy tables of the `epgsim eval`
-    reports that DIR/accuracy_sections.yaml names (default DIR: results/benchmarks)."""
+    reports of DIR that the sections file names (default DIR: results/benchmarks; both paths
+    relative to the current directory)."""
     from epgsim.predict.tables import write_accuracy_tables
 
-    md, js = write_accuracy_tables(Path(directory))
+    md, js = write_accuracy_tables(Path(directory), sections=Path(sections))
     click.echo(f"wrote {md}, {js}")
     return 0
 

@@ -1,13 +1,14 @@
 """The accuracy tables (accuracy.md, accuracy.json) of a directory of `epgsim eval` reports,
 and the training record of a checkpoint (``python -m epgsim.predict.tables``).
 
-What the tables show is data, not code: ``DIR/accuracy_sections.yaml`` (`SECTIONS_FILE`) lists
-the sections, their titles, the eval JSON files each reads, the rows and the text above them
-(`Sections`); `write_accuracy_tables` reads it and the files it names and writes
-DIR/accuracy.md and DIR/accuracy.json.
+What the tables show is data, not code: a sections file (the project's:
+configs/accuracy_tables.yaml, `DEFAULT_SECTIONS`) lists the sections, their titles, the eval JSON
+files of DIR each reads, the rows and the text above them (`Sections`); `write_accuracy_tables`
+reads it and the files it names and writes DIR/accuracy.md and DIR/accuracy.json.
 
-``table DIR``: `write_accuracy_tables` (`epgsim tables DIR` does the same; results/benchmarks is
-the project's DIR).
+``table [DIR] [--sections FILE]``: `write_accuracy_tables` (`epgsim tables` does the same; DIR
+defaults to results/benchmarks, FILE to configs/accuracy_tables.yaml, both relative to the
+current directory).
 ``split-ngsim SRC DST``: the distinct NGSIM files of SRC (byte-identical copies dropped),
 sorted by name, alternately into DST/finetune and DST/test (and all of them into DST/all).
 ``history CKPT``: a checkpoint's training record (epochs, validation ADE, wall time), every
@@ -31,8 +32,11 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from epgsim.errors import UserError
 
-#: the file of a tables directory that says what its tables show (`Sections`)
-SECTIONS_FILE = "accuracy_sections.yaml"
+#: the project's sections file (`Sections`), relative to the current directory as the default
+#: tables directory is (``epgsim tables``, run from the repository root)
+DEFAULT_SECTIONS = Path("configs/accuracy_tables.yaml")
+#: the project's tables directory
+DEFAULT_DIR = Path("results/benchmarks")
 
 
 class _Strict(BaseModel):
@@ -84,10 +88,10 @@ class AblationSection(_Strict):
 
 
 class Sections(_Strict):
-    """``accuracy_sections.yaml``: what accuracy.md shows, in this order: the test-set sections,
-    the plan signals, the fine-tuned ablations, the ablations, and the training record of
-    ``training_checkpoint`` (`epgsim.predict.checkpoint.resolve`: ``default`` is the shipped
-    one; none: no training section). Sections whose files are missing are left out."""
+    """A sections file (configs/accuracy_tables.yaml): what accuracy.md shows, in this order:
+    the test-set sections, the plan signals, the fine-tuned ablations, the ablations, and the
+    training record of ``training_checkpoint`` (`epgsim.predict.checkpoint.resolve`:
+    ``default`` is the shipped one; none: no training section). Sections whose files are missing are left out."""
 
     intro: str = ""  # markdown between the title and the sections
     rows: tuple[str, ...] = Field(min_length=1)  # the models shown, in this order
@@ -100,20 +104,25 @@ class Sections(_Strict):
 
 
 def load_sections(path: str | Path) -> Sections:
-    """Read and validate a sections file; a `UserError` names the file and the field."""
+    """Read and validate a sections file; a one-line `UserError` names the file (and the field
+    or the YAML error's place)."""
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as e:
-        raise UserError(f"{path}: cannot read the accuracy sections: {e}") from None
+    except OSError as e:
+        raise UserError(f"{path}: cannot read the accuracy sections: {e.strerror or e}") from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise UserError(f"{path}: not valid YAML{where}: {getattr(e, 'problem', None) or e}") from None
     if not isinstance(data, dict):
         raise UserError(f"{path}: must be a mapping of keys to values")
     try:
         return Sections.model_validate(data)
     except ValidationError as e:
-        from epgsim.scenario import _format_error
+        from epgsim.scenario import format_validation_error
 
-        raise UserError("\n".join(f"{path}: {_format_error(err)}" for err in e.errors())) from None
+        raise UserError(f"{path}: " + "; ".join(format_validation_error(err) for err in e.errors())) from None
 
 
 def split_ngsim(src: Path, dst: Path) -> None:
@@ -180,16 +189,21 @@ def _merged(d: Path, names: tuple[str, ...]) -> dict | None:
     return out
 
 
-def write_accuracy_tables(directory: Path) -> tuple[Path, Path]:
-    """DIR/accuracy.md and DIR/accuracy.json from DIR/accuracy_sections.yaml (`Sections`) and
-    the eval reports it names (paths relative to DIR). Returns the two paths."""
-    d = Path(directory)
-    spec = load_sections(d / SECTIONS_FILE)
+def write_accuracy_tables(directory: str | Path = DEFAULT_DIR,
+                          sections: str | Path = DEFAULT_SECTIONS) -> tuple[Path, Path]:
+    """DIR/accuracy.md and DIR/accuracy.json from the sections file ``sections`` (`Sections`;
+    default configs/accuracy_tables.yaml, relative to the current directory) and the eval
+    reports of DIR it names (paths relative to DIR). Returns the two paths. A missing or bad
+    sections file, or a DIR that is not a directory: a `UserError` naming it."""
+    d, sections = Path(directory), Path(sections)
+    spec = load_sections(sections)
+    if not d.is_dir():
+        raise UserError(f"{d}: not a directory")
     rows_of = spec.rows
     out: dict = {}
     md = ["# Prediction accuracy", "",
-          f"Generated by `epgsim tables DIR` (DIR: this file's directory) from `DIR/{SECTIONS_FILE}` and the",
-          "`epgsim eval` JSON files it names; edit those, not this file.", ""]
+          f"Generated by `epgsim tables DIR --sections {sections.as_posix()}` (DIR: this file's directory)",
+          "from that sections file and the `epgsim eval` JSON files in DIR it names; edit those, not this file.", ""]
     if spec.intro.strip():
         md += [*spec.intro.strip().splitlines(), ""]
     for sec in spec.test_sets:
@@ -387,11 +401,18 @@ def main(argv: list[str]) -> None:
     if cmd == "split-ngsim":
         split_ngsim(Path(args[0]), Path(args[1]))
     elif cmd == "table":
+        import argparse
+
+        parser = argparse.ArgumentParser(prog="python -m epgsim.predict.tables table")
+        parser.add_argument("directory", nargs="?", default=str(DEFAULT_DIR), metavar="DIR")
+        parser.add_argument("--sections", default=str(DEFAULT_SECTIONS), metavar="FILE")
+        ns = parser.parse_args(args)  # a usage error: exit 2
         try:
-            for p in write_accuracy_tables(Path(args[0])):
+            for p in write_accuracy_tables(ns.directory, sections=ns.sections):
                 print(p)
         except UserError as e:
-            raise SystemExit(str(e)) from None
+            print(f"error: {e}", file=sys.stderr)
+            raise SystemExit(2) from None
     elif cmd == "history":  # every stage, first trained first
         from epgsim.predict.checkpoint import load
 

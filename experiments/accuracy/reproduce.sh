@@ -71,7 +71,7 @@ epgsim eval --data data/ngsim_dev/test --checkpoint epg_mgcn=epgsim/checkpoints/
 epgsim run experiments/accuracy/us101_onramp_behind_ft.yaml --out /tmp/run_behind && cp /tmp/run_behind/summary.json $B/exp_behind_finetune_run.json
 
 # v3 (2026-12-14): data from the forking generator, the default checkpoint retrained on them
-# (adopted by the rule in $B/default_v3_adoption_rule.txt)
+# (adopted by the rule in experiments/accuracy/default_v3_adoption_rule.txt)
 epgsim generate scenarios/us101_onramp.yaml --out data/test_us101_v3 --episodes 12 --workers 2 --seed 5000
 epgsim generate scenarios/us101_onramp.yaml --out data/train_us101_v3 --episodes 200 --workers 2 --seed 1000
 epgsim train --data data/train_us101_v3 --config configs/four_epochs.yaml --model epg_mgcn --out $M/epg_mgcn_v3.pt
@@ -82,13 +82,13 @@ epgsim eval --data data/ngsim_dev/test --checkpoint epg_mgcn_v3=$M/epg_mgcn_v3.p
   --json $B/eval_ngsim_v3_2026-12-14_f9b577c.json
 
 # v3, 2026-12-14: the other rows on the v3 data (alone on the machine, both cores, the default's
-# settings), a fifth epoch of the default (rule: $B/default_v3e5_adoption_rule.txt), the ablation
+# settings), a fifth epoch of the default (rule: experiments/accuracy/default_v3e5_adoption_rule.txt), the ablation
 # rows (15,000 windows x 3 epochs, as for v2) and the fine-tuned row; then the tables
 epgsim train --data data/train_us101_v3 --config configs/four_epochs.yaml --model no_plan --out $M/no_plan_v3.pt
 epgsim train --data data/train_us101_v3 --config configs/four_epochs.yaml --model vlstm --out $M/vlstm_v3.pt
 cp $M/epg_mgcn_v3.pt $M/epg_mgcn_v3e5.pt; cp $M/epg_mgcn_v3.pt.state $M/epg_mgcn_v3e5.pt.state
 epgsim train --data data/train_us101_v3 --config configs/four_epochs.yaml --model epg_mgcn --out $M/epg_mgcn_v3e5.pt --resume --epochs 5
-python -m epgsim.predict.tables history $M/epg_mgcn_v3e5.pt  # the record in $B/default_v3e5_outcome.txt
+python -m epgsim.predict.tables history $M/epg_mgcn_v3e5.pt  # the record in experiments/accuracy/default_v3e5_outcome.txt
 for pair in "A1 A2" "A3 A4" "A5 A6"; do
   set -- $pair
   epgsim train --data data/train_us101_v3 --config configs/ablation_and_ngsim_finetune.yaml --model $1 --max-windows 15000 --epochs 3 --out $M/${1}_v3.pt &

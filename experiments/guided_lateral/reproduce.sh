@@ -29,8 +29,9 @@ judge guided_lat10 $D
   gl_b5=$M/guided_lat10_b5.pt > $D/stage1_tuning_breakdown.txt
 .venv/bin/python experiments/plan_effect_breakdown/breakdown.py data/analysis_tune gl=$M/guided_lat10.pt \
   > $D/stage2_tuning_breakdown.txt
-# then the candidate after stage 1 only, under adoption_rule_stage1.txt
-mkdir -p $D/stage1 && cp $D/adoption_rule_stage1.txt $D/stage1/adoption_rule.txt
+# then the candidate after stage 1 only, under adoption_rule_stage1.txt (the judge names its copy
+# $EX/stage1/adoption_rule.txt)
+mkdir -p $D/stage1
 judge guided_lat10_b5 $D/stage1
 # what one training step costs, the default against the candidate, in one run
 .venv/bin/python $EX/step_cost.py data/train_us101_b5 > $D/step_cost.txt

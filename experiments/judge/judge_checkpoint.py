@@ -1,9 +1,10 @@
-"""A candidate checkpoint judged by the plan-kind adoption rule (results/benchmarks/plan_kind/
-adoption_rule.txt; results/benchmarks/branches5/ has the same conditions; where DIR holds
+"""A candidate checkpoint judged by the plan-kind adoption rule (experiments/plan_kind/
+adoption_rule.txt; experiments/branches5/adoption_rule.txt has the same conditions; where DIR holds
 selectors_heldout.json, also the guided-lateral rule's condition (f) on the held-out seeds), from the files its
 experiment's reproduce.sh writes into DIR: eval_synthetic.json and eval_ngsim.json (the
 candidate as NAME beside the default as epg_mgcn) and seeds/ (`epgsim seeds` on 101-105 with the
-candidate); the default's closed loop is results/seeds_default. Prints every condition, and
+candidate); the default's closed loop is results/seeds_default. Prints the rule it judges by
+(experiments/X/adoption_rule.txt for DIR results/benchmarks/X), every condition, and
 beside them (not judged) the other checkpoints of the experiment found in those files (DIR/
 seeds_* closed loops, other models of the eval JSON) and the offline plan-effect error where
 `epgsim eval` gave it. A fine-tune's training time includes its starting checkpoint's.
@@ -41,6 +42,16 @@ def closed_loop(root: Path) -> dict:
             "regret": regret, "ade": ade}
 
 
+def rule_of(d: Path) -> str:
+    """The rule of the experiment whose outputs are in ``d``: results/benchmarks/X's is
+    experiments/X/adoption_rule.txt (the rules are written by hand, so not under results/)."""
+    try:
+        rel = d.resolve().relative_to(RESULTS / "benchmarks")
+    except ValueError:
+        return f"the adoption rule of {d}"
+    return f"experiments/{rel.as_posix()}/adoption_rule.txt"
+
+
 def main(d: str, new: str, ckpt: str) -> None:
     from epgsim.predict.tables import record_wall_s, training_chain
     from epgsim.predict.checkpoint import load as load_checkpoint
@@ -76,7 +87,7 @@ def main(d: str, new: str, ckpt: str) -> None:
                          e[key] <= min(c[key], k[key]), "not more than cv's and keep's"))
         rows.append(("f", f"held-out 111-120: epg_mgcn regret (against cv's; keep's {k['regret']:.4f})", e["regret"],
                      c["regret"], e["regret"] < min(c["regret"], k["regret"]), "lower than cv's and keep's"))
-    print(f"{NEW} against {D}/adoption_rule.txt (written by experiments/judge/judge_checkpoint.py).")
+    print(f"{NEW} against {rule_of(D)} (written by experiments/judge/judge_checkpoint.py).")
     print(f"condition | quantity | {NEW} | default (or bound) | rule | holds")
     for cond, what, new, old, ok, rule in rows:
         print(f"({cond}) | {what} | {new:.4f} | {old:.4f} | {rule} | {'yes' if ok else 'NO'}")

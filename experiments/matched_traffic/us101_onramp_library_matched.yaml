@@ -1,4 +1,4 @@
-# The pair_library set's scenario with the drivers' imperfection drawn from U(0.7, 1.0) per episode (results/benchmarks/matched_traffic/adoption_rule.txt).
+# The pair_library set's scenario with the drivers' imperfection drawn from U(0.7, 1.0) per episode (adoption_rule.txt beside this file).
 # US-101-like freeway (Hollywood Freeway, Los Angeles, as in NGSIM): 5 lanes plus an on-ramp
 # merge with an acceleration lane, moderate congestion held by a downstream bottleneck,
 # mixed classes. The default scenario of `epgsim run` / `make run`.

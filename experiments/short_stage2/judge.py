@@ -6,7 +6,7 @@ once the selected candidate's paired run exists, paired_161-170.txt (selector_po
 
     .venv/bin/python experiments/short_stage2/judge.py > results/benchmarks/short_stage2/outcome.txt
 
-The same rule for another run of snapshots (results/benchmarks/mixed_stage2/plan.txt): its
+The same rule for another run of snapshots (experiments/mixed_stage2/plan.txt): its
 directory, its checkpoint's stem under data/models and its last step as arguments,
 
     .venv/bin/python experiments/short_stage2/judge.py results/benchmarks/mixed_stage2 gm2 1104

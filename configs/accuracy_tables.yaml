@@ -1,6 +1,7 @@
-# What accuracy.md and accuracy.json beside this file show: read by
-# `python -m epgsim.predict.tables table results/benchmarks` (epgsim.predict.tables.Sections).
-# File names are relative to this directory; a section whose files are missing is left out.
+# What results/benchmarks/accuracy.md and accuracy.json show: read by `epgsim tables DIR`
+# (`--sections` defaults to this file; `python -m epgsim.predict.tables table DIR` alike;
+# epgsim.predict.tables.Sections). Written by hand. File names are relative to DIR
+# (results/benchmarks); a section whose files are missing is left out.
 # The test-set sections merge their files in order, a later file's model replacing an earlier
 # one of the same name: the shipped models' sections take V-LSTM from the v3 files and the
 # default and no-plan from their own (results/README.md says which command wrote each file).
