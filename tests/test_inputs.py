@@ -202,3 +202,14 @@ def test_validate_gives_one_message_for_a_binary_file(tmp_path):
     out = _validate(f)
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.strip() == f"{f}: (file): not UTF-8 text (byte 128)"
+
+
+@pytest.mark.parametrize("args", [["run", "scenarios/us101_onramp.yaml", "--seconds", "nan"],
+                                  ["compare", "scenarios/us101_onramp.yaml", "--at", "nan"],
+                                  ["simulate", "scenarios/us101_onramp.yaml", "--seconds", "inf"],
+                                  ["seeds", "scenarios/us101_onramp.yaml", "--seeds", "1", "--out", "/tmp/x",
+                                   "--seconds", "-nan"]])
+def test_non_finite_options_are_refused(args):
+    out = subprocess.run([sys.executable, "-m", "epgsim.cli", *args], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert "Invalid value for '--" in out.stderr and ("finite" in out.stderr or "range" in out.stderr)

@@ -9,7 +9,7 @@ from collections.abc import Callable
 import click
 
 from epgsim.atomic import write_json
-from epgsim.cli.common import _seed_list
+from epgsim.cli.common import FiniteRange, _seed_list
 from epgsim.scenario import load_scenario
 
 #: FILE of the benchmarks that play a scenario, when none is given
@@ -74,7 +74,7 @@ def _seeds(default: str):
 
 
 def _every(default: float, high: float = 60, help: str = "seconds between the compared decisions"):
-    return click.option("--every", "every_s", type=click.FloatRange(0.2, high), default=default, show_default=True,
+    return click.option("--every", "every_s", type=FiniteRange(0.2, high), default=default, show_default=True,
                         help=help)
 
 
@@ -147,7 +147,7 @@ def _reload_summary(r: dict) -> str:
 
 
 @bench_command("reload", "reload_lane_changes.json", _seeds("101,102"),
-               click.option("--seconds", type=click.FloatRange(1, 600), default=30.0, show_default=True),
+               click.option("--seconds", type=FiniteRange(1, 600), default=30.0, show_default=True),
                _every(1.0, high=600,
                       help="seconds between two reloads (1: the closed loop's decisions; 5: the data generator's)"),
                scenario=True, summary=_reload_summary)

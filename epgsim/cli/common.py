@@ -2,10 +2,26 @@
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
+import click
+
 from epgsim.errors import UserError
+
+
+class FiniteRange(click.FloatRange):
+    """`click.FloatRange` that also refuses NaN and infinities (which compare False with any
+    bound, so a plain range lets them through)."""
+
+    name = "float range"
+
+    def convert(self, value, param, ctx):
+        v = super().convert(value, param, ctx)
+        if not math.isfinite(v):
+            self.fail(f"{value!r} is not a finite number.", param, ctx)
+        return v
 
 
 def _default_out(scenario, what: str) -> Path:

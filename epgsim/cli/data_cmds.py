@@ -9,6 +9,7 @@ from pathlib import Path
 import click
 
 from epgsim.atomic import write_json
+from epgsim.cli.common import FiniteRange
 from epgsim.errors import UserError
 from epgsim.scenario import load_scenario
 
@@ -21,7 +22,7 @@ from epgsim.scenario import load_scenario
 @click.option("--workers", type=click.IntRange(1, 512), default=1, show_default=True)
 @click.option("--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True)
 @click.option("--ray-address", default=None, help="address of a running Ray cluster (default: a local instance)")
-@click.option("--duration", type=click.FloatRange(10, 3600), default=None, help="seconds per episode (default: the scenario's duration)")
+@click.option("--duration", type=FiniteRange(10, 3600), default=None, help="seconds per episode (default: the scenario's duration)")
 def generate(file, out, episodes, seed, workers, executor, ray_address, duration) -> int:
     """Generate NGSIM-like training windows from FILE: episodes with drawn ego plans and
     counterfactual branches, sharded, resumable, the same content hash for any worker count."""

@@ -11,7 +11,7 @@ from pathlib import Path
 import click
 
 from epgsim.atomic import write_json
-from epgsim.cli.common import _default_out, _seed_list
+from epgsim.cli.common import FiniteRange, _default_out, _seed_list
 from epgsim.errors import UserError
 from epgsim.scenario import load_scenario
 
@@ -120,7 +120,7 @@ def _closed_loop_to(out_dir: Path, file: str, sc, seed: int, planner, predictors
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="default: results/runs/<scenario>-<time>/")
 @click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None)
-@click.option("--seconds", type=click.FloatRange(5, 3600), default=None, help="overrides the scenario's duration")
+@click.option("--seconds", type=FiniteRange(5, 3600), default=None, help="overrides the scenario's duration")
 @click.option("--workers", type=click.IntRange(1, 64), default=None,
               help="simulation jobs (groups of branches) at once (default: one per core, at most 4; "
                    "the result does not depend on it)")
@@ -165,7 +165,7 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--seeds", required=True, help="comma-separated seeds, e.g. 101,102,103")
 @click.option("--out", type=click.Path(file_okay=False), required=True)
-@click.option("--seconds", type=click.FloatRange(5, 3600), default=None, help="overrides the scenario's duration")
+@click.option("--seconds", type=FiniteRange(5, 3600), default=None, help="overrides the scenario's duration")
 @click.option("--workers", type=click.IntRange(1, 64), default=None,
               help="simulation jobs (groups of branches) at once (default: one per core, at most 4)")
 @_loop_options
@@ -204,7 +204,7 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
 
 @click.command()
 @click.argument("file", type=click.Path(dir_okay=False))
-@click.option("--at", "at_s", type=click.FloatRange(3.0, 3600), required=True, help="decision time [s] (>= 3 s of history)")
+@click.option("--at", "at_s", type=FiniteRange(3.0, 3600), required=True, help="decision time [s] (>= 3 s of history)")
 @click.option("--plans", default=None, help="comma-separated plan names (default: all of the scenario's)")
 @click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None)
 @click.option("--out", type=click.Path(file_okay=False), default=None)

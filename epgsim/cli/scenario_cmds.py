@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from epgsim.atomic import write_json
-from epgsim.cli.common import _default_out
+from epgsim.cli.common import FiniteRange, _default_out
 from epgsim.scenario import ScenarioError, load_scenario
 
 
@@ -58,7 +58,7 @@ def validate(files: tuple[str, ...]) -> int:
 
 @click.command()
 @click.argument("file", type=click.Path(dir_okay=False))
-@click.option("--seconds", type=click.FloatRange(0.2, 3600), default=None, help="simulated time [s] (default: the scenario's duration)")
+@click.option("--seconds", type=FiniteRange(0.2, 3600), default=None, help="simulated time [s] (default: the scenario's duration)")
 @click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None, help="overrides the scenario's seed")
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="output directory")
 def simulate(file: str, seconds: float | None, seed: int | None, out: str | None) -> int:
