@@ -26,6 +26,15 @@ def test_default_recipes_equal_the_checkpoints_record():
 NOT_RECIPES = {"accuracy_tables.yaml"}
 
 
+def test_the_recipes_data_scenarios_validate():
+    from epgsim.scenario import load_scenario
+
+    files = sorted((CONFIGS / "data").glob("*.yaml"))
+    assert [f.name for f in files] == ["us101_onramp_branches5.yaml", "us101_onramp_library.yaml"]
+    for f in files:
+        load_scenario(f)
+
+
 def test_every_recipe_parses():
     files = [f for f in sorted(CONFIGS.glob("*.yaml")) if f.name not in NOT_RECIPES]
     assert len(files) >= 2

@@ -373,7 +373,7 @@ def test_accuracy_tables_show_what_the_sections_file_lists(tmp_path):
     sections.write_text("rows: [cv]\ntest_sets: [{key: a, files: [eval_a.json]}]\n")
     with pytest.raises(UserError, match=r"tables.yaml: test_sets\[0\]\.title: required"):
         write_accuracy_tables(tmp_path, sections=sections)
-    with pytest.raises(UserError, match=r"missing.yaml: cannot read"):
+    with pytest.raises(UserError, match=r"missing.yaml: no such file"):
         write_accuracy_tables(tmp_path, sections=tmp_path / "missing.yaml")
 
 

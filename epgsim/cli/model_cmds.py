@@ -18,9 +18,9 @@ from epgsim.errors import UserError
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="checkpoint to write")
 @click.option("--model", default=None, help="epg_mgcn | epg_mgcn_plan_decoder | epg_mgcn_plan_kind | no_plan | vlstm | "
               "A1..A6 (overrides the config; model settings such as lateral_scale go in --config)")
-@click.option("--epochs", type=int, default=None, help="overrides the config")
-@click.option("--max-windows", type=int, default=None, help="deterministic subsample of the data")
-@click.option("--seed", type=int, default=None)
+@click.option("--epochs", type=click.IntRange(1, 1000), default=None, help="overrides the config")
+@click.option("--max-windows", type=click.IntRange(1), default=None, help="deterministic subsample of the data")
+@click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None)
 @click.option("--resume", is_flag=True, help="continue from OUT and OUT.state")
 @click.option("--init", "init_ckpt", default=None, help="start from this checkpoint's weights (fine-tuning)")
 def train(data, config_file, out, model, epochs, max_windows, seed, resume, init_ckpt) -> int:
@@ -40,7 +40,7 @@ def train(data, config_file, out, model, epochs, max_windows, seed, resume, init
 @click.option("--data", required=True, type=click.Path(exists=True), help="generated dataset directory or NGSIM CSV")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), default=None)
 @click.option("--plots", type=click.Path(file_okay=False), default=None, help="directory for the error-versus-horizon PNG")
-@click.option("--max-windows", type=int, default=None, help="deterministic subsample of the data")
+@click.option("--max-windows", type=click.IntRange(1), default=None, help="deterministic subsample of the data")
 def eval_cmd(checkpoints, data, json_out, plots, max_windows) -> int:
     """ADE, FDE and RMSE at 1-5 s of the checkpoint(s) and constant velocity, side by side."""
     from epgsim.data.dataset import open_windows

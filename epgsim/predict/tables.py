@@ -27,10 +27,10 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from epgsim.errors import UserError
+from epgsim.inputs import load_yaml
 
 #: the project's sections file (`Sections`), relative to the current directory as the default
 #: tables directory is (``epgsim tables``, run from the repository root)
@@ -107,14 +107,7 @@ def load_sections(path: str | Path) -> Sections:
     """Read and validate a sections file; a one-line `UserError` names the file (and the field
     or the YAML error's place)."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as e:
-        raise UserError(f"{path}: cannot read the accuracy sections: {e.strerror or e}") from None
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise UserError(f"{path}: not valid YAML{where}: {getattr(e, 'problem', None) or e}") from None
+    data = load_yaml(path)  # `epgsim.inputs.InputError`, a UserError naming the file
     if not isinstance(data, dict):
         raise UserError(f"{path}: must be a mapping of keys to values")
     try:

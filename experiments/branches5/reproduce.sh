@@ -4,7 +4,7 @@
 # (experiments/accuracy/reproduce.sh makes them).
 set -euo pipefail
 E=.venv/bin/epgsim; D=results/benchmarks/branches5; M=data/models; EX=experiments/branches5
-$E generate $EX/us101_onramp_branches5.yaml --out data/train_us101_b5 --episodes 200 --workers 2 --seed 1000
+$E generate configs/data/us101_onramp_branches5.yaml --out data/train_us101_b5 --episodes 200 --workers 2 --seed 1000
 $E train --data data/train_us101_b5 --config configs/four_epochs.yaml --model epg_mgcn --out $M/epg_mgcn_b5.pt
 $E eval --data data/test_us101_v3 --checkpoint epg_mgcn_b5=$M/epg_mgcn_b5.pt \
   --checkpoint epg_mgcn=epgsim/checkpoints/default.pt --json $D/eval_synthetic.json

@@ -7,7 +7,7 @@
 # (pair_loss: `git show 90fc8bc:results/seeds_default/...`; pair_library: the pair_loss default's).
 set -euo pipefail
 E=.venv/bin/epgsim; D=results/benchmarks/pair_library; M=data/models; EX=experiments/pair_library
-$E generate $EX/us101_onramp_library.yaml --out data/train_us101_lib --episodes 200 --workers 2 --seed 1000
+$E generate configs/data/us101_onramp_library.yaml --out data/train_us101_lib --episodes 200 --workers 2 --seed 1000
 $E train --data data/train_us101_lib --config experiments/pair_loss/train_pair.yaml --model epg_mgcn \
   --init $M/epg_mgcn_b5.pt --out $M/epg_mgcn_pair_lib.pt
 for S in synthetic:data/test_us101_v3 ngsim:data/ngsim_dev/test; do
