@@ -7,6 +7,7 @@ fsync of the directory: an interrupted write leaves the old file or none, never 
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -48,6 +49,20 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
     return write_bytes(path, text.encode())
 
 
+def json_safe(value):
+    """``value`` with every NaN and infinity (a metric with no data, an unbounded time to
+    collision) as None, recursively through dicts, lists and tuples: standard JSON has neither,
+    and parsers other than Python's reject the bare ``NaN`` Python writes."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
+
+
 def write_json(path: str | os.PathLike, payload: dict) -> Path:
-    """Sorted keys, 2-space indent, a final newline: the same payload gives the same bytes."""
-    return write_text(path, json.dumps(payload, indent=2, sort_keys=True) + "\n")
+    """Standard JSON (NaN and infinities as null, `json_safe`), sorted keys, 2-space indent, a
+    final newline: the same payload gives the same bytes, and any JSON parser reads them."""
+    return write_text(path, json.dumps(json_safe(payload), indent=2, sort_keys=True, allow_nan=False) + "\n")

@@ -213,3 +213,16 @@ def test_non_finite_options_are_refused(args):
     out = subprocess.run([sys.executable, "-m", "epgsim.cli", *args], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert "Invalid value for '--" in out.stderr and ("finite" in out.stderr or "range" in out.stderr)
+
+
+def test_json_outputs_are_standard_json(tmp_path):
+    import math
+
+    from epgsim.atomic import write_json
+    from epgsim.predict.tables import read_report
+
+    f = write_json(tmp_path / "o.json", {"a": math.nan, "b": [math.inf, 1.5], "c": {"d": -math.inf, "e": 2}})
+    assert "NaN" not in f.read_text() and "Infinity" not in f.read_text()
+    assert load_json(f) == {"a": None, "b": [None, 1.5], "c": {"d": None, "e": 2}}  # the strict reader
+    back = read_report(f)
+    assert math.isnan(back["a"]) and math.isnan(back["b"][0]) and back["b"][1] == 1.5 and back["c"]["e"] == 2

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from epgsim.atomic import write_json, write_text
 from epgsim.errors import UserError
 from epgsim.inputs import load_yaml
 
@@ -169,12 +170,29 @@ def _row(r: dict) -> dict:
             "planned_ade": r["planned"]["ade"], "planned_behind_ade": r["planned_behind"]["ade"]}
 
 
+def _nan_for_null(value):
+    """A report as epgsim wrote it, its nulls (non-finite numbers, `epgsim.atomic.json_safe`)
+    back as NaN, so that the tables show them as "-"."""
+    if value is None:
+        return float("nan")
+    if isinstance(value, dict):
+        return {k: _nan_for_null(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_nan_for_null(v) for v in value]
+    return value
+
+
+def read_report(path: Path) -> dict:
+    """An eval (or plan-signal) report written by epgsim, NaN where it holds null."""
+    return _nan_for_null(json.loads(path.read_text()))
+
+
 def _merged(d: Path, names: tuple[str, ...]) -> dict | None:
     """The eval reports ``names`` of DIR merged (`SetSection`); None if one is missing.
     Reports of different test sets are an error."""
     if not all((d / n).is_file() for n in names):
         return None
-    reps = [json.loads((d / n).read_text()) for n in names]
+    reps = [read_report(d / n) for n in names]
     if len({(r["windows"], r["windows_planned"]) for r in reps}) > 1:
         raise ValueError(f"{', '.join(names)}: not the same test set (window counts differ)")
     out = dict(reps[-1])
@@ -232,7 +250,7 @@ def write_accuracy_tables(directory: str | Path = DEFAULT_DIR,
         f = d / sec.file
         if not f.is_file():
             continue
-        ps = json.loads(f.read_text())
+        ps = read_report(f)
         out[sec.key] = ps
         md += [f"## The plan signal in the {sec.label} synthetic test set", "",
                f"{ps['pairs']} decisions where a natural window and a planned branch share their history: the "
@@ -243,12 +261,12 @@ def write_accuracy_tables(directory: str | Path = DEFAULT_DIR,
         f = d / sec.file
         if not f.is_file():
             continue
-        rep = json.loads(f.read_text())
+        rep = read_report(f)
         ft = sec.finetuned_suffix
         rows = {a: {"zero_shot": _row(rep["models"][a]), "finetuned": _row(rep["models"][f"{a}{ft}"])}
                 for a in spec.components if a in rep["models"] and f"{a}{ft}" in rep["models"]}
         out[sec.key] = {"windows": rep["windows"], "models": rows}
-        extra = [json.loads((d / c.file).read_text())["models"] if (d / c.file).is_file() else {} for c in sec.columns]
+        extra = [read_report(d / c.file)["models"] if (d / c.file).is_file() else {} for c in sec.columns]
         ade = lambda models, a: f"{models[a]['ade']:.3f}" if a in models else "-"  # noqa: E731
         md += [f"## {sec.title}", "", f"`{sec.file}`: {rep['windows']} windows; {sec.text}".rstrip(), "",
                "| row | components | ADE zero-shot | RMSE@5s zero-shot | ADE fine-tuned | RMSE@5s fine-tuned |"
@@ -262,7 +280,7 @@ def write_accuracy_tables(directory: str | Path = DEFAULT_DIR,
         f = d / sec.file
         if not f.is_file():
             continue
-        rep = json.loads(f.read_text())
+        rep = read_report(f)
         rows = {a: _row(rep["models"][a]) for a in spec.components if a in rep["models"]}
         out[sec.key] = {"windows": rep["windows"], "models": rows}
         md += [f"## {sec.title}", "", f"`{sec.file}`.", "",
@@ -273,8 +291,8 @@ def write_accuracy_tables(directory: str | Path = DEFAULT_DIR,
     if spec.training_checkpoint:
         md += _training_section(out, spec.training_checkpoint)
     paths = d / "accuracy.md", d / "accuracy.json"
-    paths[0].write_text("\n".join(md) + "\n")
-    paths[1].write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    write_text(paths[0], "\n".join(md) + "\n")
+    write_json(paths[1], out)
     return paths
 
 
@@ -414,7 +432,7 @@ def main(argv: list[str]) -> None:
     elif cmd == "plan-signal":
         from epgsim.data.dataset import open_windows
 
-        Path(args[1]).write_text(json.dumps(plan_signal(open_windows(args[0])), indent=2, sort_keys=True) + "\n")
+        write_json(Path(args[1]), plan_signal(open_windows(args[0])))
     else:
         raise SystemExit(f"unknown command {cmd!r}")
 
