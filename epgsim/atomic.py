@@ -12,6 +12,41 @@ import os
 import tempfile
 from pathlib import Path
 
+from epgsim.errors import UserError
+
+
+def check_writable_dir(path: str | os.PathLike) -> Path:
+    """``path`` as an output directory, checked BEFORE any work writes into it: it is a
+    directory, or can be created (its nearest existing ancestor is a writable directory).
+    Nothing is created. `UserError` naming the path otherwise."""
+    p = Path(path)
+    if p.exists():
+        if not p.is_dir():
+            raise UserError(f"{p}: exists and is not a directory")
+        base = p
+    else:
+        base = p.parent
+        while not base.exists() and base != base.parent:
+            base = base.parent
+        if not base.is_dir():
+            raise UserError(f"{p}: cannot be created: {base} is a file, not a directory")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise UserError(f"{p}: cannot write there: {base} is not writable")
+    return p
+
+
+def check_writable_file(path: str | os.PathLike) -> Path:
+    """``path`` as an output file, checked before any work: not a directory, and its directory
+    is writable or can be created (`check_writable_dir`)."""
+    p = Path(path)
+    if p.is_dir():
+        raise UserError(f"{p}: is a directory, not a file")
+    try:
+        check_writable_dir(p.parent)
+    except UserError as e:
+        raise UserError(f"{p}: cannot be written ({e})") from None
+    return p
+
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically: a temporary file in the same directory

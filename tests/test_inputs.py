@@ -226,3 +226,35 @@ def test_json_outputs_are_standard_json(tmp_path):
     assert load_json(f) == {"a": None, "b": [None, 1.5], "c": {"d": None, "e": 2}}  # the strict reader
     back = read_report(f)
     assert math.isnan(back["a"]) and math.isnan(back["b"][0]) and back["b"][1] == 1.5 and back["c"]["e"] == 2
+
+
+def test_output_paths_are_checked_before_any_work(tmp_path):
+    from epgsim.atomic import check_writable_dir, check_writable_file
+
+    a_file = tmp_path / "afile"
+    a_file.write_text("x")
+    assert check_writable_dir(tmp_path / "new" / "deeper") == tmp_path / "new" / "deeper"
+    assert not (tmp_path / "new").exists()  # nothing created
+    with pytest.raises(UserError, match="exists and is not a directory"):
+        check_writable_dir(a_file)
+    with pytest.raises(UserError, match="is a file, not a directory"):
+        check_writable_dir(a_file / "sub")
+    with pytest.raises(UserError, match="is a directory, not a file"):
+        check_writable_file(tmp_path)
+    with pytest.raises(UserError, match=r"p.json: cannot be written"):
+        check_writable_file(a_file / "p.json")
+
+
+@pytest.mark.parametrize("args", [["run", "scenarios/us101_onramp.yaml", "--out", "{f}/sub"],
+                                  ["compare", "scenarios/us101_onramp.yaml", "--at", "5", "--out", "{f}/x"],
+                                  ["generate", "scenarios/us101_onramp.yaml", "--out", "{f}/d"],
+                                  ["bench", "predict", "--json", "{f}/p.json"]])
+def test_commands_refuse_an_output_under_a_file_at_once(tmp_path, args):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-m", "epgsim.cli", *[a.format(f=f) for a in args]], capture_output=True,
+                         text=True, cwd=ROOT, timeout=120)
+    assert out.returncode == 2 and "Traceback" not in out.stderr and str(f) in out.stderr
+    assert time.perf_counter() - t0 < 30  # before the simulation or the measurement
+    assert f.read_text() == "x"

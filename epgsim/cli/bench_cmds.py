@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 import click
 
-from epgsim.atomic import write_json
+from epgsim.atomic import check_writable_file, write_json
 from epgsim.cli.common import FiniteRange, _seed_list
 from epgsim.scenario import load_scenario
 
@@ -33,6 +33,7 @@ def bench_command(name: str, json_name: str, *options: Callable, scenario: bool 
 
     def declare(measure: Callable[..., dict]) -> click.Command:
         def command(json_out: str, **params) -> int:
+            check_writable_file(json_out)
             if scenario:
                 load_scenario(params["file"])  # a bad file: one clear error before anything runs
             if steal:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from epgsim.atomic import write_json
+from epgsim.atomic import check_writable_dir, write_json, write_text
 from epgsim.cli.common import FiniteRange
 from epgsim.errors import UserError
 from epgsim.scenario import load_scenario
@@ -30,6 +30,7 @@ def generate(file, out, episodes, seed, workers, executor, ray_address, duration
 
     sc = load_scenario(file, overrides={"duration_s": duration} if duration else None)
     seed = sc.seed if seed is None else seed
+    check_writable_dir(out)
     m = run(sc, file, out, episodes, seed, workers=workers, executor=executor, ray_address=ray_address,
             progress=sys.stderr.isatty())
     kinds = m["counts"]["windows_by_kind"]
@@ -61,9 +62,9 @@ def realism(data: str, reference: str, out: str, episodes: int, seed: int | None
     from epgsim import realism as R
     from epgsim.scenario import Road
 
+    out_dir = check_writable_dir(out)
     real_w = _reference_windows(reference)
     real = R.traffic_samples(real_w, lane_width_m=3.6576)  # NGSIM's 12 ft lanes, as the real files measure them
-    out_dir = Path(out)
     runs: dict[str, list] = {}
     lane_width = Road.model_fields["lane_width_m"].default  # datasets of the default road
     if data.endswith((".yaml", ".yml")):
@@ -90,7 +91,7 @@ def realism(data: str, reference: str, out: str, episodes: int, seed: int | None
         R.plot_distributions(syn, real, sub / "realism.png", f"{label} vs real NGSIM US-101")
     click.echo(R.format_table(reports))
     if len(reports) > 1:
-        (out_dir / "realism.md").write_text(R.format_table(reports, markdown=True) + "\n")
+        write_text(out_dir / "realism.md", R.format_table(reports, markdown=True) + "\n")
     click.echo(f"wrote {out_dir}")
     return 0
 

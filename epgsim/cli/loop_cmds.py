@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from epgsim.atomic import write_json
+from epgsim.atomic import check_writable_dir, write_json
 from epgsim.cli.common import FiniteRange, _default_out, _seed_list
 from epgsim.errors import UserError
 from epgsim.scenario import load_scenario
@@ -137,7 +137,7 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
     sel = _selector_list(selectors, extra_p)
     sc = load_scenario(file, overrides={"duration_s": seconds} if seconds else None)
     seed = sc.seed if seed is None else seed
-    out_dir = Path(out) if out else Path(sc.output.dir) / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out_dir = check_writable_dir(Path(out) if out else Path(sc.output.dir) / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}")
     planner = load_planner(sc.planner, sc)
     result, summ = _closed_loop_to(out_dir, file, sc, seed, planner, loop_predictor_loader(sc, extra_p), workers, "run",
                                    sel)
@@ -182,7 +182,7 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
     sc = load_scenario(file, overrides={"duration_s": seconds} if seconds else None)
     planner = load_planner(sc.planner, sc)
     predictors = loop_predictor_loader(sc, extra_p)
-    out_dir = Path(out)
+    out_dir = check_writable_dir(out)
     summaries = []
     for seed in seed_list:
         _, summ = _closed_loop_to(out_dir / f"seed-{seed}", file, sc, seed, planner, predictors, workers, f"seed {seed}",
@@ -226,6 +226,7 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
     planner = load_planner(sc.planner, sc, names)
     if names and "keep" not in names:
         raise UserError("--plans: must include 'keep' (the reference for plan effects)")
+    out_dir = check_writable_dir(Path(out) if out else _default_out(sc, "compare"))
     predictors = loop_predictors(sc)
     backend = run_backend(sc)
     runner = make_runner(workers, backend_class(sc.backend).forks_live)
@@ -240,7 +241,6 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
     finally:
         runner.close()
         backend.close()
-    out_dir = Path(out) if out else _default_out(sc, "compare")
     F.what_if_figure(d, out_dir / "what_if.png")
     R.write_decisions_csv([d], out_dir / "plans.csv")
     click.echo(R.plans_table(d))

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from epgsim.atomic import write_json
+from epgsim.atomic import check_writable_dir, check_writable_file, write_json
 from epgsim.errors import UserError
 
 
@@ -28,6 +28,7 @@ def train(data, config_file, out, model, epochs, max_windows, seed, resume, init
     from epgsim.predict.train import load_train_config
     from epgsim.predict.train import train as run
 
+    check_writable_file(out)
     cfg = load_train_config(config_file, model=model, epochs=epochs, max_windows=max_windows, seed=seed)
     meta = run(cfg, data, out, resume=resume, progress=sys.stderr.isatty(), log=click.echo, init=init_ckpt)
     click.echo(f"best validation ADE {meta['val']['ade']:.3f} m on {meta['data']['val_windows']} windows; wrote {out}")
@@ -48,6 +49,10 @@ def eval_cmd(checkpoints, data, json_out, plots, max_windows) -> int:
     from epgsim.predict.evaluation import cv_predictor, evaluate, format_table, plot_error_vs_horizon, torch_predictor
     from epgsim.predict.train import subsample
 
+    if json_out:
+        check_writable_file(json_out)
+    if plots:
+        check_writable_dir(plots)
     predictors = {"cv": cv_predictor()}
     for spec in checkpoints:
         name, _, path = spec.rpartition("=")

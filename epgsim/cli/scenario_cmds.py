@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from epgsim.atomic import write_json
+from epgsim.atomic import check_writable_dir, write_json
 from epgsim.cli.common import FiniteRange, _default_out
 from epgsim.scenario import ScenarioError, load_scenario
 
@@ -70,7 +70,7 @@ def simulate(file: str, seconds: float | None, seed: int | None, out: str | None
     sc = load_scenario(file)
     seed = sc.seed if seed is None else seed
     seconds = sc.duration_s if seconds is None else seconds
-    out_dir = Path(out) if out else _default_out(sc, "simulate")
+    out_dir = check_writable_dir(Path(out) if out else _default_out(sc, "simulate"))
     t0 = time.perf_counter()
     res = run_keep(sc, seconds, seed, progress=sys.stderr.isatty())
     wall = time.perf_counter() - t0
