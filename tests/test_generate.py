@@ -191,3 +191,35 @@ def test_shards_of_another_scenario_are_redone(tmp_path, capsys):
     m2 = generate(other, "x.yaml", tmp_path / "d", 3, 11, episode_fn=fake_episode, progress=False)
     assert m2["episodes_resumed"] == 0 and m2["scenario_hash"] != m["scenario_hash"]
     assert "redoing episode 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda m: m.update(episodes=5), "episodes: input should be a valid list"),
+    (lambda m: m["episodes"][0].update(shard=None), "episodes[0].shard: input should be a valid string"),
+    (lambda m: m["episodes"][1].update(shard="../outside.npz"), "episodes[1].shard: string should match pattern"),
+    (lambda m: m["episodes"][1].update(shard="/etc/passwd"), "episodes[1].shard: string should match pattern"),
+    (lambda m: m["episodes"][0].update(windows="3"), "episodes[0].windows: input should be a valid integer"),
+])
+def test_a_damaged_manifest_is_one_message(tmp_path, change, message):
+    from epgsim.data.dataset import open_windows
+
+    _gen(tmp_path / "a", episodes=2)
+    f = tmp_path / "a" / MANIFEST_NAME
+    m = json.loads(f.read_text())
+    change(m)
+    f.write_text(json.dumps(m))
+    with pytest.raises(UserError) as e:
+        open_windows(tmp_path / "a")
+    assert str(e.value).startswith(f"{f}: {message}")
+
+
+def test_a_manifest_with_duplicate_keys_or_nan_is_refused(tmp_path):
+    _gen(tmp_path / "a", episodes=1)
+    f = tmp_path / "a" / MANIFEST_NAME
+    text = f.read_text()
+    f.write_text(text.replace('"content_hash"', '"total_windows": NaN, "content_hash"', 1))
+    with pytest.raises(UserError, match="not a valid manifest .not standard JSON: NaN"):
+        load_manifest(f)
+    f.write_text(text.replace('"content_hash"', '"scenario": "x", "content_hash"', 1))
+    with pytest.raises(UserError, match="duplicate key 'scenario'"):
+        load_manifest(f)

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Callable, Iterator
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
 from epgsim.atomic import write_bytes, write_json
 from epgsim.data.shards import (
@@ -446,31 +447,53 @@ def _manifest(scenario, scenario_path, sc_hash, seed, seeds, done, failed, fn_na
     }
 
 
+class _ManifestEntry(BaseModel):
+    """What readers use of one episode of a manifest (the rest is information)."""
+
+    model_config = ConfigDict(extra="allow", strict=True)
+
+    episode: int = Field(ge=0)
+    shard: str = Field(pattern=r"^shards/episode-[0-9]{6}\.npz$")  # inside the dataset, never ../ or absolute
+    shard_hash: str = Field(min_length=1)
+    windows: int = Field(ge=0)
+
+
+class _Manifest(BaseModel):
+    model_config = ConfigDict(extra="allow", strict=True)
+
+    schema_version: int
+    episodes: list[_ManifestEntry]
+    content_hash: str
+    scenario_hash: str
+    failed: list
+
+
 def load_manifest(path: str | os.PathLike) -> dict:
     """The manifest of a generated dataset: ``path`` is the dataset directory or its
-    manifest.json. UserError if it is missing, not JSON or not an epgsim manifest."""
-    import json
+    manifest.json. Read through `epgsim.inputs.load_json` (standard JSON, no duplicate keys) and
+    checked: what readers use has its type, and every shard path lies inside the dataset
+    (``shards/episode-NNNNNN.npz``). UserError naming the file and the field otherwise."""
+    from pydantic import ValidationError
+
+    from epgsim.inputs import InputError, load_json
+    from epgsim.scenario import format_validation_error
 
     p = Path(path)
     if p.is_dir():
         p = p / MANIFEST_NAME
+    if not p.exists():
+        raise UserError(f"{p}: no dataset manifest (run `epgsim generate` first)")
     try:
-        data = json.loads(p.read_text())
-    except FileNotFoundError:
-        raise UserError(f"{p}: no dataset manifest (run `epgsim generate` first)") from None
-    except OSError as e:
-        raise UserError(f"{p}: cannot read: {e.strerror or e}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise UserError(f"{p}: not a valid manifest (JSON error: {e})") from None
+        data = load_json(p, max_bytes=256 << 20)
+    except InputError as e:
+        raise UserError(f"{p}: not a valid manifest ({e.message})") from None
     if not isinstance(data, dict) or "schema_version" not in data:
         raise UserError(f"{p}: not an epgsim dataset manifest (no schema_version)")
     if data["schema_version"] != MANIFEST_SCHEMA_VERSION:
         raise UserError(f"{p}: manifest schema_version {data['schema_version']!r}; this epgsim reads "
                         f"{MANIFEST_SCHEMA_VERSION}")
-    for key in ("episodes", "content_hash", "scenario_hash", "failed"):
-        if key not in data:
-            raise UserError(f"{p}: manifest has no {key!r}")
-    for e in data["episodes"]:
-        if not isinstance(e, dict) or not {"episode", "shard", "shard_hash", "windows"} <= set(e):
-            raise UserError(f"{p}: manifest episode entry {e!r} lacks shard, shard_hash or windows")
+    try:
+        _Manifest.model_validate(data)
+    except ValidationError as e:
+        raise UserError("\n".join(f"{p}: {format_validation_error(err)}" for err in e.errors()[:5])) from None
     return data
