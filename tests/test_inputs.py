@@ -258,3 +258,52 @@ def test_commands_refuse_an_output_under_a_file_at_once(tmp_path, args):
     assert out.returncode == 2 and "Traceback" not in out.stderr and str(f) in out.stderr
     assert time.perf_counter() - t0 < 30  # before the simulation or the measurement
     assert f.read_text() == "x"
+
+
+def _checkpoint_payload(tmp_path, **changes):
+    import torch
+
+    from epgsim.predict import checkpoint as ck
+
+    payload = torch.load(ck.resolve("default"), weights_only=True)
+    for key, value in changes.items():
+        payload[key] = value
+    f = tmp_path / "c.pt"
+    torch.save(payload, f)
+    return f
+
+
+def test_a_checkpoint_asking_for_a_huge_model_is_refused_before_allocating(tmp_path):
+    import torch
+
+    from epgsim.predict import checkpoint as ck
+
+    cfg = dict(torch.load(ck.resolve("default"), weights_only=True)["config"])
+    f = _checkpoint_payload(tmp_path, config={**cfg, "hidden": 60000})
+    t0 = time.perf_counter()
+    with pytest.raises(ck.CheckpointError, match=r"hidden must be an int in \[1, 512\], got 60000"):
+        ck.load(f)
+    assert time.perf_counter() - t0 < 10
+
+
+@pytest.mark.parametrize("value", [float("nan"), 1e30])
+def test_a_checkpoint_with_damaged_weights_is_refused(tmp_path, value):
+    import torch
+
+    from epgsim.predict import checkpoint as ck
+
+    state = dict(torch.load(ck.resolve("default"), weights_only=True)["state_dict"])
+    name = next(k for k, v in state.items() if v.is_floating_point())
+    state[name] = state[name].clone().fill_(value)
+    with pytest.raises(ck.CheckpointError, match=f"not finite or beyond .*{name}"):
+        ck.load(_checkpoint_payload(tmp_path, state_dict=state))
+
+
+def test_a_predictor_that_returns_nan_says_so():
+    import numpy as np
+
+    from epgsim.predict.base import _finite
+
+    assert _finite(np.zeros((2, 3))).shape == (2, 3)
+    with pytest.raises(FloatingPointError, match="not finite"):
+        _finite(np.array([0.0, np.nan]))

@@ -118,6 +118,14 @@ def plan_kind_kwargs(model, kind) -> dict:
     return {"plan_kind": torch.as_tensor(np.asarray(kind), dtype=torch.float32)}
 
 
+def _finite(futures: np.ndarray) -> np.ndarray:
+    """``futures``, or FloatingPointError if any is not finite: a forecast of NaN would score
+    like no neighbour at all, and the closed loop would choose as if nobody were there."""
+    if not np.isfinite(futures).all():
+        raise FloatingPointError("the predictor returned positions that are not finite")
+    return futures
+
+
 class TorchPredictor:
     """A `Predictor` around a torch model with EPG-MGCN's forward signature
     ``model(history, history_valid, category, agent_mask, plans (B, K, F, 2)) -> (B, K, N, F, 2)``
@@ -139,7 +147,7 @@ class TorchPredictor:
         p = torch.as_tensor(plans[None], dtype=torch.float32, device=self.device)
         with torch.inference_mode():
             out = self.model(t["history"], t["history_valid"], t["category"], t["agent_mask"], p)
-        return out[0].cpu().numpy().astype(np.float64)
+        return _finite(out[0].cpu().numpy().astype(np.float64))
 
     def predict_batch(self, batch: Mapping[str, np.ndarray], plans: np.ndarray,
                       plan_kind: np.ndarray | None = None) -> np.ndarray:
@@ -151,7 +159,7 @@ class TorchPredictor:
         with torch.inference_mode():
             out = self.model(t["history"], t["history_valid"], t["category"], t["agent_mask"], p,
                              **plan_kind_kwargs(self.model, plan_kind))
-        return out.cpu().numpy().astype(np.float64)
+        return _finite(out.cpu().numpy().astype(np.float64))
 
 
 class ConstantVelocityPredictor:

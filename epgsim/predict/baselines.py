@@ -16,7 +16,7 @@ import torch
 from torch import nn
 
 from epgsim.core import N_FUTURE, N_HISTORY, STEP_S
-from epgsim.predict.layers import POS_SCALE_M, VEL_SCALE_MPS
+from epgsim.predict.layers import CONFIG_MAX, POS_SCALE_M, VEL_SCALE_MPS
 
 #: CV filter defaults: white-noise acceleration [m/s^2] and position noise [m] (1 sigma)
 CV_ACCEL_NOISE_MPS2 = 1.0
@@ -101,9 +101,9 @@ class VLSTMConfig:
 
     def __post_init__(self) -> None:
         for name in ("hidden", "history_steps", "future_steps"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-                raise ValueError(f"VLSTMConfig.{name} must be a positive int, got {v!r}")
+            v, top = getattr(self, name), CONFIG_MAX[name]
+            if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= top:
+                raise ValueError(f"VLSTMConfig.{name} must be an int in [1, {top}], got {v!r}")
         if not self.dt_s > 0:
             raise ValueError("VLSTMConfig.dt_s must be > 0")
 

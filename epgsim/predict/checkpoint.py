@@ -87,6 +87,10 @@ def save(path: str | Path, model: torch.nn.Module, config, extra: dict | None = 
     return path
 
 
+#: the largest weight magnitude a checkpoint may hold (the shipped one's is about 1.3)
+MAX_ABS_WEIGHT = 1e4
+
+
 def load(path: str | Path, map_location: str | torch.device = "cpu"):
     """-> (model in eval mode, config, extra). Raises `CheckpointError` for a missing,
     corrupt or truncated file, another format or format version, an unknown model class, a bad
@@ -120,6 +124,11 @@ def load(path: str | Path, map_location: str | torch.device = "cpu"):
         model.load_state_dict(payload["state_dict"], strict=True)
     except (RuntimeError, TypeError, AttributeError) as e:
         raise CheckpointError(path, f"state dict does not fit the config {config!r}: {e}") from e
+    bad = [k for k, v in model.state_dict().items()
+           if v.is_floating_point() and not bool(torch.isfinite(v).all() and v.abs().max() <= MAX_ABS_WEIGHT)]
+    if bad:
+        raise CheckpointError(path, f"weights that are not finite or beyond +/-{MAX_ABS_WEIGHT:g} (a damaged file?): "
+                                    f"{', '.join(bad[:3])}{' ...' if len(bad) > 3 else ''}")
     model.to(map_location).eval()
     return model, config, payload["extra"]
 

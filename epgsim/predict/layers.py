@@ -12,6 +12,11 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+#: the largest sizes a model config may ask for (checked before any tensor is allocated: a
+#: damaged or hostile checkpoint asking for ``hidden: 60000`` is refused, not allocated)
+CONFIG_MAX = {"hidden": 512, "n_blocks": 16, "n_hops": 8, "history_steps": 100, "future_steps": 100,
+              "n_categories": 16}
+
 #: input scaling: positions [m] and velocities [m/s] are divided by these before entering a layer
 POS_SCALE_M = 20.0
 VEL_SCALE_MPS = 10.0

@@ -38,6 +38,7 @@ from torch import nn
 from epgsim.core import N_FUTURE, N_HISTORY, STEP_S
 from epgsim.predict import graphs_torch as gt
 from epgsim.predict.layers import (
+    CONFIG_MAX,
     POS_SCALE_M,
     VEL_SCALE_MPS,
     GraphConvBlock,
@@ -111,9 +112,9 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         for name in ("hidden", "n_blocks", "n_hops", "history_steps", "future_steps", "n_categories"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-                raise ValueError(f"ModelConfig.{name} must be a positive int, got {v!r}")
+            v, top = getattr(self, name), CONFIG_MAX[name]
+            if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= top:
+                raise ValueError(f"ModelConfig.{name} must be an int in [1, {top}], got {v!r}")
         if self.history_steps < 2:
             raise ValueError("ModelConfig.history_steps must be >= 2 (velocities need 2 points)")
         for name in ("dt_s", "distance_threshold_m"):
