@@ -243,3 +243,29 @@ def test_real_us101_file():
     y = tr.xy[..., 1][tr.valid]
     assert 0.0 < y.min() and y.max() < 7 * 12 * FT
     assert np.all(np.abs(tr.heading[tr.valid]) < 0.6)
+
+
+def test_binary_and_nul_files_are_one_message(tmp_path):
+    f = tmp_path / "b.csv"
+    f.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(range(256)))
+    with pytest.raises(NgsimFormatError, match=r"b.csv: not UTF-8 text .*not an NGSIM CSV file"):
+        read_ngsim_file(f)
+    rows = [_row(1, j, 6.0, 100.0 + 5 * j, 15.0, 6.0, 2, 50.0, 1) for j in range(3)]
+    rows[1][5] = "10\x005"
+    with pytest.raises(NgsimFormatError, match=r"b.csv: line 3, column Local_Y: .* is not a finite number"):
+        read_ngsim_file(_write_rows(f, rows))
+
+
+def test_one_timestamp_far_off_is_named_not_allocated(tmp_path):
+    rows = [_row(1, j, 6.0, 100.0 + 5 * j, 15.0, 6.0, 2, 50.0, 1) for j in range(10)]
+    rows[7][3] = 2e11  # Global_Time of frame 7, six years later
+    f = _write_rows(tmp_path / "t.csv", rows)
+    with pytest.raises(NgsimFormatError, match=r"t.csv: line 9, column Global_Time: 2e\+11 ms is .* s after the time "
+                                               r"before it \(at most 60 s\): a value off\?"):
+        read_ngsim_file(f)
+
+
+def test_a_file_in_metres_is_refused(tmp_path):
+    rows = [_row(v, j, 2.0, 30.0 + 1.5 * j + 10 * v, 4.6, 1.9, 2, 15.0, 1) for v in range(3) for j in range(10)]
+    with pytest.raises(NgsimFormatError, match=r"column v_length: the median vehicle is 4.6 long; NGSIM CSV is in feet"):
+        read_ngsim_file(_write_rows(tmp_path / "m.csv", rows))

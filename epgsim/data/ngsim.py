@@ -247,8 +247,10 @@ def read_ngsim_file(path: str | os.PathLike, target_dt_s: float | None = STEP_S,
             f"{path}: line {line_no[r]}, column v_Class: {data['v_Class'][r]:g} is not "
             f"1 (motorcycle), 2 (car) or 3 (truck)"
         )
+    _check_units(path, data, line_no)
     gt = data["Global_Time"]
     times = np.unique(gt)
+    _check_time_gaps(path, data, line_no, times)
     period_ms = float(np.median(np.diff(times))) if times.size > 1 else None
     if period_ms is None:
         period_ms = 1000.0 * (target_dt_s if target_dt_s is not None else 0.1)
@@ -293,6 +295,9 @@ def read_ngsim_file(path: str | os.PathLike, target_dt_s: float | None = STEP_S,
     ids, col = np.unique(vid, return_inverse=True)
     T = int(frame.max()) + 1
     V = ids.size
+    if T * V > MAX_TRACK_CELLS:
+        raise NgsimFormatError(f"{path}: {T:,} frames x {V:,} vehicles is beyond the {MAX_TRACK_CELLS:,} (frame, "
+                               f"vehicle) cells epgsim holds per file: split the file by time")
     valid = np.zeros((T, V), bool)
     valid[frame, col] = True
     fx = np.zeros((T, V))
@@ -323,34 +328,73 @@ def read_ngsim_file(path: str | os.PathLike, target_dt_s: float | None = STEP_S,
                   velocity=velocity, heading=heading, lane=lane, valid=valid, dt_s=dt_s, ego_id=-1)
 
 
+#: the most (frame, vehicle) cells one file may span (its tracks are dense arrays of that size)
+MAX_TRACK_CELLS = 50_000_000
+#: the longest pause [s] between two consecutive Global_Time values of a file
+MAX_TIME_GAP_S = 60.0
+#: NGSIM lengths are in feet: a car is about 15 ft; a median vehicle below this [ft] is a file in metres
+MIN_MEDIAN_LENGTH_FT = 8.0
+
+
+def _check_units(path: Path, data: dict[str, np.ndarray], line_no: list[int]) -> None:
+    """NGSIM CSV is in feet: a file whose median vehicle is shorter than 8 ft (a car is about 15
+    ft, 4.6 m) is a file in metres, which would read as vehicles a third of their size."""
+    length = data["v_length"]
+    if length.size and float(np.median(length)) < MIN_MEDIAN_LENGTH_FT:
+        raise NgsimFormatError(f"{path}: column v_length: the median vehicle is {float(np.median(length)):g} long; "
+                               f"NGSIM CSV is in feet (a car is about 15 ft): is the file in metres?")
+
+
+def _check_time_gaps(path: Path, data: dict[str, np.ndarray], line_no: list[int], times: np.ndarray) -> None:
+    """A pause of more than `MAX_TIME_GAP_S` between consecutive Global_Time values is a value
+    off (one wrong timestamp would otherwise span years of frames)."""
+    if times.size < 2:
+        return
+    gaps = np.diff(times)
+    k = int(np.argmax(gaps))
+    if gaps[k] > 1000.0 * MAX_TIME_GAP_S:
+        after = float(times[k + 1])
+        r = int(np.flatnonzero(data["Global_Time"] == after)[0])
+        raise NgsimFormatError(f"{path}: line {line_no[r]}, column Global_Time: {after:g} ms is {gaps[k] / 1000.0:g} s "
+                               f"after the time before it (at most {MAX_TIME_GAP_S:g} s): a value off?")
+
+
 def _parse(path: Path) -> tuple[dict[str, np.ndarray], list[int]]:
     """The required columns as float arrays, and the file line number of each row."""
     try:
-        fh = open(path, newline="")
+        fh = open(path, newline="", encoding="utf-8", errors="strict")
     except OSError as e:
         raise NgsimFormatError(f"{path}: cannot open: {e}") from None
-    with fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None:
-            raise NgsimFormatError(f"{path}: empty file (no header line)")
-        header = [h.strip().lstrip("\ufeff") for h in header]
-        missing = [c for c in REQUIRED_COLUMNS if c not in header]
-        if missing:
-            raise NgsimFormatError(f"{path}: missing column(s) {', '.join(missing)}")
-        index = {c: header.index(c) for c in REQUIRED_COLUMNS}
-        need = max(index.values()) + 1
-        rows: list[list[str]] = []
-        line_no: list[int] = []
-        for row in reader:
-            if not row or all(not f.strip() for f in row):
-                continue
-            if len(row) < need:
-                raise NgsimFormatError(
-                    f"{path}: line {reader.line_num}: {len(row)} fields, header has {len(header)}"
-                )
-            rows.append(row)
-            line_no.append(reader.line_num)
+    try:
+        with fh:
+            return _parse_rows(path, csv.reader(fh))
+    except UnicodeDecodeError as e:
+        raise NgsimFormatError(f"{path}: not UTF-8 text (byte {e.start} of a block): not an NGSIM CSV file") from None
+    except csv.Error as e:
+        raise NgsimFormatError(f"{path}: not CSV: {e}") from None
+
+
+def _parse_rows(path: Path, reader) -> tuple[dict[str, np.ndarray], list[int]]:
+    header = next(reader, None)
+    if header is None:
+        raise NgsimFormatError(f"{path}: empty file (no header line)")
+    header = [h.strip().lstrip("\ufeff") for h in header]
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    if missing:
+        raise NgsimFormatError(f"{path}: missing column(s) {', '.join(missing)}")
+    index = {c: header.index(c) for c in REQUIRED_COLUMNS}
+    need = max(index.values()) + 1
+    rows: list[list[str]] = []
+    line_no: list[int] = []
+    for row in reader:
+        if not row or all(not f.strip() for f in row):
+            continue
+        if len(row) < need:
+            raise NgsimFormatError(
+                f"{path}: line {reader.line_num}: {len(row)} fields, header has {len(header)}"
+            )
+        rows.append(row)
+        line_no.append(reader.line_num)
     data = {}
     for c, i in index.items():
         strings = [r[i] for r in rows]
