@@ -307,3 +307,30 @@ def test_a_predictor_that_returns_nan_says_so():
     assert _finite(np.zeros((2, 3))).shape == (2, 3)
     with pytest.raises(FloatingPointError, match="not finite"):
         _finite(np.array([0.0, np.nan]))
+
+
+def test_an_ego_past_the_road_end_is_reported():
+    from epgsim.closedloop.report import road_end_warning
+    from epgsim.evaluate.safety import first_time_beyond
+
+    assert first_time_beyond([90.0, 99.0, 100.0, 101.0, 150.0], [0.0, 0.2, 0.4, 0.6, 0.8], 100.0) == 0.6
+    assert first_time_beyond([90.0, 95.0], [0.0, 0.2], 100.0) is None
+    assert road_end_warning({"keep": None, "cv": None}, 2000.0) is None
+    w = road_end_warning({"keep": 12.4, "cv": None, "oracle": 15.0}, 2000.0)
+    assert w.startswith("warning: the ego drove past the road's end (2000 m) at t = 12.4 s (keep, oracle)")
+
+
+@pytest.mark.slow
+def test_simulate_says_when_the_ego_leaves_the_road_and_a_fast_ego_departs(tmp_path):
+    """An ego 110 m before the road's end at 25 m/s, above the road's 20 m/s limit: SUMO departs it
+    (its departure speed capped at the limit; the ego's own speed stays epgsim's), and the run
+    says when the ego leaves the road."""
+    road = {**BASE["road"], "speed_limit_mps": 20.0}
+    f = tmp_path / "end.yaml"
+    f.write_text(yaml.safe_dump({**BASE, "name": "end", "duration_s": 8, "road": road,
+                                 "traffic": {**BASE["traffic"], "warmup_s": 10, "preset": "free"},
+                                 "ego": {**BASE["ego"], "start_x_m": road["length_m"] - 110, "speed_mps": 25.0}}))
+    out = subprocess.run([sys.executable, "-m", "epgsim.cli", "simulate", str(f), "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "warning: the ego drove past the road's end" in out.stderr and "Traceback" not in out.stderr

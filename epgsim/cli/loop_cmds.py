@@ -156,6 +156,10 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
                    f"{c['plan_effect_error']:.2f} m (true effect {c['true_plan_effect']:.2f} m; behind the ego "
                    f"{c['plan_effect_error_behind']:.2f} of {c['true_plan_effect_behind']:.2f} m)")
     click.echo(R.counterfactual_by_plan_table(summ["counterfactual"]))
+    warning = R.road_end_warning({sel: R.past_road_end(scenes, sc.road.length_m)
+                                  for sel, scenes in result.trajectories.items()}, sc.road.length_m)
+    if warning:
+        click.echo(warning, err=True)
     click.echo(f"{len(result.decisions)} decisions in {wall:.1f} s wall; largest ego path deviation "
                f"{summ['ego_path_max_deviation_m']:.2e} m; wrote {out_dir}")
     return 0

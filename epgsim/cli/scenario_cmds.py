@@ -63,7 +63,11 @@ def validate(files: tuple[str, ...]) -> int:
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="output directory")
 def simulate(file: str, seconds: float | None, seed: int | None, out: str | None) -> int:
     """Run FILE with the ego keeping its lane and speed; write NGSIM CSV tracks and a figure."""
+    import numpy as np
+
+    from epgsim.closedloop.report import road_end_warning
     from epgsim.data.ngsim import write_ngsim_csv
+    from epgsim.evaluate.safety import first_time_beyond
     from epgsim.plots import time_space_diagram
     from epgsim.simulate import SURROUNDINGS_M, run_keep
 
@@ -92,6 +96,11 @@ def simulate(file: str, seconds: float | None, seed: int | None, out: str | None
         click.echo(f"{name:<12}{k:>9}{k / n:>8.1%}")
     click.echo(f"collisions {res.collisions}   teleports {res.teleports}   "
                f"median vehicles within +/-{SURROUNDINGS_M:g} m of the ego: {res.surroundings_median:g}")
+    e = int(np.flatnonzero(res.tracks.ids == res.tracks.ego_id)[0])
+    ego_x = np.where(res.tracks.valid[:, e], res.tracks.xy[:, e, 0], -np.inf)
+    warning = road_end_warning({"keep": first_time_beyond(ego_x, res.tracks.t, sc.road.length_m)}, sc.road.length_m)
+    if warning:
+        click.echo(warning, err=True)
     click.echo(f"wrote {out_dir}/tracks.csv, time_space.png, summary.json")
     return 0
 

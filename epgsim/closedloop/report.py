@@ -22,7 +22,7 @@ import numpy as np
 from epgsim.atomic import write_text
 from epgsim.closedloop.loop import RunResult
 from epgsim.closedloop.step import Decision, choose
-from epgsim.core import CATEGORY_NAMES, STEP_S
+from epgsim.core import CATEGORY_NAMES, STEP_S, Scene
 from epgsim.data.tracks import Tracks
 from epgsim.evaluate import safety as S
 
@@ -409,3 +409,21 @@ def selectors_table(outcomes: dict) -> str:
                      f"{o['min_gap_m']:>10.2f}{o['progress_m']:>11.1f}"
                      f"{o['regret']:>8.2f}{o['regret_score']:>11.3f}")
     return "\n".join(lines)
+
+
+def past_road_end(scenes: list[Scene], road_length_m: float) -> float | None:
+    """The first time [s] at which the ego's centre is beyond ``road_length_m`` along the road
+    (`safety.first_time_beyond`), or None."""
+    return S.first_time_beyond([sc.xy[sc.ego_index, 0] for sc in scenes], [sc.t for sc in scenes], road_length_m)
+
+
+def road_end_warning(late: dict[str, float | None], road_length_m: float) -> str | None:
+    """One line for the terminal when an ego (per selector: the time it passed the road's end,
+    or None) drove past the road's end, or None."""
+    late = {sel: t for sel, t in late.items() if t is not None}
+    if not late:
+        return None
+    first = min(late, key=late.get)
+    return (f"warning: the ego drove past the road's end ({road_length_m:g} m) at t = {late[first]:.1f} s "
+            f"({', '.join(sorted(late))}): what follows is off the road; start the ego earlier "
+            f"(ego.start_x_m) or shorten duration_s")

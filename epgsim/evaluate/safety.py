@@ -333,6 +333,13 @@ def max_follower_decel(ego_xy, ego_size, others_xy, others_size, others_valid, d
     return float(_follower_decel(e, es, o, os_, v, dt))
 
 
+def first_time_beyond(x_m, t_s, limit_m: float) -> float | None:
+    """The first time [s] of ``t_s`` (T,) at which ``x_m`` (T,) [m] exceeds ``limit_m`` (the ego
+    past the road's end: what follows is off the road), or None."""
+    past = np.flatnonzero(np.asarray(x_m, float) > limit_m)
+    return float(np.asarray(t_s, float)[past[0]]) if past.size else None
+
+
 def progress(ego_xy, ego_xy0=None) -> float:
     """Distance [m] along x from the current position ``ego_xy0`` (else the first row) to the
     last row of ``ego_xy`` (T, 2)."""

@@ -187,7 +187,10 @@ class SumoBackend(ReadingMixin):
             gap = abs(cx - x0) - (length + L) / 2.0
             if gap < max(ego_req, b.min_gap_m + v * b.time_headway_s / 2.0):
                 libsumo.vehicle.remove(vid)  # make room
-        libsumo.vehicle.add(EGO, "r_main", typeID=EGO_TYPE, depart="now", departSpeed=str(min(v0, 45.0)))
+        # SUMO refuses a departure above the departure edge's limit; the ego's own speed is
+        # epgsim's (`EgoState`, placed by moveToXY every step), so the ego may drive faster
+        depart_speed = min(v0, 45.0, s.road.speed_limit_mps)
+        libsumo.vehicle.add(EGO, "r_main", typeID=EGO_TYPE, depart="now", departSpeed=str(depart_speed))
         self._ego = EgoState(x_m=x0, y_m=y0, speed_mps=v0, lane=s.ego.lane, length_m=L, width_m=s.ego.width_m)
         self._apply_ego_settings()
         self._place_ego(self._ego)
