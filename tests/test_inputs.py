@@ -334,3 +334,35 @@ def test_simulate_says_when_the_ego_leaves_the_road_and_a_fast_ego_departs(tmp_p
                          capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "warning: the ego drove past the road's end" in out.stderr and "Traceback" not in out.stderr
+
+
+def _ngsim(path: Path, vehicles: int, frames: int) -> Path:
+    import csv
+
+    cols = ("Vehicle_ID,Frame_ID,Total_Frames,Global_Time,Local_X,Local_Y,Global_X,Global_Y,v_length,v_Width,"
+            "v_Class,v_Vel,v_Acc,Lane_ID,Preceding,Following,Space_Headway,Time_Headway").split(",")
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for v in range(vehicles):
+            for j in range(frames):
+                w.writerow([v + 1, j + 1, frames, 1000 + 100 * j, 6.0 + 12 * v, 100 + 5 * j + 30 * v, 0, 0, 15.0, 6.0,
+                            2, 50.0, 0, 1 + v, 0, 0, 0, 0])
+    return path
+
+
+@pytest.mark.slow
+def test_data_with_nothing_to_learn_or_compare_is_one_message(tmp_path):
+    one = _ngsim(tmp_path / "one.csv", 1, 100)  # a vehicle alone: windows, but no neighbour
+    short = _ngsim(tmp_path / "short.csv", 3, 30)  # 3 s: no full window
+    cases = [(["train", "--data", str(one), "--out", str(tmp_path / "m.pt"), "--epochs", "1"],
+              f"{one}: no neighbour with a future in the 10 training windows"),
+             (["eval", "--data", str(one)], f"{one}: no neighbour with a future in its 10 windows"),
+             (["realism", str(one), "--reference", str(short), "--out", str(tmp_path / "r")],
+              f"{short}: no full window")]
+    for args, message in cases:
+        out = subprocess.run([sys.executable, "-m", "epgsim.cli", *args], capture_output=True, text=True, cwd=ROOT,
+                             timeout=300)
+        assert out.returncode == 2 and "Traceback" not in out.stderr, (args, out.stderr[-500:])
+        assert out.stderr.strip().startswith(f"error: {message}"), (args, out.stderr)
+    assert not (tmp_path / "m.pt").exists() and not (tmp_path / "r").exists()

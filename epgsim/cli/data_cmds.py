@@ -44,9 +44,17 @@ def generate(file, out, episodes, seed, workers, executor, ray_address, duration
 
 
 def _reference_windows(path: str):
+    """The windows of DATA or of the reference, or one clear error when they hold nothing to
+    compare (no full window, or no neighbour with a future): NaN distances are no answer."""
     from epgsim.data.dataset import open_windows
+    from epgsim.data.windows import target_points
 
-    return open_windows(path)
+    windows = open_windows(path)
+    if not windows:
+        raise UserError(f"{path}: no full window (3 s of history and 5 s of future of one vehicle): too short")
+    if target_points(windows) == 0:
+        raise UserError(f"{path}: no neighbour with a future in its {len(windows)} windows: nothing to compare")
+    return windows
 
 
 @click.command()

@@ -45,6 +45,7 @@ def train(data, config_file, out, model, epochs, max_windows, seed, resume, init
 def eval_cmd(checkpoints, data, json_out, plots, max_windows) -> int:
     """ADE, FDE and RMSE at 1-5 s of the checkpoint(s) and constant velocity, side by side."""
     from epgsim.data.dataset import open_windows
+    from epgsim.data.windows import target_points
     from epgsim.predict import checkpoint as ck
     from epgsim.predict.evaluation import cv_predictor, evaluate, format_table, plot_error_vs_horizon, torch_predictor
     from epgsim.predict.train import subsample
@@ -64,6 +65,9 @@ def eval_cmd(checkpoints, data, json_out, plots, max_windows) -> int:
     windows = subsample(open_windows(data), max_windows, 0)
     if not windows:
         raise UserError(f"{data}: no windows")
+    if target_points(windows) == 0:
+        raise UserError(f"{data}: no neighbour with a future in its {len(windows)} windows (one vehicle alone, or "
+                        f"too short a recording?): nothing to evaluate")
     report = evaluate(predictors, windows)
     report["data"] = data
     click.echo(format_table(report))

@@ -247,3 +247,9 @@ def stack_windows(windows: list[Window], n_max: int | None = None) -> dict[str, 
         out["heading"][b] = w.heading_rad
         out["t"][b] = w.t_s
     return out
+
+
+def target_points(windows: list[Window]) -> int:
+    """The (neighbour, future step) points that training losses and prediction metrics are
+    taken over (the ego, agent 0, is the plan, not a target)."""
+    return sum(int(w.future_valid[1:].sum()) for w in windows)

@@ -20,6 +20,7 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from epgsim.data.windows import target_points
 from epgsim.errors import UserError
 from epgsim.evaluate.metrics import STEPS_PER_S
 from epgsim.inputs import load_yaml
@@ -258,6 +259,10 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
     train_w, val_w = split_by_episode(windows, cfg.val_fraction, cfg.seed)
     if not val_w:
         val_w = train_w[-max(1, len(train_w) // 10):]
+    for part, ws in (("training", train_w), ("validation", val_w)):
+        if target_points(ws) == 0:
+            raise UserError(f"{data}: no neighbour with a future in the {len(ws)} {part} windows (one vehicle "
+                            f"alone, or too short a recording?): nothing to learn from or to judge by")
     fingerprint = data_fingerprint(data)
     pair_fingerprint = None if cfg.pair_data is None else data_fingerprint(cfg.pair_data)
     model, mcfg = build_model(cfg)
@@ -363,6 +368,8 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
         run_loss, n = 0.0, 0
         for b in bar:
             loss = batch_loss(model, b, cfg.planned_behind_weight)
+            if not loss.requires_grad:  # no neighbour of the batch has a future: nothing to learn
+                continue
             if train_groups:
                 loss = loss + cfg.pair_loss_weight * pair_loss(model, pair_w, train_groups, gen, cfg.pair_groups)
             if not torch.isfinite(loss):
