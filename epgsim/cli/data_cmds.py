@@ -23,16 +23,23 @@ from epgsim.scenario import load_scenario
 @click.option("--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True)
 @click.option("--ray-address", default=None, help="address of a running Ray cluster (default: a local instance)")
 @click.option("--duration", type=FiniteRange(10, 3600), default=None, help="seconds per episode (default: the scenario's duration)")
-def generate(file, out, episodes, seed, workers, executor, ray_address, duration) -> int:
+@click.option("--overwrite", is_flag=True,
+              help="replace a dataset of other settings in --out whole, or generate into a directory with other files "
+                   "(only the dataset's own manifest and shards are removed)")
+def generate(file, out, episodes, seed, workers, executor, ray_address, duration, overwrite) -> int:
     """Generate NGSIM-like training windows from FILE: episodes with drawn ego plans and
-    counterfactual branches, sharded, resumable, the same content hash for any worker count."""
+    counterfactual branches, sharded, resumable, the same content hash for any worker count.
+
+    Rerun the same command to resume a killed run (more --episodes extend a dataset). An --out
+    that holds a dataset of other settings (scenario, --seed, --duration) or more episodes, or
+    other files, is refused unless --overwrite."""
     from epgsim.data.generate import generate as run
 
     sc = load_scenario(file, overrides={"duration_s": duration} if duration else None)
     seed = sc.seed if seed is None else seed
     check_writable_dir(out)
     m = run(sc, file, out, episodes, seed, workers=workers, executor=executor, ray_address=ray_address,
-            progress=sys.stderr.isatty())
+            progress=sys.stderr.isatty(), overwrite=overwrite)
     kinds = m["counts"]["windows_by_kind"]
     click.echo(f"{m['total_windows']} windows from {episodes - len(m['failed'])}/{episodes} episodes "
                f"in {m['wall_s']:.1f} s ({m['windows_per_s'] or 0:.1f} windows/s); kinds {kinds}")

@@ -2,7 +2,8 @@
 
 Layout of a dataset directory ``DIR``::
 
-    DIR/manifest.json                  -- `load_manifest`; written atomically at the end
+    DIR/manifest.json                  -- `load_manifest`; written atomically at the start (an
+                                          "in progress" manifest) and again at the end
     DIR/shards/episode-000000.npz      -- one shard per episode (`epgsim.data.shards`)
     DIR/.generate.lock                 -- held while a generation runs in DIR
 
@@ -11,18 +12,37 @@ number of workers or the executor, and the episode function is deterministic in
 (scenario, seed), so the shards' content hashes -- and the manifest's ``content_hash`` -- do not
 depend on how the work was spread. The episode function runs in the workers and returns
 windows; the workers encode (compress) the shard, the driver writes it, so the Ray executor
-needs no shared file system.
+needs no shared file system. Worker processes of the local pool end with their driver (even a
+SIGKILLed one): ``prctl(PR_SET_PDEATHSIG)`` on Linux, a watch of the parent pid elsewhere.
+
+Which directories a run writes into (checked before anything is written): a new or empty one;
+a dataset of the SAME settings -- scenario (its content hash), base seed, episode function,
+episode seed rule -- and at most as many episodes as asked for (more extends it; episode ``i``'s
+seed does not depend on the count), which is resumed; a directory of this layout without a
+manifest (a run of an older epgsim killed), whose shards must all be of these settings. Anything
+else is refused with one message naming the directory and what differs: a dataset of other
+settings or of more episodes, a damaged manifest, a directory that holds other files.
+``overwrite=True`` (``epgsim generate --overwrite``) replaces a dataset whole: its manifest,
+shards and temporary files are removed first; files that are not the dataset's own are never
+removed (they stay beside the new dataset).
+
+In progress: the run writes an "in progress" manifest (``"in_progress": true``,
+``"complete": false``, no episodes) before its first episode; the final manifest replaces it at
+the end. A run killed at any point leaves it, and `load_manifest` (so `open_windows`) refuses
+such a directory: "DIR: generation did not finish (rerun the same command to resume ...)".
 
 Resume: on start, every existing shard of a requested episode is read and verified; one whose
 meta matches (scenario hash, episode index and seed, episode function) is kept and its episode
-skipped. Corrupt, partial or mismatching shards and leftover temporary files are redone, so a
-run killed at any point (even SIGKILL) and rerun ends with the same ``content_hash`` as an
-uninterrupted run.
+skipped. Corrupt or partial shards, mismatching ones of a dataset whose manifest matches, and
+leftover temporary files are redone, so a run killed at any point (even SIGKILL) and rerun ends
+with the same ``content_hash`` as an uninterrupted run.
 """
 
 from __future__ import annotations
 
 import os
+import re
+import signal
 import sys
 import time
 import traceback
@@ -47,6 +67,7 @@ from epgsim.sim.base import CATEGORY_NAMES
 MANIFEST_NAME = "manifest.json"
 MANIFEST_SCHEMA_VERSION = 1
 SHARDS_DIR = "shards"
+LOCK_NAME = ".generate.lock"
 EXECUTORS = ("local", "ray")
 RAY_EXTRA_MESSAGE = "the Ray executor needs the optional extra: pip install 'epgsim[ray]'"
 EPISODE_SEED_RULE = ("numpy.random.SeedSequence(seed, spawn_key=(i,)).generate_state(1, uint32)[0]"
@@ -108,10 +129,42 @@ def _run_one(episode_fn: EpisodeFn, scenario: Scenario, index: int, seed: int, m
             "counts": counts, "episode_s": time.perf_counter() - t0}
 
 
-def _worker_init() -> None:
-    import signal
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+_PARENT_POLL_S = 0.5
 
+
+def _worker_init(driver_pid: int | None = None) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's business
+    if driver_pid is not None:
+        _end_with_driver(driver_pid)
+
+
+def _end_with_driver(driver_pid: int) -> None:
+    """End this worker process when its driver ``driver_pid`` (its parent) dies, even by
+    SIGKILL: the kernel's parent-death signal on Linux (no thread: the episode function forks
+    its branches, and a forked copy of a threaded process may deadlock); elsewhere a daemon
+    thread that polls the parent pid. Either way a driver already gone ends the worker now."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            armed = ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            armed = False
+        if armed:
+            if os.getppid() != driver_pid:  # died before the signal was armed
+                os._exit(1)
+            return
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == driver_pid:
+            time.sleep(_PARENT_POLL_S)
+        os._exit(1)
+
+    if os.getppid() != driver_pid:
+        os._exit(1)
+    threading.Thread(target=watch, name="epgsim-driver-watch", daemon=True).start()
 
 
 # --------------------------------------------------------------------------------------------
@@ -140,7 +193,7 @@ def _run_pool(fn, scenario, jobs, workers: int) -> Iterator[dict]:
             queue, suspects = suspects, []
         while queue:
             ex = ProcessPoolExecutor(max_workers=min(phase_workers, len(queue)), mp_context=ctx,
-                                     initializer=_worker_init)
+                                     initializer=_worker_init, initargs=(os.getpid(),))
             in_flight: dict = {}
             broken = False
             try:
@@ -235,7 +288,7 @@ def _lock(out_dir: Path):
     except ImportError:  # not POSIX: no lock
         yield
         return
-    fh = open(out_dir / ".generate.lock", "a+")
+    fh = open(out_dir / LOCK_NAME, "a+")
     try:
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -253,19 +306,181 @@ def _report(msg: str, bar) -> None:
         print(msg, file=sys.stderr, flush=True)
 
 
+# --------------------------------------------------------------------------------------------
+# the output directory: whose is it?
+
+_SHARD_RE = re.compile(r"episode-[0-9]{6,}" + re.escape(SHARD_SUFFIX))
+_SHARD_TMP_RE = re.compile(r"\.episode-[0-9]{6,}" + re.escape(SHARD_SUFFIX) + r"\..+\.tmp")
+_MANIFEST_TMP_RE = re.compile(re.escape(f".{MANIFEST_NAME}.") + r".+\.tmp")
+REPLACE_HINT = "use another --out, or --overwrite to replace it whole"
+
+
+def _settings(scenario: Scenario, sc_hash: str, seed: int, episodes: int, fn_name: str) -> dict:
+    """What a dataset is made of: a run resumes a dataset only when these agree (at most
+    ``episodes_requested`` of the existing one: more episodes extend it)."""
+    return {"schema_version": MANIFEST_SCHEMA_VERSION, "scenario": scenario.name,
+            "scenario_hash": sc_hash, "base_seed": seed, "episode_seed_rule": EPISODE_SEED_RULE,
+            "episode_fn": fn_name, "episodes_requested": episodes}
+
+
+def _short(h) -> str:
+    return h[:12] if isinstance(h, str) else repr(h)
+
+
+def _differences(have: dict, want: dict) -> list[str]:
+    """What makes the dataset of manifest ``have`` another one than a run of ``want``."""
+    out = []
+    if have.get("schema_version") != want["schema_version"]:
+        out.append(f"manifest schema_version {have.get('schema_version')!r} "
+                   f"(this epgsim writes {want['schema_version']})")
+        return out
+    if have.get("scenario_hash") != want["scenario_hash"]:
+        if have.get("scenario") == want["scenario"]:
+            out.append(f"another version of scenario {want['scenario']!r} (hash "
+                       f"{_short(have.get('scenario_hash'))}, not {_short(want['scenario_hash'])})")
+        else:
+            out.append(f"another scenario ({have.get('scenario')!r}, not {want['scenario']!r})")
+    if have.get("base_seed") != want["base_seed"]:
+        out.append(f"another base seed ({have.get('base_seed')!r}, not {want['base_seed']})")
+    if have.get("episode_fn") != want["episode_fn"]:
+        out.append(f"another episode function ({have.get('episode_fn')}, not {want['episode_fn']})")
+    if have.get("episode_seed_rule") != want["episode_seed_rule"]:
+        out.append(f"another episode seed rule ({have.get('episode_seed_rule')!r})")
+    n = have.get("episodes_requested")
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        out.append(f"an unknown number of episodes (episodes_requested {n!r})")
+    elif n > want["episodes_requested"]:
+        out.append(f"{n} episodes (not {want['episodes_requested']}; --episodes {n} or more "
+                   f"resumes or extends it)")
+    return out
+
+
+def _foreign_entries(out: Path) -> list[str]:
+    """The entries of ``out`` that are not a dataset's own (its manifest, lock, shards and
+    temporary files), ``shards/NAME`` for those inside ``shards/``."""
+    names = []
+    for q in sorted(out.iterdir()):
+        n = q.name
+        if (n in (MANIFEST_NAME, LOCK_NAME) and q.is_file()) or _MANIFEST_TMP_RE.fullmatch(n):
+            continue
+        if n == SHARDS_DIR and q.is_dir():
+            names += [f"{SHARDS_DIR}/{r.name}" for r in sorted(q.iterdir())
+                      if not ((_SHARD_RE.fullmatch(r.name) or _SHARD_TMP_RE.fullmatch(r.name)) and r.is_file())]
+            continue
+        names.append(n)
+    return names
+
+
+def _check_out_dir(out: Path, want: dict, overwrite: bool) -> bool:
+    """Whether a run of ``want`` may write into ``out`` (module docstring); reads only.
+    True when ``out`` holds this dataset's manifest (or ``overwrite``): its shards of other
+    settings are its own to redo. UserError naming ``out`` and what differs otherwise."""
+    if not out.exists():
+        return False
+    if not out.is_dir():
+        raise UserError(f"{out}: exists and is not a directory")
+    manifest = out / MANIFEST_NAME
+    if manifest.exists() and not manifest.is_file():
+        raise UserError(f"{manifest}: is not a file (a dataset directory's manifest); use another --out")
+    if manifest.is_file():
+        if overwrite:
+            return True
+        try:
+            have = _read_manifest_raw(manifest)
+        except UserError as e:
+            raise UserError(f"{e}: {REPLACE_HINT}") from None
+        diffs = _differences(have, want)
+        if diffs:
+            raise UserError(f"{out}: a dataset of {' and '.join(diffs)}: {REPLACE_HINT}")
+        return True
+    foreign = _foreign_entries(out)
+    if foreign and not overwrite:
+        shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+        raise UserError(f"{out}: not empty and not an epgsim dataset (no {MANIFEST_NAME}; holds "
+                        f"{shown}): use another --out, or --overwrite to generate into it "
+                        f"(its other files are left alone)")
+    return overwrite
+
+
+def _shard_difference(have: dict, want: dict) -> str:
+    if have.get("scenario_hash") != want["scenario_hash"]:
+        return (f"another scenario ({have.get('scenario')!r}, hash {_short(have.get('scenario_hash'))}; "
+                f"not {want['scenario']!r}, hash {_short(want['scenario_hash'])})")
+    if have.get("episode_fn") != want["episode_fn"]:
+        return f"another episode function ({have.get('episode_fn')}, not {want['episode_fn']})"
+    if have.get("episode") != want["episode"]:
+        return f"another episode index ({have.get('episode')!r}, not {want['episode']})"
+    if have.get("episode_seed") != want["episode_seed"]:
+        return f"another base seed (episode seed {have.get('episode_seed')!r}, not {want['episode_seed']})"
+    return "another meta"
+
+
+def _remove_temporaries(out: Path) -> None:
+    """What interrupted atomic writes left: ``shards/.episode-*.npz.*.tmp``, ``.manifest.json.*.tmp``."""
+    shards = out / SHARDS_DIR
+    for q in shards.glob(".episode-*.tmp") if shards.is_dir() else ():
+        if _SHARD_TMP_RE.fullmatch(q.name) and q.is_file():
+            q.unlink(missing_ok=True)
+    for q in out.glob(f".{MANIFEST_NAME}.*.tmp"):
+        if _MANIFEST_TMP_RE.fullmatch(q.name) and q.is_file():
+            q.unlink(missing_ok=True)
+
+
+def _remove_dataset(out: Path) -> None:
+    """The dataset's own shards and temporary files; nothing else (the manifest has been
+    replaced by an in-progress one already, the lock is held)."""
+    shards = out / SHARDS_DIR
+    if shards.is_dir():
+        for q in shards.iterdir():
+            if (_SHARD_RE.fullmatch(q.name) or _SHARD_TMP_RE.fullmatch(q.name)) and q.is_file():
+                q.unlink(missing_ok=True)
+    _remove_temporaries(out)
+
+
+def _in_progress_manifest(scenario, scenario_path, sc_hash, seed, seeds, fn_name, executor,
+                          workers) -> dict:
+    """The manifest a run writes before its first episode: what is being made, no episodes."""
+    return {
+        "schema_version": MANIFEST_SCHEMA_VERSION,
+        "in_progress": True,
+        "complete": False,
+        "scenario": scenario.name,
+        "scenario_hash": sc_hash,
+        "scenario_path": str(scenario_path),
+        "backend": scenario.backend,
+        "base_seed": seed,
+        "episode_seed_rule": EPISODE_SEED_RULE,
+        "episodes_requested": len(seeds),
+        "episode_seeds": seeds,
+        "episode_fn": fn_name,
+        "episodes": [],
+        "failed": [],
+        "content_hash": "",
+        "executor": executor,
+        "workers": workers,
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# the run
+
+
 def generate(scenario: Scenario, scenario_path: str, out_dir: str | os.PathLike, episodes: int,
              seed: int, workers: int = 1, executor: str = "local", ray_address: str | None = None,
-             progress: bool = True, episode_fn: EpisodeFn | None = None) -> dict:
+             progress: bool = True, episode_fn: EpisodeFn | None = None,
+             overwrite: bool = False) -> dict:
     """Run ``episodes`` episodes of ``scenario`` and write their windows to ``out_dir``
-    (module docstring for the layout and resume). Returns the manifest (also written to
-    ``out_dir/manifest.json``).
+    (module docstring for the layout, resume, and which directories it writes into). Returns
+    the manifest (also written to ``out_dir/manifest.json``).
 
     ``episode_fn(scenario, seed) -> list[Window]`` defaults to
     `epgsim.data.episodes.run_episode`; it must be importable by the workers (a module-level
     function). ``executor="local"``: ``workers`` spawn processes (``workers=1`` runs in this
     process). ``executor="ray"``: Ray tasks on the cluster at ``ray_address``, or on a local
     instance with ``workers`` CPUs. A failing episode is reported on stderr and listed under
-    ``"failed"`` in the manifest; the others go on (rerun to retry it).
+    ``"failed"`` in the manifest; the others go on (rerun to retry it). ``overwrite``: replace
+    a dataset of other settings (or generate into a directory with other files) instead of
+    refusing; only the dataset's own manifest, shards and temporary files are removed.
     """
     if executor not in EXECUTORS:
         raise UserError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
@@ -291,6 +506,9 @@ def generate(scenario: Scenario, scenario_path: str, out_dir: str | os.PathLike,
             raise UserError(f"episode function {fn_name} cannot be sent to worker processes "
                             f"(it must be a module-level function): {e}") from None
     out = Path(out_dir)
+    sc_hash = scenario.content_hash()
+    want = _settings(scenario, sc_hash, seed, episodes, fn_name)
+    _check_out_dir(out, want, overwrite)  # before anything is written
     shards = out / SHARDS_DIR
     try:
         shards.mkdir(parents=True, exist_ok=True)
@@ -298,21 +516,24 @@ def generate(scenario: Scenario, scenario_path: str, out_dir: str | os.PathLike,
         raise UserError(f"{out}: cannot create the output directory: {e.strerror or e}") from None
 
     with _lock(out):
-        for tmp in shards.glob(".*.tmp"):  # left by an interrupted write
-            tmp.unlink(missing_ok=True)
-        for tmp in out.glob(f".{MANIFEST_NAME}.*.tmp"):
-            tmp.unlink(missing_ok=True)
-        return _generate_locked(scenario, scenario_path, out, episodes, seed, workers, executor,
-                                ray_address, progress, fn, fn_name)
+        ours = _check_out_dir(out, want, overwrite)  # again: it may have changed before the lock
+        seeds = [episode_seed(seed, i) for i in range(episodes)]
+        started = _in_progress_manifest(scenario, scenario_path, sc_hash, seed, seeds, fn_name,
+                                        executor, workers)
+        if overwrite:
+            write_json(out / MANIFEST_NAME, started)  # the old manifest goes first, then its shards
+            _remove_dataset(out)
+        return _generate_locked(scenario, scenario_path, out, seeds, seed, workers, executor,
+                                ray_address, progress, fn, fn_name, sc_hash, ours, started)
 
 
-def _generate_locked(scenario, scenario_path, out: Path, episodes: int, seed: int, workers: int,
-                     executor: str, ray_address, progress: bool, fn, fn_name: str) -> dict:
+def _generate_locked(scenario, scenario_path, out: Path, seeds: list[int], seed: int, workers: int,
+                     executor: str, ray_address, progress: bool, fn, fn_name: str, sc_hash: str,
+                     ours: bool, started: dict) -> dict:
     from tqdm import tqdm
 
     t0 = time.perf_counter()
-    sc_hash = scenario.content_hash()
-    seeds = [episode_seed(seed, i) for i in range(episodes)]
+    episodes = len(seeds)
     done: dict[int, dict] = {}
     jobs = []
     for i, s in enumerate(seeds):
@@ -326,6 +547,10 @@ def _generate_locked(scenario, scenario_path, out: Path, episodes: int, seed: in
                 why = str(e)
             else:
                 if info.meta != meta:
+                    if not ours:  # no manifest says this directory is this dataset
+                        raise UserError(f"{out}: holds shards of another dataset and no {MANIFEST_NAME} "
+                                        f"({SHARDS_DIR}/{path.name}: {_shard_difference(info.meta, meta)}): "
+                                        f"{REPLACE_HINT}")
                     why = f"{path}: made for another scenario, seed or episode function"
                 else:
                     done[i] = _entry(i, s, info.n_windows, info.n_agents, info.content_hash,
@@ -336,6 +561,9 @@ def _generate_locked(scenario, scenario_path, out: Path, episodes: int, seed: in
                 _report(f"redoing episode {i}: {why}", None)
         if i not in done:
             jobs.append((i, s, meta))
+    # from here on the directory says a generation is under way until the final manifest
+    write_json(out / MANIFEST_NAME, started)
+    _remove_temporaries(out)
     resumed = len(done)
 
     bar = tqdm(total=episodes, initial=resumed, unit="ep", desc=f"generate {scenario.name}",
@@ -468,14 +696,30 @@ class _Manifest(BaseModel):
     failed: list
 
 
+def _read_manifest_raw(p: Path) -> dict:
+    """manifest.json ``p`` as standard JSON without duplicate keys, a dict with a
+    schema_version; nothing else checked (`_check_out_dir` compares it, `load_manifest`
+    validates it)."""
+    from epgsim.inputs import InputError, load_json
+
+    try:
+        data = load_json(p, max_bytes=256 << 20)
+    except InputError as e:
+        raise UserError(f"{p}: not a valid manifest ({e.message})") from None
+    if not isinstance(data, dict) or "schema_version" not in data:
+        raise UserError(f"{p}: not an epgsim dataset manifest (no schema_version)")
+    return data
+
+
 def load_manifest(path: str | os.PathLike) -> dict:
     """The manifest of a generated dataset: ``path`` is the dataset directory or its
     manifest.json. Read through `epgsim.inputs.load_json` (standard JSON, no duplicate keys) and
     checked: what readers use has its type, and every shard path lies inside the dataset
-    (``shards/episode-NNNNNN.npz``). UserError naming the file and the field otherwise."""
+    (``shards/episode-NNNNNN.npz``). UserError naming the file and the field otherwise, and
+    "DIR: generation did not finish (...)" for the manifest of a generation still running or
+    interrupted (module docstring)."""
     from pydantic import ValidationError
 
-    from epgsim.inputs import InputError, load_json
     from epgsim.scenario import format_validation_error
 
     p = Path(path)
@@ -483,15 +727,14 @@ def load_manifest(path: str | os.PathLike) -> dict:
         p = p / MANIFEST_NAME
     if not p.exists():
         raise UserError(f"{p}: no dataset manifest (run `epgsim generate` first)")
-    try:
-        data = load_json(p, max_bytes=256 << 20)
-    except InputError as e:
-        raise UserError(f"{p}: not a valid manifest ({e.message})") from None
-    if not isinstance(data, dict) or "schema_version" not in data:
-        raise UserError(f"{p}: not an epgsim dataset manifest (no schema_version)")
+    data = _read_manifest_raw(p)
     if data["schema_version"] != MANIFEST_SCHEMA_VERSION:
         raise UserError(f"{p}: manifest schema_version {data['schema_version']!r}; this epgsim reads "
                         f"{MANIFEST_SCHEMA_VERSION}")
+    if data.get("in_progress") is True:
+        raise UserError(f"{p.parent}: generation did not finish (rerun the same command to resume: "
+                        f"{data.get('episodes_requested')!r} episodes of {data.get('scenario_path')!r}, "
+                        f"base seed {data.get('base_seed')!r}; or it is still running)")
     try:
         _Manifest.model_validate(data)
     except ValidationError as e:
