@@ -122,15 +122,17 @@ def closed_loop(scenario: Scenario, seed: int | None = None,
 
 def generate(scenario_path: str | Path, out_dir: str | Path, episodes: int, seed: int | None = None,
              workers: int = 1, executor: str = "local", ray_address: str | None = None,
-             progress: bool = False) -> dict:
+             progress: bool = False, overwrite: bool = False) -> dict:
     """Training windows of ``episodes`` episodes (``epgsim generate``): shards and a manifest in
     ``out_dir``, resumable, the same content hash for any worker count and executor
-    (``local`` or ``ray``). Returns the manifest."""
+    (``local`` or ``ray``). A dataset of other settings in ``out_dir`` is refused unless
+    ``overwrite`` (which replaces it whole). Returns the manifest."""
     from epgsim.data.generate import generate as _generate
 
     sc = load_scenario(scenario_path)
     return _generate(sc, str(scenario_path), out_dir, episodes, sc.seed if seed is None else seed,
-                     workers=workers, executor=executor, ray_address=ray_address, progress=progress)
+                     workers=workers, executor=executor, ray_address=ray_address, progress=progress,
+                     overwrite=overwrite)
 
 
 def load_windows(data: str | Path) -> list:
