@@ -6,10 +6,12 @@ fsync of the directory: an interrupted write leaves the old file or none, never 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import tempfile
+import time
 from pathlib import Path
 
 from epgsim.errors import UserError
@@ -101,3 +103,19 @@ def write_json(path: str | os.PathLike, payload: dict) -> Path:
     """Standard JSON (NaN and infinities as null, `json_safe`), sorted keys, 2-space indent, a
     final newline: the same payload gives the same bytes, and any JSON parser reads them."""
     return write_text(path, json.dumps(json_safe(payload), indent=2, sort_keys=True, allow_nan=False) + "\n")
+
+
+#: the marker of an output folder whose command has not finished (`incomplete_until_done`)
+INCOMPLETE_NAME = "INCOMPLETE"
+
+
+@contextlib.contextmanager
+def incomplete_until_done(out_dir: str | os.PathLike, what: str):
+    """``out_dir/INCOMPLETE`` (saying what is being made) while the body runs; removed when the
+    body ends normally. A command interrupted (Ctrl-C, a signal, an error) leaves it, so that
+    the folder says it is incomplete."""
+    marker = Path(out_dir) / INCOMPLETE_NAME
+    write_text(marker, f"{what}\nstarted {time.strftime('%Y-%m-%d %H:%M:%S')}: this folder is incomplete until the "
+                       f"command ends (it then removes this file)\n")
+    yield
+    marker.unlink(missing_ok=True)

@@ -366,3 +366,15 @@ def test_data_with_nothing_to_learn_or_compare_is_one_message(tmp_path):
         assert out.returncode == 2 and "Traceback" not in out.stderr, (args, out.stderr[-500:])
         assert out.stderr.strip().startswith(f"error: {message}"), (args, out.stderr)
     assert not (tmp_path / "m.pt").exists() and not (tmp_path / "r").exists()
+
+
+def test_an_interrupted_command_leaves_its_folder_marked_incomplete(tmp_path):
+    from epgsim.atomic import INCOMPLETE_NAME, incomplete_until_done
+
+    with incomplete_until_done(tmp_path / "ok", "epgsim run x.yaml"):
+        assert (tmp_path / "ok" / INCOMPLETE_NAME).read_text().startswith("epgsim run x.yaml\nstarted ")
+    assert not (tmp_path / "ok" / INCOMPLETE_NAME).exists()
+    with pytest.raises(KeyboardInterrupt):
+        with incomplete_until_done(tmp_path / "cut", "epgsim seeds x.yaml --seeds 1,2"):
+            raise KeyboardInterrupt
+    assert (tmp_path / "cut" / INCOMPLETE_NAME).read_text().startswith("epgsim seeds x.yaml --seeds 1,2\n")

@@ -74,6 +74,7 @@ def test_run_and_compare_smoke(tmp_path):
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     s = json.loads((out / "summary.json").read_text())
+    assert not (out / "INCOMPLETE").exists()  # the marker of an unfinished run is gone
     assert set(s["selectors"]) == {"epg_mgcn", "cv", "keep", "oracle"}
     for sel in s["selectors"].values():
         assert {"collisions", "ttc_violations", "progress_m", "regret"} <= set(sel)

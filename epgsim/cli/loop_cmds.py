@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from epgsim.atomic import check_writable_dir, write_json
+from epgsim.atomic import check_writable_dir, incomplete_until_done, write_json
 from epgsim.cli.common import FiniteRange, _default_out, _seed_list
 from epgsim.errors import UserError
 from epgsim.scenario import load_scenario
@@ -129,8 +129,6 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
         extra: tuple[str, ...], selectors: str) -> int:
     """The closed loop: at every decision, predict all candidate plans in one batch, branch the
     simulator to play each for real, score them, let each selector pick; compare selectors."""
-    from epgsim.closedloop import figures as F
-    from epgsim.closedloop import report as R
     from planners.base import load_planner
 
     extra_p = _extra_predictors(extra)
@@ -139,13 +137,30 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
     seed = sc.seed if seed is None else seed
     out_dir = check_writable_dir(Path(out) if out else Path(sc.output.dir) / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}")
     planner = load_planner(sc.planner, sc)
-    result, summ = _closed_loop_to(out_dir, file, sc, seed, planner, loop_predictor_loader(sc, extra_p), workers, "run",
-                                   sel)
-    wall = summ["wall_s"]
-    typical = R.typical_decision(result.decisions)
-    F.what_if_figure(typical, out_dir / "what_if.png")
+    with incomplete_until_done(out_dir, f"epgsim run {file} --seed {seed}"):
+        result, summ = _closed_loop_to(out_dir, file, sc, seed, planner, loop_predictor_loader(sc, extra_p), workers,
+                                       "run", sel)
+        _run_outputs(result, summ, out_dir)
+    _run_report(result, summ, sc, out_dir)
+    return 0
+
+
+def _run_outputs(result, summ: dict, out_dir: Path) -> None:
+    """`epgsim run`'s figures (its summary.json and decisions.csv are written by `_closed_loop_to`)."""
+    from epgsim.closedloop import figures as F
+    from epgsim.closedloop import report as R
+
+    F.what_if_figure(R.typical_decision(result.decisions), out_dir / "what_if.png")
     F.error_horizon_figure(result.decisions, out_dir / "error_vs_horizon.png")
     F.safety_timeline_figure(result, out_dir / "safety_timeline.png")
+
+
+def _run_report(result, summ: dict, sc, out_dir: Path) -> None:
+    """`epgsim run`'s tables in the terminal."""
+    from epgsim.closedloop import report as R
+
+    wall = summ["wall_s"]
+    typical = R.typical_decision(result.decisions)
     click.echo(R.plans_table(typical))
     click.echo("")
     click.echo(R.selectors_table(summ["selectors"]))
@@ -162,7 +177,6 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
         click.echo(warning, err=True)
     click.echo(f"{len(result.decisions)} decisions in {wall:.1f} s wall; largest ego path deviation "
                f"{summ['ego_path_max_deviation_m']:.2e} m; wrote {out_dir}")
-    return 0
 
 
 @click.command()
@@ -188,14 +202,15 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
     predictors = loop_predictor_loader(sc, extra_p)
     out_dir = check_writable_dir(out)
     summaries = []
-    for seed in seed_list:
-        _, summ = _closed_loop_to(out_dir / f"seed-{seed}", file, sc, seed, planner, predictors, workers, f"seed {seed}",
-                                  sel)
-        summaries.append(summ)
-        click.echo(f"seed {seed}: {summ['decisions']} decisions in {summ['wall_s']:.1f} s")
-    agg = R.aggregate_summaries(summaries)
-    agg["scenario"] = sc.name
-    write_json(out_dir / "selectors.json", agg)
+    with incomplete_until_done(out_dir, f"epgsim seeds {file} --seeds {seeds}"):
+        for seed in seed_list:
+            _, summ = _closed_loop_to(out_dir / f"seed-{seed}", file, sc, seed, planner, predictors, workers,
+                                      f"seed {seed}", sel)
+            summaries.append(summ)
+            click.echo(f"seed {seed}: {summ['decisions']} decisions in {summ['wall_s']:.1f} s")
+        agg = R.aggregate_summaries(summaries)
+        agg["scenario"] = sc.name
+        write_json(out_dir / "selectors.json", agg)
     click.echo("")
     click.echo(f"over {len(seed_list)} seeds ({', '.join(map(str, seed_list))}):")
     click.echo(R.selectors_table(agg["selectors"]))
