@@ -2,7 +2,8 @@
 
 libsumo runs one simulation per process, and a forked child holds the parent's loaded
 simulation exactly, so a branch played in a child is exact (docs/backends.md, "SUMO: branching by fork (node processes)"). Used by the
-branch runners (`epgsim.branching`) and by data generation (`epgsim.data.episodes`).
+branch runners (`epgsim.branching`) and by data generation (`epgsim.data.episodes`). Also the
+helpers for the lifetimes of such processes: `alive`, `sigint_ignored_in_children`.
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ from __future__ import annotations
 import contextlib
 import os
 import pickle
+import signal
+import threading
 import traceback
 
 _ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -72,3 +75,41 @@ def collect(pid: int, r: int):
     return value
 
 
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` runs. A zombie (dead, not yet waited for by its parent) does not:
+    a run started by a process that reaps it late (one that reads the run's output to its end
+    first, say) would otherwise keep its nodes (`epgsim.branching.nodes`) as long."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            stat = f.read()
+    except FileNotFoundError:
+        return False
+    except OSError:  # no /proc: the signal test, which a zombie passes
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
+    return stat[stat.rfind(b")") + 2:][:1] not in (b"Z", b"X")  # the state, after "(name)"
+
+
+@contextlib.contextmanager
+def sigint_ignored_in_children():
+    """SIGINT ignored meanwhile, for the processes spawned in it (that their owner closes): a
+    spawned process keeps an ignored signal through its exec and Python then installs no
+    KeyboardInterrupt handler, so a Ctrl-C at the terminal, which reaches the whole process
+    group, prints no traceback from them (while they start up, too). A Ctrl-C within the few
+    milliseconds of a start is lost (blocking the signal instead would keep it, but a spawned
+    process starts with no signal blocked). Only in the main thread (the only one that may set
+    handlers), and only where Python's own handler is set (restored afterwards)."""
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        yield
+        return
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)

@@ -25,14 +25,16 @@ the world's work directory:
 
 The first node is forked by a "root" process that `NodeRunner.reset` spawns: the root warms the
 traffic up, forks the node and then only reaps the processes of its tree (a child subreaper:
-the continuation nodes outlive the children that forked them). Nodes exit on their own when the
-process that started the run is gone. In this process a node is a `NodeHandle`; `NodeRunner`
-has the interface of `epgsim.branching.BranchRunner` and runs at most ``workers`` jobs at once.
-Linux only (``prctl``); elsewhere `epgsim.branching.make_runner` falls back to reloads.
+the continuation nodes outlive the children that forked them). The tree ends, quietly, when the
+process that started the run is gone without closing it (`_root`); it ignores SIGINT (that
+process takes a Ctrl-C and closes the tree). In this process a node is a `NodeHandle`;
+`NodeRunner` has the interface of `epgsim.branching.BranchRunner` and runs at most ``workers``
+jobs at once. Linux only (``prctl``); elsewhere `epgsim.branching.make_runner` falls back to reloads.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import math
 import multiprocessing
@@ -49,7 +51,7 @@ from multiprocessing.connection import Client, Connection
 from pathlib import Path
 from typing import Sequence
 
-from epgsim.branching.forking import collect, fork_call, one_thread_env
+from epgsim.branching.forking import alive, collect, fork_call, one_thread_env, sigint_ignored_in_children
 from epgsim.branching.runner import BranchRunner
 from epgsim.core import EgoCommand, Scene
 
@@ -111,21 +113,13 @@ def _run_node(become: _Become) -> None:
                 become = None
             except _Become as b:
                 become = b
+    except (BrokenPipeError, ConnectionResetError, EOFError):  # its client left before the
+        code = 1  # answer (the run was interrupted or killed): nobody to tell, the client said why
     except BaseException:  # noqa: BLE001 - a node has nobody to raise to: say it, exit 1
         traceback.print_exc()
         code = 1
     finally:
         os._exit(code)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 _PEERCRED = struct.Struct("3i")  # pid, uid, gid of the connecting process
@@ -139,7 +133,7 @@ def _serve(handle, listener: socket.socket, address: str, owner_pid: int) -> Non
             try:
                 sock, _ = listener.accept()
             except socket.timeout:
-                if not _alive(owner_pid):
+                if not alive(owner_pid):
                     return
                 continue
             _, uid, _ = _PEERCRED.unpack(sock.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, _PEERCRED.size))
@@ -149,7 +143,10 @@ def _serve(handle, listener: socket.socket, address: str, owner_pid: int) -> Non
             sock.setblocking(True)
             conn = Connection(sock.detach())
             try:
-                job = conn.recv()
+                try:
+                    job = conn.recv()
+                except (EOFError, ConnectionResetError):  # it left before asking: nothing done
+                    continue
                 if job[0] == "advance":
                     try:
                         out = ("ok", ([handle.step(c) for c in job[1]], handle.ego_state))
@@ -237,7 +234,9 @@ def _root(handle_bytes: bytes, seed: int, conn, owner_pid: int) -> None:
     """The spawned root of a run's process tree: warm the traffic up, fork the first node,
     answer (first Scene, node address, ego state), then reap the tree until it is empty."""
     os.setpgid(0, 0)  # the whole tree in one process group: `NodeRunner.close` can end it
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # (the tree's owner takes a Ctrl-C and closes it)
     ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0)
+    address = None
     try:
         handle = pickle.loads(handle_bytes)
         scene = handle.reset(seed)
@@ -247,15 +246,23 @@ def _root(handle_bytes: bytes, seed: int, conn, owner_pid: int) -> None:
     except _Become as b:  # the first node
         _run_node(b)
     except BaseException:  # noqa: BLE001
-        conn.send(("error", traceback.format_exc()))
+        with contextlib.suppress(OSError):  # (nobody waits for it any more: an interrupted run)
+            conn.send(("error", traceback.format_exc()))
+        if address is not None:  # the answer was not sent: nobody will close the first node
+            _close_node(address)
     conn.close()
+    # reap the tree (this process is its subreaper) till it is empty; end it, silently, once
+    # this process's parent (the run's owner) is gone without closing it
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGCHLD})  # (it forks nothing more)
     while True:
         try:
-            os.wait()
+            while os.waitpid(-1, os.WNOHANG)[0]:
+                pass
         except ChildProcessError:
             return
-        except InterruptedError:
-            continue
+        if os.getppid() != owner_pid:  # reparented: its parent is gone
+            os.killpg(0, signal.SIGKILL)  # the tree, this process included
+        signal.sigtimedwait({signal.SIGCHLD}, POLL_S / 4)
 
 
 # -- in this process -----------------------------------------------------------------------
@@ -373,7 +380,7 @@ class _Reset:
                 raise RuntimeError("the simulation's root process died during the warm-up (from a script, start "
                                    "the closed loop under `if __name__ == \"__main__\":`: the root is a spawned "
                                    "process, which imports the main module again)") from None
-            finally:
+            finally:  # (interrupted: the root, whose answer fails, closes the first node itself)
                 self._conn.close()
             if status != "ok":
                 raise RuntimeError(f"the traffic warm-up failed:\n{value}")
@@ -439,7 +446,7 @@ class NodeRunner(BranchRunner):
     def reset(self, handle, seed: int) -> _Reset:
         ctx = multiprocessing.get_context("spawn")
         ours, theirs = ctx.Pipe(duplex=False)
-        with one_thread_env():
+        with one_thread_env(), sigint_ignored_in_children():  # (till `_root`'s own group)
             process = ctx.Process(target=_root, args=(pickle.dumps(handle), int(seed), theirs, os.getpid()),
                                   daemon=False, name="epgsim-sumo-root")
             process.start()
@@ -491,7 +498,7 @@ class NodeRunner(BranchRunner):
         for r in self._resets:  # a warm-up nobody waited for (an error meanwhile): its first node
             try:
                 r.handle()
-            except (RuntimeError, OSError):  # it failed (and said so) already
+            except Exception:  # noqa: BLE001 - it failed (and said so) already
                 pass
         self._resets = []
         for h in self._handles:

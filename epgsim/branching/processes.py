@@ -38,12 +38,21 @@ from __future__ import annotations
 import multiprocessing
 import os
 import pickle
+import signal
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Sequence
 
-from epgsim.branching.forking import collect, fork_call, one_thread_env
+from epgsim.branching.forking import collect, fork_call, one_thread_env, sigint_ignored_in_children
 from epgsim.branching.runner import BranchRunner, Pending, advance_and_rebase, play
 from epgsim.core import EgoCommand, Scene
+
+
+def _ignore_sigint() -> None:
+    """A worker's initializer (where `sigint_ignored_in_children` could not act): a Ctrl-C at
+    the terminal reaches the whole process group, and the pool's owner shuts the pool down
+    (`ProcessBranchRunner.close`, on its way out): a worker that took it too would die with a
+    traceback, idle or not, and break the pool under the jobs still being collected."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _warm() -> None:
@@ -199,8 +208,9 @@ class ProcessBranchRunner(BranchRunner):
 
     def _executor(self) -> ProcessPoolExecutor:
         if self._pool is None:
-            with one_thread_env():
-                self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+            with one_thread_env(), sigint_ignored_in_children():
+                self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                                 initializer=_ignore_sigint)
                 # a spawning pool starts a process per submit while none is idle: all now,
                 # with the environment above
                 for _ in range(self.workers):

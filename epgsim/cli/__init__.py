@@ -5,7 +5,9 @@ realism), `model_cmds` (train, eval, tables) and `bench_cmds` (the bench group).
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 
 import click
 
@@ -26,10 +28,38 @@ for _module in (scenario_cmds, loop_cmds, data_cmds, model_cmds):
 cli.add_command(bench_cmds.bench)
 
 
+class _Terminated(BaseException):
+    """Raised in the main thread by SIGTERM (`main`): unwinds like a Ctrl-C, through every
+    ``finally`` (the node processes closed, temporary files removed), not caught as an error."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # once: the shutdown itself is not interrupted
+    raise _Terminated()
+
+
 def main(argv: list[str] | None = None) -> None:
     """Run the command line on ``argv`` (default: sys.argv) and exit: the command's return code;
     2 with one message, no traceback, for bad input (`ScenarioError`, `UserError`, click's usage
-    errors); 130 when aborted."""
+    errors); 130 when aborted (Ctrl-C, SIGINT); 143 (128 + 15) on SIGTERM, after the same orderly
+    shutdown as a Ctrl-C (every process it started ended, no partial output file), one line
+    "terminated" on stderr. A further SIGTERM during that shutdown is ignored (SIGKILL ends it
+    at once: the simulation's processes then end on their own, `epgsim.branching.nodes`)."""
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    else:  # only the main thread may handle signals: SIGTERM as it is
+        previous = None
+    try:
+        _main(argv)
+    except _Terminated:
+        click.echo("terminated", err=True)
+        sys.exit(143)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: list[str] | None) -> None:
     try:
         rc = cli.main(args=argv, prog_name="epgsim", standalone_mode=False)
     except click.exceptions.Exit as e:
