@@ -33,9 +33,10 @@ SCENARIO = {
 }
 
 
-def session(sid: int) -> dict[int, str]:
-    """The processes of session ``sid`` (the run's: it is started as a session's leader, and
-    every process it starts stays in it) but its leader: pid -> state letter (Z: a zombie)."""
+def processes_of(sid: int) -> dict[int, str]:
+    """The processes whose POSIX sid is ``sid`` (the run is started as the leader of a new
+    one, and every process it starts stays in it), the leader left out: pid -> state letter (Z:
+    a zombie)."""
     found = {}
     for d in Path("/proc").iterdir():
         if not d.name.isdigit() or int(d.name) == sid:
@@ -51,7 +52,7 @@ def session(sid: int) -> dict[int, str]:
 
 
 def alive(sid: int) -> dict[int, str]:
-    return {pid: st for pid, st in session(sid).items() if st not in "ZX"}
+    return {pid: st for pid, st in processes_of(sid).items() if st not in "ZX"}
 
 
 def wait_until(condition, timeout_s: float, step_s: float = 0.1) -> bool:
@@ -63,13 +64,16 @@ def wait_until(condition, timeout_s: float, step_s: float = 0.1) -> bool:
     return condition()
 
 
-def _default_sigint() -> None:  # a shell runs background jobs with SIGINT ignored: not the run
+def _leader_with_default_sigint() -> None:
+    """The child: the leader of a new POSIX sid (setsid), with SIGINT at its default (a
+    shell runs background jobs with SIGINT ignored: not the run)."""
+    os.setsid()
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 @pytest.fixture
 def start_run(tmp_path):
-    """Starts `epgsim run` in a session of its own, its temporary files (the SUMO work directory
+    """Starts `epgsim run` as the leader of a new POSIX sid, its temporary files (the SUMO work directory
     and the nodes' sockets) in a directory of a short path (pytest's ``tmp_path`` is too long for
     a socket's, and the nodes would use abstract ones); returns (the process, that directory) once
     decisions are being played. Whatever of the run is still there at the end is killed."""
@@ -89,7 +93,7 @@ def _start(tmp_path: Path, tmp: Path):
     out, err = (tmp_path / "stdout").open("w"), (tmp_path / "stderr").open("w")
     p = subprocess.Popen([sys.executable, "-m", "epgsim.cli", "run", str(f), "--out", str(tmp_path / "out"),
                           "--workers", "2"], env={**os.environ, "TMPDIR": str(tmp)}, stdout=out, stderr=err,
-                         start_new_session=True, preexec_fn=_default_sigint)
+                         preexec_fn=_leader_with_default_sigint)
     out.close()
     err.close()
     assert wait_until(lambda: list(tmp.glob("epgsim-sumo-*/n-*.sock")) or p.poll() is not None, 60), \

@@ -42,49 +42,37 @@ from __future__ import annotations
 
 import os
 import re
-import signal
 import sys
 import time
-import traceback
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Callable, Iterator
 
-import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
-
 from epgsim.atomic import write_bytes, write_json
+from epgsim.data.executors import EXECUTORS, RAY_EXTRA_MESSAGE, EpisodeFn, run_inprocess, run_pool, run_ray
+from epgsim.data.manifest import (
+    EPISODE_SEED_RULE,
+    MANIFEST_NAME,
+    MANIFEST_SCHEMA_VERSION,
+    build_manifest,
+    content_hash_of,
+    episode_seed,
+    in_progress_manifest,
+    load_manifest,
+    read_manifest_raw,
+)
 from epgsim.data.shards import (
     SHARD_SUFFIX,
     ShardError,
-    encode_shard_counted,
     shard_info,
 )
 from epgsim.errors import UserError
 from epgsim.scenario import Scenario
-from epgsim.sim.base import CATEGORY_NAMES
 
-MANIFEST_NAME = "manifest.json"
-MANIFEST_SCHEMA_VERSION = 1
+__all__ = ["MANIFEST_NAME", "content_hash_of", "episode_seed", "generate", "load_manifest", "shard_name"]
+
 SHARDS_DIR = "shards"
 LOCK_NAME = ".generate.lock"
-EXECUTORS = ("local", "ray")
-RAY_EXTRA_MESSAGE = "the Ray executor needs the optional extra: pip install 'epgsim[ray]'"
-EPISODE_SEED_RULE = ("numpy.random.SeedSequence(seed, spawn_key=(i,)).generate_state(1, uint32)[0]"
-                     " & 0x7fffffff")
-
-EpisodeFn = Callable[[Scenario, int], list]
-
-
-def episode_seed(seed: int, index: int) -> int:
-    """Seed of episode ``index`` of a run with base ``seed``: the first 32-bit word of
-    ``numpy.random.SeedSequence(seed, spawn_key=(index,))`` (= ``SeedSequence(seed).spawn(n)
-    [index]``) masked to 31 bits, so in [0, 2**31 - 1]. Independent streams per episode, and a
-    pure function of (seed, index)."""
-    if seed < 0 or index < 0:
-        raise ValueError(f"seed and index must be >= 0, got {seed}, {index}")
-    ss = np.random.SeedSequence(int(seed), spawn_key=(int(index),))
-    return int(ss.generate_state(1, np.uint32)[0]) & 0x7FFFFFFF
 
 
 def shard_name(index: int) -> str:
@@ -113,172 +101,6 @@ def _expected_meta(scenario: Scenario, scenario_hash: str, index: int, seed: int
 
 # --------------------------------------------------------------------------------------------
 # one episode (runs in a worker)
-
-
-def _run_one(episode_fn: EpisodeFn, scenario: Scenario, index: int, seed: int, meta: dict) -> dict:
-    """Run one episode and encode its shard; exceptions become a failure record."""
-    t0 = time.perf_counter()
-    try:
-        windows = list(episode_fn(scenario, seed))
-        data, digest, counts = encode_shard_counted(windows, meta)
-    except Exception as e:  # noqa: BLE001 - a failed episode is reported, the run goes on
-        return {"ok": False, "episode": index, "seed": seed,
-                "error": f"{type(e).__name__}: {e}", "traceback": traceback.format_exc()}
-    return {"ok": True, "episode": index, "seed": seed, "data": data, "shard_hash": digest,
-            "windows": len(windows), "agents": int(sum(w.n_agents for w in windows)),
-            "counts": counts, "episode_s": time.perf_counter() - t0}
-
-
-_PR_SET_PDEATHSIG = 1  # linux/prctl.h
-_PARENT_POLL_S = 0.5
-
-
-def _worker_init(driver_pid: int | None = None) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's business
-    if driver_pid is not None:
-        _end_with_driver(driver_pid)
-
-
-def _end_with_driver(driver_pid: int) -> None:
-    """End this worker process when its driver ``driver_pid`` (its parent) dies, even by
-    SIGKILL: the kernel's parent-death signal on Linux (no thread: the episode function forks
-    its branches, and a forked copy of a threaded process may deadlock); elsewhere a daemon
-    thread that polls the parent pid. Either way a driver already gone ends the worker now."""
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-
-            armed = ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
-        except (OSError, AttributeError):
-            armed = False
-        if armed:
-            if os.getppid() != driver_pid:  # died before the signal was armed
-                os._exit(1)
-            return
-    import threading
-
-    def watch() -> None:
-        while os.getppid() == driver_pid:
-            time.sleep(_PARENT_POLL_S)
-        os._exit(1)
-
-    if os.getppid() != driver_pid:
-        os._exit(1)
-    threading.Thread(target=watch, name="epgsim-driver-watch", daemon=True).start()
-
-
-# --------------------------------------------------------------------------------------------
-# executors: each yields result dicts as episodes finish
-
-
-def _run_inprocess(fn, scenario, jobs) -> Iterator[dict]:
-    for index, seed, meta in jobs:
-        yield _run_one(fn, scenario, index, seed, meta)
-
-
-def _run_pool(fn, scenario, jobs, workers: int) -> Iterator[dict]:
-    """A spawn-context process pool; each worker process runs episodes one after another (one
-    simulation per process, as libsumo requires). If a worker process dies (a crash in the
-    simulator), the episodes it took down are retried one at a time in a fresh pool; the one
-    that kills its worker again is reported as failed."""
-    import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-    from concurrent.futures.process import BrokenProcessPool
-
-    ctx = mp.get_context("spawn")
-    queue = list(jobs)
-    suspects: list = []
-    for phase_workers, isolate in ((workers, False), (1, True)):
-        if isolate:
-            queue, suspects = suspects, []
-        while queue:
-            ex = ProcessPoolExecutor(max_workers=min(phase_workers, len(queue)), mp_context=ctx,
-                                     initializer=_worker_init, initargs=(os.getpid(),))
-            in_flight: dict = {}
-            broken = False
-            try:
-                while (queue or in_flight) and not broken:
-                    while queue and len(in_flight) < phase_workers:
-                        try:
-                            fut = ex.submit(_run_one, fn, scenario, *queue[0])
-                        except BrokenProcessPool:  # broke since the last wait: collect below
-                            broken = not in_flight  # idle workers died: just start a new pool
-                            break
-                        in_flight[fut] = queue.pop(0)
-                    if not in_flight:
-                        continue
-                    done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
-                    for fut in done:
-                        job = in_flight.pop(fut)
-                        try:
-                            yield fut.result()
-                        except BrokenProcessPool:
-                            broken = True
-                            if isolate:
-                                yield {"ok": False, "episode": job[0], "seed": job[1], "traceback": "",
-                                       "error": "the worker process died (a crash in the simulator?)"}
-                            else:
-                                suspects.append(job)
-                if broken:  # the other episodes in flight died with the pool
-                    for fut, job in in_flight.items():
-                        if isolate:
-                            queue.insert(0, job)
-                        else:
-                            suspects.append(job)
-                    in_flight = {}
-            except BaseException:
-                ex.shutdown(wait=False, cancel_futures=True)
-                for p in list((getattr(ex, "_processes", None) or {}).values()):
-                    p.terminate()
-                raise
-            ex.shutdown(wait=True)
-
-
-def _run_ray(fn, scenario, jobs, workers: int, address: str | None) -> Iterator[dict]:
-    try:
-        import ray
-    except ImportError:
-        raise UserError(RAY_EXTRA_MESSAGE) from None
-    started = False
-    if not ray.is_initialized():
-        try:
-            if address:
-                ray.init(address=address, logging_level="WARNING")
-            else:
-                # a local instance: its workers import from the driver's path, like a spawn pool
-                path = os.pathsep.join(p for p in [os.getcwd(), *sys.path] if p)
-                ray.init(num_cpus=workers, include_dashboard=False, logging_level="WARNING",
-                         runtime_env={"env_vars": {"PYTHONPATH": path}})
-        except (ConnectionError, RuntimeError, ValueError) as e:
-            where = f"the Ray cluster at {address}" if address else "a local Ray instance"
-            raise UserError(f"cannot start or reach {where}: {e}") from None
-        started = True
-    try:
-        task = ray.remote(num_cpus=1)(_run_one)
-        fn_ref, sc_ref = ray.put(fn), ray.put(scenario)
-        refs = {task.remote(fn_ref, sc_ref, *job): job for job in jobs}
-        try:
-            while refs:
-                ready, _ = ray.wait(list(refs), num_returns=1)
-                for ref in ready:
-                    job = refs.pop(ref)
-                    try:
-                        yield ray.get(ref)
-                    except ray.exceptions.RayError as e:
-                        msg = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
-                        yield {"ok": False, "episode": job[0], "seed": job[1], "traceback": str(e),
-                               "error": f"{type(e).__name__}: {msg}"}
-        except BaseException:
-            for ref in refs:
-                ray.cancel(ref, force=True)
-            raise
-    finally:
-        if started:
-            ray.shutdown()
-
-
-# --------------------------------------------------------------------------------------------
-# the run
 
 
 @contextmanager
@@ -386,7 +208,7 @@ def _check_out_dir(out: Path, want: dict, overwrite: bool) -> bool:
         if overwrite:
             return True
         try:
-            have = _read_manifest_raw(manifest)
+            have = read_manifest_raw(manifest)
         except UserError as e:
             raise UserError(f"{e}: {REPLACE_HINT}") from None
         diffs = _differences(have, want)
@@ -435,30 +257,6 @@ def _remove_dataset(out: Path) -> None:
             if (_SHARD_RE.fullmatch(q.name) or _SHARD_TMP_RE.fullmatch(q.name)) and q.is_file():
                 q.unlink(missing_ok=True)
     _remove_temporaries(out)
-
-
-def _in_progress_manifest(scenario, scenario_path, sc_hash, seed, seeds, fn_name, executor,
-                          workers) -> dict:
-    """The manifest a run writes before its first episode: what is being made, no episodes."""
-    return {
-        "schema_version": MANIFEST_SCHEMA_VERSION,
-        "in_progress": True,
-        "complete": False,
-        "scenario": scenario.name,
-        "scenario_hash": sc_hash,
-        "scenario_path": str(scenario_path),
-        "backend": scenario.backend,
-        "base_seed": seed,
-        "episode_seed_rule": EPISODE_SEED_RULE,
-        "episodes_requested": len(seeds),
-        "episode_seeds": seeds,
-        "episode_fn": fn_name,
-        "episodes": [],
-        "failed": [],
-        "content_hash": "",
-        "executor": executor,
-        "workers": workers,
-    }
 
 
 # --------------------------------------------------------------------------------------------
@@ -518,7 +316,7 @@ def generate(scenario: Scenario, scenario_path: str, out_dir: str | os.PathLike,
     with _lock(out):
         ours = _check_out_dir(out, want, overwrite)  # again: it may have changed before the lock
         seeds = [episode_seed(seed, i) for i in range(episodes)]
-        started = _in_progress_manifest(scenario, scenario_path, sc_hash, seed, seeds, fn_name,
+        started = in_progress_manifest(scenario, scenario_path, sc_hash, seed, seeds, fn_name,
                                         executor, workers)
         if overwrite:
             write_json(out / MANIFEST_NAME, started)  # the old manifest goes first, then its shards
@@ -574,11 +372,11 @@ def _generate_locked(scenario, scenario_path, out: Path, seeds: list[int], seed:
     if not jobs:
         results: Iterator[dict] = iter(())
     elif executor == "ray":
-        results = _run_ray(fn, scenario, jobs, workers, ray_address)
+        results = run_ray(fn, scenario, jobs, workers, ray_address)
     elif workers == 1:
-        results = _run_inprocess(fn, scenario, jobs)
+        results = run_inprocess(fn, scenario, jobs)
     else:
-        results = _run_pool(fn, scenario, jobs, workers)
+        results = run_pool(fn, scenario, jobs, workers)
     try:
         for r in results:
             i, s = r["episode"], r["seed"]
@@ -599,7 +397,7 @@ def _generate_locked(scenario, scenario_path, out: Path, seeds: list[int], seed:
         bar.close()
 
     wall = time.perf_counter() - t0
-    manifest = _manifest(scenario, scenario_path, sc_hash, seed, seeds, done, failed, fn_name,
+    manifest = build_manifest(scenario, scenario_path, sc_hash, seed, seeds, done, failed, fn_name,
                          executor, workers, resumed, new_windows, wall)
     write_json(out / MANIFEST_NAME, manifest)
     return manifest
@@ -608,135 +406,3 @@ def _generate_locked(scenario, scenario_path, out: Path, seeds: list[int], seed:
 def _entry(i: int, s: int, windows: int, agents: int, digest: str, counts: dict) -> dict:
     return {"episode": i, "seed": s, "shard": f"{SHARDS_DIR}/{shard_name(i)}", "windows": windows,
             "agents": agents, "shard_hash": digest, "_counts": counts}
-
-
-def content_hash_of(episodes: list[dict]) -> str:
-    """sha256 over ``"{episode}:{shard_hash}\\n"`` of the successful episodes in episode order."""
-    import hashlib
-
-    h = hashlib.sha256()
-    for e in sorted(episodes, key=lambda e: e["episode"]):
-        h.update(f"{e['episode']}:{e['shard_hash']}\n".encode())
-    return h.hexdigest()
-
-
-def _cat_name(code: int) -> str:
-    return CATEGORY_NAMES[code] if 0 <= code < len(CATEGORY_NAMES) else f"category_{code}"
-
-
-def _manifest(scenario, scenario_path, sc_hash, seed, seeds, done, failed, fn_name, executor,
-              workers, resumed, new_windows, wall) -> dict:
-    from epgsim.data.windows import WINDOW_KINDS
-
-    agents = {n: 0 for n in CATEGORY_NAMES}
-    egos = {n: 0 for n in CATEGORY_NAMES}
-    kinds = {k: 0 for k in WINDOW_KINDS}
-    entries = []
-    for i in sorted(done):
-        e = dict(done[i])
-        c = e.pop("_counts")
-        for code, n in c["agents_by_category"].items():
-            agents[_cat_name(int(code))] = agents.get(_cat_name(int(code)), 0) + n
-        for code, n in c["windows_by_ego_category"].items():
-            egos[_cat_name(int(code))] = egos.get(_cat_name(int(code)), 0) + n
-        for k, n in c["windows_by_kind"].items():
-            kinds[k] = kinds.get(k, 0) + n
-        entries.append(e)
-    total = sum(e["windows"] for e in entries)
-    return {
-        "schema_version": MANIFEST_SCHEMA_VERSION,
-        "scenario": scenario.name,
-        "scenario_hash": sc_hash,
-        "scenario_path": str(scenario_path),
-        "backend": scenario.backend,
-        "base_seed": seed,
-        "episode_seed_rule": EPISODE_SEED_RULE,
-        "episodes_requested": len(seeds),
-        "episode_seeds": seeds,
-        "episode_fn": fn_name,
-        "episodes": entries,
-        "failed": [failed[i] for i in sorted(failed)],
-        "complete": not failed and len(entries) == len(seeds),
-        "total_windows": total,
-        "total_agents": sum(e["agents"] for e in entries),
-        "counts": {
-            "agents_by_category": agents,
-            "windows_by_ego_category": egos,
-            "windows_by_kind": kinds,
-        },
-        "content_hash": content_hash_of(entries),
-        # not part of content_hash:
-        "executor": executor,
-        "workers": workers,
-        "episodes_resumed": resumed,
-        "windows_this_run": new_windows,
-        "wall_s": round(wall, 3),
-        "windows_per_s": round(new_windows / wall, 3) if wall > 0 else None,
-    }
-
-
-class _ManifestEntry(BaseModel):
-    """What readers use of one episode of a manifest (the rest is information)."""
-
-    model_config = ConfigDict(extra="allow", strict=True)
-
-    episode: int = Field(ge=0)
-    shard: str = Field(pattern=r"^shards/episode-[0-9]{6}\.npz$")  # inside the dataset, never ../ or absolute
-    shard_hash: str = Field(min_length=1)
-    windows: int = Field(ge=0)
-
-
-class _Manifest(BaseModel):
-    model_config = ConfigDict(extra="allow", strict=True)
-
-    schema_version: int
-    episodes: list[_ManifestEntry]
-    content_hash: str
-    scenario_hash: str
-    failed: list
-
-
-def _read_manifest_raw(p: Path) -> dict:
-    """manifest.json ``p`` as standard JSON without duplicate keys, a dict with a
-    schema_version; nothing else checked (`_check_out_dir` compares it, `load_manifest`
-    validates it)."""
-    from epgsim.inputs import InputError, load_json
-
-    try:
-        data = load_json(p, max_bytes=256 << 20)
-    except InputError as e:
-        raise UserError(f"{p}: not a valid manifest ({e.message})") from None
-    if not isinstance(data, dict) or "schema_version" not in data:
-        raise UserError(f"{p}: not an epgsim dataset manifest (no schema_version)")
-    return data
-
-
-def load_manifest(path: str | os.PathLike) -> dict:
-    """The manifest of a generated dataset: ``path`` is the dataset directory or its
-    manifest.json. Read through `epgsim.inputs.load_json` (standard JSON, no duplicate keys) and
-    checked: what readers use has its type, and every shard path lies inside the dataset
-    (``shards/episode-NNNNNN.npz``). UserError naming the file and the field otherwise, and
-    "DIR: generation did not finish (...)" for the manifest of a generation still running or
-    interrupted (module docstring)."""
-    from pydantic import ValidationError
-
-    from epgsim.scenario import format_validation_error
-
-    p = Path(path)
-    if p.is_dir():
-        p = p / MANIFEST_NAME
-    if not p.exists():
-        raise UserError(f"{p}: no dataset manifest (run `epgsim generate` first)")
-    data = _read_manifest_raw(p)
-    if data["schema_version"] != MANIFEST_SCHEMA_VERSION:
-        raise UserError(f"{p}: manifest schema_version {data['schema_version']!r}; this epgsim reads "
-                        f"{MANIFEST_SCHEMA_VERSION}")
-    if data.get("in_progress") is True:
-        raise UserError(f"{p.parent}: generation did not finish (rerun the same command to resume: "
-                        f"{data.get('episodes_requested')!r} episodes of {data.get('scenario_path')!r}, "
-                        f"base seed {data.get('base_seed')!r}; or it is still running)")
-    try:
-        _Manifest.model_validate(data)
-    except ValidationError as e:
-        raise UserError("\n".join(f"{p}: {format_validation_error(err)}" for err in e.errors()[:5])) from None
-    return data
