@@ -126,14 +126,22 @@ def parse_yaml(text: str, path: str | Path) -> object:
             return loader.construct_document(node)
         finally:
             loader.dispose()
+    except yaml.reader.ReaderError as e:  # a character YAML does not allow (a control character)
+        char = chr(e.character) if isinstance(e.character, int) else e.character
+        raise InputError(path, f"YAML error: character {char!r} at position {e.position} is not allowed in YAML") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(e, "problem", None) or str(e)
+        problem = getattr(e, "problem", None) or str(e).split("\n")[0]
         kind = "YAML syntax error" if isinstance(e, (yaml.scanner.ScannerError, yaml.parser.ParserError)) else "YAML error"
         raise InputError(path, f"{kind}{where}: {problem}") from None
     except RecursionError:
         raise InputError(path, f"YAML error: nested deeper than {MAX_DEPTH} levels") from None
+    except (ValueError, TypeError, AttributeError, KeyError, IndexError, OverflowError) as e:
+        # a scalar its type's constructor refuses: a date 2020-02-30, `!!int 0.1`, an integer of
+        # more digits than Python converts
+        raise InputError(path, f"YAML error: a value that cannot be read ({type(e).__name__}: "
+                               f"{str(e).splitlines()[0] if str(e) else 'no detail'})") from None
 
 
 def load_yaml(path: str | Path, max_bytes: int = MAX_TEXT_BYTES) -> object:
@@ -179,8 +187,23 @@ def load_json(path: str | Path, max_bytes: int = MAX_TEXT_BYTES) -> object:
         value = json.loads(text, object_pairs_hook=_no_duplicates(path), parse_constant=constant)
     except json.JSONDecodeError as e:
         raise InputError(path, f"JSON error at line {e.lineno}, column {e.colno}: {e.msg}") from None
+    except ValueError as e:  # an integer of more digits than Python converts
+        raise InputError(path, f"JSON error: a value that cannot be read ({str(e).splitlines()[0]})") from None
     except RecursionError:
         raise InputError(path, f"JSON error: nested deeper than {MAX_DEPTH} levels") from None
     if _depth(value, MAX_DEPTH) > MAX_DEPTH:
         raise InputError(path, f"JSON error: nested deeper than {MAX_DEPTH} levels")
     return value
+
+
+def json_ready(value):
+    """``value`` (what a YAML file gave) as JSON can hold it, for strict validation: mapping keys
+    as text, values JSON has no type for (a date, a set) as their text, so that a schema refuses
+    them with its own message instead of failing to encode them."""
+    if isinstance(value, dict):
+        return {k if isinstance(k, str) else str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if value is None or isinstance(value, (str, bool, int, float)):
+        return value
+    return str(value)

@@ -22,7 +22,7 @@ from typing import Annotated, Literal
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr, ValidationError
 
 from epgsim.core import NEIGHBOUR_LONGITUDINAL_M
-from epgsim.inputs import InputError, load_yaml
+from epgsim.inputs import InputError, json_ready, load_yaml
 
 
 class ScenarioError(Exception):
@@ -386,6 +386,8 @@ def _format_loc(loc: tuple) -> str:
 def format_validation_error(err: dict) -> str:
     """One pydantic error as ``field.path: message`` (the project's wording)."""
     loc = _format_loc(err["loc"])
+    if not loc.isprintable():  # a key with a line break or a control character: one line all the same
+        loc = repr(loc)
     kind = err["type"]
     if kind == "string_pattern_mismatch" and loc == "name":
         return f"{loc}: must be a plain file name (letters, digits, '_', '-', '.'; starting with a letter or digit)"
@@ -468,7 +470,7 @@ def parse_scenario(data: object, path: str | Path = "<scenario>") -> Scenario:
     try:
         # strict types as JSON has them: no bool or string for a number, no number for a string;
         # a YAML value JSON has no type for (a date) goes in as its text, for the field to reject
-        s = Scenario.model_validate_json(json.dumps(data, default=str), strict=True)
+        s = Scenario.model_validate_json(json.dumps(json_ready(data)), strict=True)
     except ValidationError as e:
         raise ScenarioError(path, [format_validation_error(err) for err in e.errors()]) from None
     errs = _cross_checks(s)

@@ -378,3 +378,43 @@ def test_an_interrupted_command_leaves_its_folder_marked_incomplete(tmp_path):
         with incomplete_until_done(tmp_path / "cut", "epgsim seeds x.yaml --seeds 1,2"):
             raise KeyboardInterrupt
     assert (tmp_path / "cut" / INCOMPLETE_NAME).read_text().startswith("epgsim seeds x.yaml --seeds 1,2\n")
+
+
+@pytest.mark.parametrize("text, message", [
+    ("seed: 2020-02-30\n", "(file): YAML error: a value that cannot be read (ValueError: day is out of range for month)"),
+    ("seed: !!int 0.1\n", "(file): YAML error: a value that cannot be read (ValueError: invalid literal for int() "
+                          "with base 8: '0.1')"),
+    ("seed: " + "9" * 5000 + "\n", "(file): YAML error: a value that cannot be read (ValueError: Exceeds the limit "
+                                   "(4300 digits) for integer string conversion: value has 5000 digits; use "
+                                   "sys.set_int_max_str_digits() to increase the limit)"),
+    ("name: a\x01\n", "(file): YAML error: character '\\x01' at position 7 is not allowed in YAML"),
+])
+def test_yaml_values_that_cannot_be_read_are_one_message(tmp_path, text, message):
+    assert _errors(tmp_path, text) == [message]
+
+
+def test_keys_json_has_no_type_for_and_keys_with_line_breaks(tmp_path):
+    assert _errors(tmp_path, yaml.safe_dump({**BASE, "name": "k"}) + "2020-01-01: 1\n") == ["2020-01-01: unknown key"]
+    assert _errors(tmp_path, yaml.safe_dump({**BASE, "name": "k"}) + '"x\\ny": 1\n') == ["'x\\ny': unknown key"]
+
+
+def test_training_config_bounds(tmp_path):
+    f = tmp_path / "t.yaml"
+    f.write_text(f"seed: {2**64}\n")
+    with pytest.raises(UserError, match=r"seed: input should be less than or equal to 2147483647"):
+        load_train_config(str(f))
+
+
+def test_ngsim_values_beyond_any_recording_are_named(tmp_path):
+    from epgsim.data.ngsim import NgsimFormatError, read_ngsim_file
+
+    for column, value in (("Vehicle_ID", "1e20"), ("Lane_ID", "40000"), ("Local_Y", "1e300")):
+        f = _ngsim(tmp_path / "n.csv", 2, 50)
+        lines = f.read_text().splitlines()
+        header = lines[0].split(",")
+        row = lines[5].split(",")
+        row[header.index(column)] = value
+        lines[5] = ",".join(row)
+        f.write_text("\n".join(lines) + "\n")
+        with pytest.raises(NgsimFormatError, match=rf"n.csv: line 6, column {column}: '{value}' is outside"):
+            read_ngsim_file(f)

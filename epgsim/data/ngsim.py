@@ -56,6 +56,10 @@ REQUIRED_COLUMNS = (
 )  # fmt: skip
 
 _INTEGER_COLUMNS = ("Vehicle_ID", "v_Class", "Lane_ID")
+#: the values a column may hold (feet, ft/s, ms): far beyond any real recording, yet bounded, so
+#: that an id does not wrap in its integer type and a coordinate stays a float32 number
+_RANGES = {"Vehicle_ID": (0, 2**53), "Lane_ID": (0, 1000), "Global_Time": (0, 1e15), "Local_X": (-1e6, 1e6),
+           "Local_Y": (-1e7, 1e7), "v_length": (0, 1000), "v_Width": (0, 100), "v_Vel": (-1000, 1000)}
 
 
 class NgsimFormatError(ValueError):
@@ -417,6 +421,11 @@ def _parse_rows(path: Path, reader) -> tuple[dict[str, np.ndarray], list[int]]:
                     raise NgsimFormatError(
                         f"{path}: line {line_no[r]}, column {c}: {s!r} is not {kind}"
                     )
+        lo, hi = _RANGES.get(c, (-math.inf, math.inf))
+        out = (a < lo) | (a > hi)
+        if out.any():
+            r = int(np.flatnonzero(out)[0])
+            raise NgsimFormatError(f"{path}: line {line_no[r]}, column {c}: {strings[r]!r} is outside [{lo:g}, {hi:g}]")
         data[c] = a
     return data, line_no
 

@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from epgsim.data.windows import target_points
 from epgsim.errors import UserError
 from epgsim.evaluate.metrics import STEPS_PER_S
-from epgsim.inputs import load_yaml
+from epgsim.inputs import json_ready, load_yaml
 
 #: epg_mgcn_plan_decoder: EPG-MGCN plus epgsim's plan-reading decoders (`ModelConfig.use_plan_decoder`)
 #: epg_mgcn_plan_kind: EPG-MGCN whose plan encoder reads the plan's kind (`ModelConfig.use_plan_kind`)
@@ -49,7 +49,7 @@ class TrainConfig(BaseModel):
     #: every decision group (main line and branches) whole, which the plan-effect loss needs
     max_episodes: int | None = Field(None, ge=1)
     grad_clip: float = Field(5.0, gt=0)
-    seed: int = Field(0, ge=0)
+    seed: int = Field(0, ge=0, le=2**31 - 1)
     threads: int = Field(2, ge=1, le=256)
     max_bad_batches: int = Field(20, ge=0)  # NaN guard: non-finite losses tolerated before aborting
     #: loss weight of the neighbours behind the ego (local x < 0 at the current step) in planned
@@ -88,7 +88,7 @@ def load_train_config(path: str | None, **overrides) -> TrainConfig:
     data.update({k: v for k, v in overrides.items() if v is not None})
     try:
         # strict types as JSON has them (no bool for a number), as for scenarios
-        return TrainConfig.model_validate_json(json.dumps(data, default=str), strict=True)
+        return TrainConfig.model_validate_json(json.dumps(json_ready(data)), strict=True)
     except ValidationError as e:
         from epgsim.scenario import format_validation_error
 
@@ -264,6 +264,8 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
             raise UserError(f"{data}: no neighbour with a future in the {len(ws)} {part} windows (one vehicle "
                             f"alone, or too short a recording?): nothing to learn from or to judge by")
     fingerprint = data_fingerprint(data)
+    if cfg.pair_data is not None and not Path(cfg.pair_data).exists():
+        raise UserError(f"{data}: pair_data: {cfg.pair_data}: no such dataset")
     pair_fingerprint = None if cfg.pair_data is None else data_fingerprint(cfg.pair_data)
     model, mcfg = build_model(cfg)
     if init is not None:
@@ -324,7 +326,7 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
     pair_w, pair_val_w, pair_source = train_w, val_w, data
     if cfg.pair_data is not None:
         if cfg.pair_loss_weight <= 0:
-            raise UserError("pair_data: needs pair_loss_weight > 0")
+            raise UserError(f"{data}: pair_data: needs pair_loss_weight > 0")
         pair_source = cfg.pair_data
         try:
             pair_w, pair_val_w = split_by_episode(open_windows(cfg.pair_data), cfg.val_fraction, cfg.seed)
@@ -375,7 +377,8 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
             if not torch.isfinite(loss):
                 bad += 1
                 if bad > cfg.max_bad_batches:
-                    raise UserError(f"training diverged: {bad} non-finite losses (lower lr in --config)")
+                    raise UserError(f"{data}: training diverged: {bad} non-finite losses (lower lr in the training "
+                                    f"config)")
                 opt.zero_grad(set_to_none=True)
                 continue
             opt.zero_grad(set_to_none=True)
@@ -413,6 +416,9 @@ def train(cfg: TrainConfig, data: str, out: str, resume: bool = False, progress:
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
         else:
             stale += 1
+        if best_state is None:
+            raise UserError(f"{data}: training diverged: epoch {epoch + 1}'s validation ADE is not finite (lower lr "
+                            f"in the training config, or check the data's coordinates)")
         meta = _meta(cfg, data, fingerprint, pair_fingerprint, windows, train_w, val_w, best, history, bad, init_info)
         current = {k: v.detach().clone() for k, v in model.state_dict().items()}
         model.load_state_dict(best_state)

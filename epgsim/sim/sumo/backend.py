@@ -189,7 +189,8 @@ class SumoBackend(ReadingMixin):
                 libsumo.vehicle.remove(vid)  # make room
         # SUMO refuses a departure above the departure edge's limit; the ego's own speed is
         # epgsim's (`EgoState`, placed by moveToXY every step), so the ego may drive faster
-        depart_speed = min(v0, 45.0, s.road.speed_limit_mps)
+        first_edge = libsumo.route.getEdges("r_main")[0]
+        depart_speed = min(v0, 45.0, libsumo.lane.getMaxSpeed(f"{first_edge}_0"))
         libsumo.vehicle.add(EGO, "r_main", typeID=EGO_TYPE, depart="now", departSpeed=str(depart_speed))
         self._ego = EgoState(x_m=x0, y_m=y0, speed_mps=v0, lane=s.ego.lane, length_m=L, width_m=s.ego.width_m)
         self._apply_ego_settings()
