@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev,ray]'
 	touch $(STAMP)
 
-.PHONY: install run test test-fast lint bench
+.PHONY: install run test test-fast lint bench fuzz
 install: $(STAMP)
 
 run: $(STAMP)
@@ -29,3 +29,8 @@ test-fast: lint
 
 bench: $(STAMP)
 	$(BIN)/epgsim bench sim
+
+# The input fuzzing suite (tests/test_fuzz.py, hypothesis profile "fuzz") in rounds with fresh
+# seeds for FUZZ_MINUTES minutes (default 10); `make test` runs it with a small budget.
+fuzz: $(STAMP)
+	FUZZ_MINUTES=$${FUZZ_MINUTES:-10} $(BIN)/python tests/fuzz_support.py
