@@ -53,9 +53,11 @@ from epgsim.scenario import ScenarioError
 
 #: the bound on one in-process call [s]: the inputs are a few kilobytes
 CALL_S = 20.0
-#: the bound on one CLI process: time [s] and address space [bytes]
+#: the bound on one CLI process: time [s] and address space [bytes]. Address space, not memory
+#: used: `epgsim train` with `threads: 256` (allowed) reserves a stack and a malloc arena per
+#: thread, and libgomp aborts at 4 GiB though it uses under 0.5 GiB; 8 GiB holds it
 CLI_S = 120.0
-CLI_AS_BYTES = 4 << 30
+CLI_AS_BYTES = 8 << 30
 
 
 # --------------------------------------------------------------------------------------------
