@@ -7,8 +7,10 @@ Profiles (``HYPOTHESIS_PROFILE``, default ``ci``):
 
 - ``ci`` (``make test``): a few dozen examples per in-process test, a handful per CLI test,
   derandomized (the same examples on every run), no example database;
-- ``fuzz`` (``make fuzz``): 10x the examples (CLI tests 3x) per round, random seeds, failing
-  examples kept in ``.hypothesis/`` (replayed first by the next round).
+- ``fuzz`` (``make fuzz``): 10x the examples (CLI tests 4-5x) per round (times ``FUZZ_SCALE``),
+  random seeds, failing examples kept in ``.hypothesis/`` (replayed first by the next round);
+  a round takes about 4 minutes on 2 cores, and no round starts with less than half a round's
+  time left.
 """
 
 from __future__ import annotations
@@ -43,8 +45,10 @@ settings.load_profile(PROFILE if PROFILE in ("ci", "fuzz") else "ci")
 
 def examples(ci: int, fuzz: int | None = None) -> settings:
     """The settings of one test: ``ci`` examples under the ci profile, ``fuzz`` (default 10x)
-    under the fuzz profile."""
+    under the fuzz profile, times ``FUZZ_SCALE`` (default 1)."""
     n = ci if PROFILE != "fuzz" else (fuzz if fuzz is not None else 10 * ci)
+    if PROFILE == "fuzz":
+        n = max(1, round(n * float(os.environ.get("FUZZ_SCALE", "1"))))
     return settings(max_examples=n)
 
 
@@ -601,12 +605,14 @@ def fuzz_main(argv: list[str]) -> int:
               f"({max(0.0, (end - time.monotonic()) / 60):.1f} min left)", flush=True)
         cmd = [sys.executable, "-m", "pytest", str(ROOT / "tests" / "test_fuzz.py"), "-q", "-x", "-p", "no:cacheprovider",
                f"--hypothesis-seed={seed}", *argv]
+        t1 = time.monotonic()
         rc = subprocess.call(cmd, cwd=ROOT, env=env)
+        last = time.monotonic() - t1
         if rc != 0:
-            print(f"make fuzz: round {rounds} failed (rerun: HYPOTHESIS_PROFILE=fuzz {' '.join(cmd[1:])}); "
+            print(f"make fuzz: round {rounds} failed (rerun: HYPOTHESIS_PROFILE=fuzz {' '.join(cmd)}); "
                   f"the failing examples are in .hypothesis/ and replay first", flush=True)
             return rc
-        if time.monotonic() >= end:
+        if time.monotonic() + last / 2 >= end:  # no round that would end far beyond the time
             print(f"make fuzz: {rounds} round(s) in {(time.monotonic() - t0) / 60:.1f} min, no failure", flush=True)
             return 0
 
