@@ -46,6 +46,13 @@ def _cat_name(code: int) -> str:
     return CATEGORY_NAMES[code] if 0 <= code < len(CATEGORY_NAMES) else f"category_{code}"
 
 
+def _what(scenario, scenario_path, sc_hash: str, seed: int, seeds: list[int], fn_name: str) -> dict:
+    """What a manifest says is being made: the scenario, the seeds and the episode function."""
+    return {"scenario": scenario.name, "scenario_hash": sc_hash, "scenario_path": str(scenario_path),
+            "backend": scenario.backend, "base_seed": seed, "episode_seed_rule": EPISODE_SEED_RULE,
+            "episodes_requested": len(seeds), "episode_seeds": seeds, "episode_fn": fn_name}
+
+
 def build_manifest(scenario, scenario_path, sc_hash, seed, seeds, done, failed, fn_name, executor,
               workers, resumed, new_windows, wall) -> dict:
     from epgsim.data.windows import WINDOW_KINDS
@@ -67,15 +74,7 @@ def build_manifest(scenario, scenario_path, sc_hash, seed, seeds, done, failed, 
     total = sum(e["windows"] for e in entries)
     return {
         "schema_version": MANIFEST_SCHEMA_VERSION,
-        "scenario": scenario.name,
-        "scenario_hash": sc_hash,
-        "scenario_path": str(scenario_path),
-        "backend": scenario.backend,
-        "base_seed": seed,
-        "episode_seed_rule": EPISODE_SEED_RULE,
-        "episodes_requested": len(seeds),
-        "episode_seeds": seeds,
-        "episode_fn": fn_name,
+        **_what(scenario, scenario_path, sc_hash, seed, seeds, fn_name),
         "episodes": entries,
         "failed": [failed[i] for i in sorted(failed)],
         "complete": not failed and len(entries) == len(seeds),
@@ -104,15 +103,7 @@ def in_progress_manifest(scenario, scenario_path, sc_hash, seed, seeds, fn_name,
         "schema_version": MANIFEST_SCHEMA_VERSION,
         "in_progress": True,
         "complete": False,
-        "scenario": scenario.name,
-        "scenario_hash": sc_hash,
-        "scenario_path": str(scenario_path),
-        "backend": scenario.backend,
-        "base_seed": seed,
-        "episode_seed_rule": EPISODE_SEED_RULE,
-        "episodes_requested": len(seeds),
-        "episode_seeds": seeds,
-        "episode_fn": fn_name,
+        **_what(scenario, scenario_path, sc_hash, seed, seeds, fn_name),
         "episodes": [],
         "failed": [],
         "content_hash": "",
