@@ -32,12 +32,6 @@ class _Group:
     k: int  # steps played
 
 
-def _continue_from(backend, snap, last: bool):
-    """The handle of a group that goes on from ``snap`` (a snapshot of one of ``backend``'s
-    branches): `Backend.continue_from`."""
-    return backend.continue_from(snap, last)
-
-
 @dataclass(frozen=True)
 class RunResult:
     """Every decision of a run (in time order, the oracle's group first at each time), each
@@ -129,7 +123,7 @@ def closed_loop(scenario: Scenario, seed: int, planner: Planner, planner_name: s
                 parts = []
                 for i, (name, sels) in enumerate(items):
                     snap, branch_scenes = step.snapshot(name)
-                    parts.append(_Group(_continue_from(g.backend, snap, last=i == len(items) - 1),
+                    parts.append(_Group(g.backend.continue_from(snap, last=i == len(items) - 1),
                                         g.scenes + branch_scenes[:period], tuple(sels), g.k + period))
                     alive.append(parts[-1])
                 alive.remove(g)  # its handle went on in the last part
