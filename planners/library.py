@@ -32,7 +32,13 @@ KINDS: dict[str, tuple[float, int]] = {
 @dataclass(frozen=True)
 class Plan:
     """A named plan: constant ``accel_mps2`` for ``accel_duration_s`` (then hold speed), and a
-    lane change (``lane_change`` +1 left / -1 right) starting at ``lane_change_at_s``."""
+    lane change (``lane_change`` +1 left / -1 right) starting at ``lane_change_at_s``.
+
+    ``target_speed_mps``: the speed [m/s] at which the acceleration stops and the speed is held
+    (`speed_target`); unset, a plan that speeds up stops at the road's speed limit
+    (``EgoLimits.idm_desired_speed_mps``) and one that slows down brakes for its whole duration.
+    A plan that speeds up with a target below the ego's speed (or slows down with one above
+    it) holds its speed."""
 
     name: str
     kind: str
@@ -41,6 +47,7 @@ class Plan:
     lane_change_s: float = 3.0
     lane_change_at_s: float = 0.0
     accel_duration_s: float = 5.0
+    target_speed_mps: float | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -50,6 +57,13 @@ class Plan:
     def of(cls, kind: str, name: str | None = None, accel_mps2: float | None = None, **kw) -> "Plan":
         a, lc = KINDS[kind] if kind in KINDS else (0.0, 0)
         return cls(name=name or kind, kind=kind, accel_mps2=a if accel_mps2 is None else accel_mps2, lane_change=lc, **kw)
+
+    @classmethod
+    def from_spec(cls, spec) -> "Plan":
+        """The plan of a scenario's `epgsim.scenario.PlanSpec` (the kind's default where its
+        acceleration is unset)."""
+        return cls.of(spec.kind, name=spec.name, accel_mps2=spec.accel_mps2, lane_change_s=spec.lane_change_s,
+                      target_speed_mps=spec.target_speed_mps)
 
     def commands(self, n_steps: int = N_FUTURE) -> list[EgoCommand]:
         """The backend commands, one per 0.2 s step."""
@@ -84,16 +98,41 @@ class EgoPlan:
         return self.plan.name
 
 
+def speed_target(plan: Plan, limits: EgoLimits) -> float | None:
+    """The speed [m/s] at which ``plan``'s acceleration stops: its ``target_speed_mps``; unset,
+    the road's speed limit (``limits.idm_desired_speed_mps``) for a plan that speeds up, and
+    none (brake for the whole duration) for one that slows down or holds its speed."""
+    if plan.target_speed_mps is not None:
+        return plan.target_speed_mps
+    return limits.idm_desired_speed_mps if plan.accel_mps2 > 0 else None
+
+
+def _towards(a: float, speed_mps: float, target_mps: float | None) -> float:
+    """Acceleration ``a`` [m/s^2] for one step, cut so that the speed stops at ``target_mps``
+    (reached exactly, then held): 0 once there or beyond it in ``a``'s direction."""
+    if target_mps is None or a == 0.0:
+        return a
+    room = target_mps - speed_mps
+    if a > 0:
+        return min(a, room / STEP_S) if room > 1e-9 else 0.0
+    return max(a, room / STEP_S) if room < -1e-9 else 0.0
+
+
 def realise(plan: Plan, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
             n_steps: int = N_FUTURE, traffic: Scene | None = None) -> EgoPlan:
     """Play ``plan`` on the ego's own kinematics: the exact path a backend drives.
 
-    With ``traffic`` (the other vehicles now, world frame, the ego not among them), the plan's acceleration is also
-    capped, step by step, by IDM towards the leader it will have if every other vehicle keeps
-    its current velocity (a plan that follows, rather than drives into, a slower leader). The
-    result is still one fixed path: its commands carry the accelerations actually used, so the
-    backend drives exactly the path the predictor is given."""
+    Each step holds the plan's acceleration (clipped to the comfort limits) until its speed
+    reaches `speed_target` (then holds that speed). With ``traffic`` (the other vehicles now,
+    world frame, the ego not among them), the acceleration is also capped, step by step, by IDM
+    towards the leader it will have if every other vehicle keeps its current velocity (a plan
+    that follows, rather than drives into, a slower leader). IDM's desired speed is the plan's
+    target while it speeds up, else the largest of the ego's cruise speed, 1 m/s and its speed now, so
+    that no plan is pulled back to the insertion speed on a free road and ``keep`` holds its
+    speed exactly. The result is still one fixed path: its commands carry the accelerations
+    actually used, so the backend drives exactly the path the predictor is given."""
     recipe = plan.commands(n_steps)
+    target = speed_target(plan, limits)
     cmds: list[EgoCommand] = []
     xy = np.empty((n_steps, 2))
     speed = np.empty(n_steps)
@@ -101,17 +140,20 @@ def realise(plan: Plan, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
     if traffic is not None:
         speed_x = traffic.velocity[:, 0]
     for k, c in enumerate(recipe):
-        if traffic is not None:  # the traffic k steps on at constant velocity; IDM as a KEEP ego's
+        a = _towards(state.acceleration_for(c, limits, None), state.speed_mps, target)
+        if traffic is not None:  # the traffic k steps on at constant velocity
             gap, v_lead = leader_gap_of(traffic.xy + traffic.velocity * (k * STEP_S), traffic.size, speed_x,
                                         state.x_m, state.y_m, state.length_m, state.width_m)
-            a = min(state.acceleration_for(c, limits, None), state.idm_cap(c, limits, gap, v_lead))
-            c = replace(c, acceleration=a)
+            speeding_up = (c.acceleration or 0.0) > 0 and target is not None
+            v0 = max(target, state.speed_mps) if speeding_up else max(state.cruise_mps, 1.0, state.speed_mps)
+            a = min(a, state.idm_cap(c, limits, gap, v_lead, desired_speed_mps=v0))
+        c = replace(c, acceleration=a)
         cmds.append(c)
         state = step_ego(state, c, limits, road, None, substeps=1)[-1]
         xy[k] = (state.x_m, state.y_m)
         speed[k] = state.speed_mps
-    target = ego.lane - plan.lane_change
-    leaves = plan.lane_change != 0 and not 0 <= target < road.n_lanes
+    target_lane = ego.lane - plan.lane_change
+    leaves = plan.lane_change != 0 and not 0 <= target_lane < road.n_lanes
     comfort = not -limits.decel_max_mps2 <= plan.accel_mps2 <= limits.accel_max_mps2
     return EgoPlan(plan, xy, speed, tuple(cmds), leaves, comfort)
 

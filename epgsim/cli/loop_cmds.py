@@ -3,6 +3,7 @@ the what-if at one moment; the predictors they load and the options they share."
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -175,6 +176,8 @@ def _run_report(result, summ: dict, sc, out_dir: Path) -> None:
                                   for sel, scenes in result.trajectories.items()}, sc.road.length_m)
     if warning:
         click.echo(warning, err=True)
+    for line in R.warning_lines(summ["warnings"]):
+        click.echo(line, err=True)
     click.echo(f"{len(result.decisions)} decisions in {wall:.1f} s wall; largest ego path deviation "
                f"{summ['ego_path_max_deviation_m']:.2e} m; wrote {out_dir}")
 
@@ -217,19 +220,86 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
     click.echo(R.regret_all_states_table(agg["regret_all_states"]))
     click.echo("")
     click.echo(R.counterfactual_table(agg["counterfactual"]))
+    for line in R.warning_lines(agg.get("warnings", [])):
+        click.echo(line, err=True)
     click.echo(f"wrote {out_dir / 'selectors.json'}")
     return 0
+
+
+def _plan_spec_of(text: str):
+    """One ``--plans`` entry written out, ``name=kind[:accel_mps2[:lane_change_s]]``, as a
+    `epgsim.scenario.PlanSpec`, validated as a scenario's plans are (ranges, the kind's sign),
+    or one error naming the option and the entry."""
+    from pydantic import ValidationError
+
+    from epgsim.scenario import PlanSpec, _kind_contradiction, format_validation_error
+
+    name, _, rest = text.partition("=")
+    kind, *numbers = rest.split(":")
+    form = "name=kind[:accel_mps2[:lane_change_s]], e.g. soft=accelerate:0.8"
+    if not name.strip() or not kind.strip() or len(numbers) > 2:
+        raise UserError(f"--plans {text!r}: write a plan as {form}")
+    values = []
+    for field, x in zip(("accel_mps2", "lane_change_s"), numbers):
+        try:
+            v = float(x)
+        except ValueError:
+            v = float("nan")
+        if not math.isfinite(v):
+            raise UserError(f"--plans {text!r}: {field}: must be a number, got {x!r}")
+        values.append((field, v))
+    try:
+        spec = PlanSpec.model_validate({"name": name.strip(), "kind": kind.strip(), **dict(values)}, strict=True)
+    except ValidationError as e:
+        raise UserError(f"--plans {text!r}: " + "; ".join(format_validation_error(err) for err in e.errors())) from None
+    why = _kind_contradiction(spec)
+    if why:
+        raise UserError(f"--plans {text!r}: accel_mps2: {why}")
+    return spec
+
+
+def _plans_option(values: tuple[str, ...], sc):
+    """``--plans`` (comma-separated, repeatable): names of the scenario's plans and plans written
+    out (`_plan_spec_of`), in the order given. Returns the scenario with those plans (itself when
+    the option is not given). ``keep``, the reference of every plan effect, is added first when
+    missing (with a note on stderr): the scenario's own ``keep``, else a plain one."""
+    from epgsim.scenario import PlanSpec
+
+    entries = [t.strip() for v in values for t in v.split(",") if t.strip()]
+    if not entries:
+        return sc
+    written = [e for e in entries if "=" in e]
+    if written and sc.planner is not None:
+        raise UserError(f"--plans {written[0]!r}: plans written out need the plan library; the scenario names "
+                        f"its own planner ({sc.planner})")
+    known = {p.name: p for p in sc.plans}
+    unknown = [e for e in entries if "=" not in e and e not in known]
+    if unknown:
+        raise UserError(f"--plans: unknown plan(s) {', '.join(unknown)}; the scenario has {', '.join(sorted(known))} "
+                        "(or write a plan out as name=kind[:accel_mps2[:lane_change_s]])")
+    specs = [_plan_spec_of(e) if "=" in e else known[e] for e in entries]
+    names = [p.name for p in specs]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise UserError(f"--plans: duplicate plan names {', '.join(dup)}")
+    if "keep" not in names:
+        specs.insert(0, known.get("keep", PlanSpec(name="keep", kind="keep")))
+        click.echo("note: --plans: added 'keep', the reference of every plan effect", err=True)
+    return sc.model_copy(update={"plans": specs})
 
 
 @click.command()
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--at", "at_s", type=FiniteRange(3.0, 3600), required=True, help="decision time [s] (>= 3 s of history)")
-@click.option("--plans", default=None, help="comma-separated plan names (default: all of the scenario's)")
+@click.option("--plans", multiple=True, metavar="LIST",
+              help="comma-separated (or repeated) plans: names of the scenario's plans, or plans written out as "
+                   "name=kind[:accel_mps2[:lane_change_s]], e.g. keep=keep,soft=accelerate:0.8 (default: all of "
+                   "the scenario's; keep is added when missing)")
 @click.option("--seed", type=click.IntRange(0, 2**31 - 1), default=None)
 @click.option("--out", type=click.Path(file_okay=False), default=None)
 @click.option("--workers", type=click.IntRange(1, 64), default=None,
               help="simulation jobs at once (default: one per core, at most 4)")
-def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: str | None,
+def compare(file: str, at_s: float, plans: tuple[str, ...], seed: int | None, out: str | None,
             workers: int | None) -> int:
     """The what-if at one moment: drive with `keep` until --at, then predict and play every plan."""
     from epgsim.branching import make_runner
@@ -239,12 +309,9 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
     from epgsim.sim import KEEP, STEP_S, backend_class
     from planners.base import load_planner
 
-    sc = load_scenario(file)
+    sc = _plans_option(plans, load_scenario(file))
     seed = sc.seed if seed is None else seed
-    names = [p.strip() for p in plans.split(",")] if plans else None
-    planner = load_planner(sc.planner, sc, names)
-    if names and "keep" not in names:
-        raise UserError("--plans: must include 'keep' (the reference for plan effects)")
+    planner = load_planner(sc.planner, sc)
     out_dir = check_writable_dir(Path(out) if out else _default_out(sc, "compare"))
     predictors = loop_predictors(sc)
     backend = run_backend(sc)
@@ -263,6 +330,8 @@ def compare(file: str, at_s: float, plans: str | None, seed: int | None, out: st
     F.what_if_figure(d, out_dir / "what_if.png")
     R.write_decisions_csv([d], out_dir / "plans.csv")
     click.echo(R.plans_table(d))
+    for line in R.warning_lines(R.predictor_warnings(R.counterfactual_errors([d]))):
+        click.echo(line, err=True)
     click.echo(f"wrote {out_dir}/what_if.png, plans.csv")
     return 0
 

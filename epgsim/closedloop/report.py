@@ -7,7 +7,8 @@ regret, regret_score}}`` (`regret_all_states`: every selector judged at every re
 ``counterfactual.<predictor>.{ade, fde,
 plan_effect_error, plan_effect_error_behind, true_plan_effect, true_plan_effect_behind,
 ade_by_category, fde_by_category, plan_effect_by_category, by_plan}`` (`counterfactual_errors`);
-``ego_path_max_deviation_m``.
+``ego_path_max_deviation_m``; ``warnings`` (`predictor_warnings`: a predictor whose counterfactual
+ADE is worse than constant velocity's).
 """
 
 from __future__ import annotations
@@ -226,7 +227,7 @@ def typical_decision(decisions: list[Decision]) -> Decision:
 
 def summary(result: RunResult, scenario_name: str, seed: int, wall_s: float) -> dict:
     decisions = result.decisions
-    return {
+    out = {
         "scenario": scenario_name, "seed": seed, "wall_s": round(wall_s, 2),
         "decisions": len(decisions),
         "selectors": {sel: o.to_dict() for sel, o in selector_outcomes(result).items()},
@@ -236,6 +237,41 @@ def summary(result: RunResult, scenario_name: str, seed: int, wall_s: float) -> 
         "counterfactual": counterfactual_errors(decisions),
         "ego_path_max_deviation_m": max((d.ego_path_deviation_m for d in decisions), default=0.0),
     }
+    out["warnings"] = predictor_warnings(out["counterfactual"])
+    return out
+
+
+#: the predictor every other one is held against (`predictor_warnings`)
+REFERENCE_PREDICTOR = "cv"
+
+
+def predictor_warnings(counterfactual: dict, reference: str = REFERENCE_PREDICTOR) -> list[dict]:
+    """One entry per predictor whose counterfactual ADE (``counterfactual.<name>.ade`` [m], as
+    `counterfactual_errors` or `aggregate_summaries` give it) is worse than ``reference``'s
+    (constant velocity): ``{"kind": "ade_worse_than_cv", "predictor", "ade_m", "cv_ade_m",
+    "ratio", "advice"}``, in the dict's order. A predictor that cannot beat constant velocity
+    on this road is most likely trained on other traffic; NaN ADEs (no points) give nothing."""
+    ref = counterfactual.get(reference, {}).get("ade", float("nan"))
+    if not (ref == ref and 0.0 < ref < float("inf")):
+        return []
+    out = []
+    for name, c in counterfactual.items():
+        ade = c.get("ade", float("nan"))
+        if name == reference or not (ade == ade and ade > ref):
+            continue
+        where = "predictor.checkpoint" if name == "epg_mgcn" else f"--predictor {name}"
+        out.append({"kind": "ade_worse_than_cv", "predictor": name, "ade_m": ade, "cv_ade_m": ref,
+                    "ratio": ade / ref,
+                    "advice": f"its checkpoint does not fit this road's traffic: generate data for this scenario "
+                              f"and train on it (epgsim generate FILE --out DATA, then epgsim train --data DATA "
+                              f"--out CKPT, and set {where} to CKPT), or use another checkpoint ({where})"})
+    return out
+
+
+def warning_lines(warnings: list[dict]) -> list[str]:
+    """`predictor_warnings` as terminal lines."""
+    return [f"warning: {w['predictor']}'s counterfactual ADE {w['ade_m']:.2f} m is worse than constant velocity's "
+            f"{w['cv_ade_m']:.2f} m (x{w['ratio']:.2f}): {w['advice']}" for w in warnings]
 
 
 def aggregate_summaries(summaries: list[dict]) -> dict:
@@ -244,7 +280,7 @@ def aggregate_summaries(summaries: list[dict]) -> dict:
     decisions (weighted by each run's decision count), mean progress per run, smallest gap;
     `regret_all_states` over all runs (counts summed, score lost weighted by decisions);
     and per run, each selector's TTC violations and collisions side by side (the paired view:
-    the same seed is the same traffic)."""
+    the same seed is the same traffic); ``warnings``: `predictor_warnings` on the runs' mean ADEs."""
     if not summaries:
         raise ValueError("no runs to aggregate")
     out: dict = {"runs": len(summaries), "seeds": [s["seed"] for s in summaries], "selectors": {}, "per_run": []}
@@ -285,6 +321,7 @@ def aggregate_summaries(summaries: list[dict]) -> dict:
             "plan_effect_share_by_plan": _shares_of(
                 [c[p].get("by_plan", {}) for c in with_cf], "plan_effect_error", "true_plan_effect"),
         } for p in with_cf[0]}
+        out["warnings"] = predictor_warnings(out["counterfactual"])
     for s in summaries:
         out["per_run"].append({"seed": s["seed"], **{sel: {"ttc_violations": o["ttc_violations"],
                                                             "ttc_violations_avoidable": o["ttc_violations_avoidable"],

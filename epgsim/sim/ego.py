@@ -110,10 +110,17 @@ class EgoState:
             a = min(a, self.idm_cap(command, limits, gap, v_lead))
         return a
 
-    def idm_cap(self, command: EgoCommand, limits: EgoLimits, gap: float | None, v_lead: float) -> float:
+    def idm_cap(self, command: EgoCommand, limits: EgoLimits, gap: float | None, v_lead: float,
+                desired_speed_mps: float | None = None) -> float:
         """IDM's acceleration [m/s^2] towards a leader ``gap`` m ahead (bumper to bumper) at
-        ``v_lead`` m/s (None: nobody ahead, the free-road term only)."""
-        v0 = command.target_speed if command.target_speed is not None else max(self.cruise_mps, 1.0)
+        ``v_lead`` m/s (None: nobody ahead, the free-road term only). IDM's desired speed is
+        ``desired_speed_mps`` where given (a plan's target speed: `planners.library.realise`),
+        else the command's target speed, else the cruise speed (at least 1 m/s): with the
+        cruise speed, a command that asks for more speed is held back to it on a free road."""
+        if desired_speed_mps is not None:
+            v0 = desired_speed_mps
+        else:
+            v0 = command.target_speed if command.target_speed is not None else max(self.cruise_mps, 1.0)
         free = limits.accel_max_mps2 * (1.0 - (self.speed_mps / max(v0, 0.1)) ** 4)
         if gap is None:
             return max(free, -limits.decel_max_mps2)
