@@ -207,3 +207,35 @@ def json_ready(value):
     if value is None or isinstance(value, (str, bool, int, float)):
         return value
     return str(value)
+
+
+def _format_loc(loc: tuple) -> str:
+    parts = []
+    for p in loc:
+        if isinstance(p, int):
+            parts.append(f"[{p}]")
+        elif p.startswith(("function-after", "literal[", "function-")):
+            continue
+        else:
+            parts.append(("." if parts else "") + p)
+    return "".join(parts) or "(top level)"
+
+
+def format_validation_error(err: dict) -> str:
+    """One pydantic error as ``field.path: message`` (the project's wording)."""
+    loc = _format_loc(err["loc"])
+    if not loc.isprintable():  # a key with a line break or a control character: one line all the same
+        loc = repr(loc)
+    kind = err["type"]
+    if kind == "string_pattern_mismatch" and loc == "name":
+        return f"{loc}: must be a plain file name (letters, digits, '_', '-', '.'; starting with a letter or digit)"
+    if kind == "extra_forbidden":
+        return f"{loc}: unknown key"
+    if kind == "missing":
+        return f"{loc}: required"
+    if kind == "literal_error":
+        return f"{loc}: must be one of {err['ctx']['expected']}"
+    msg = err["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    return f"{loc}: {msg[0].lower() + msg[1:]}"

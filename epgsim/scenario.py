@@ -15,14 +15,38 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr, ValidationError
+from pydantic import (
+    AfterValidator,
+    BeforeValidator,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_serializer,
+)
 
 from epgsim.core import NEIGHBOUR_LONGITUDINAL_M
-from epgsim.inputs import InputError, json_ready, load_yaml
+from epgsim.inputs import InputError, format_validation_error, json_ready, load_yaml  # noqa: F401 (re-exported)
+from epgsim.scenario_world import (  # noqa: F401 (re-exported: the schema's names live in epgsim.scenario)
+    PRESET_DEMAND_VPH,
+    Behaviour,
+    Bottleneck,
+    Bounds,
+    Comfort,
+    Ego,
+    Mix,
+    Ramp,
+    Range,
+    Road,
+    Traffic,
+    _Model,
+    _ordered,
+    _pair,
+)
 
 
 class ScenarioError(Exception):
@@ -32,178 +56,6 @@ class ScenarioError(Exception):
         self.path = str(path)
         self.errors = errors
         super().__init__("\n".join(f"{self.path}: {e}" for e in errors))
-
-
-@dataclass(frozen=True)
-class Bounds:
-    """The closed interval a `Range` field must lie in (metadata for `epgsim.scenario_doc`;
-    the check itself is the `AfterValidator` beside it)."""
-
-    lo: float
-    hi: float
-
-
-def _in_range(lo: float, hi: float):
-    def check(v: float) -> float:
-        if not lo <= v <= hi:
-            raise ValueError(f"must be in [{lo:g}, {hi:g}]")
-        return v
-
-    return AfterValidator(check)
-
-
-def Range(lo: float, hi: float, kind=float):  # noqa: N802 - reads like a type
-    return Annotated[kind, _in_range(lo, hi), Bounds(lo, hi)]
-
-
-def _pair(v):
-    if not isinstance(v, (list, tuple)) or len(v) != 2:
-        raise ValueError(f"must be two numbers [lo, hi], got {v!r}")
-    return tuple(v)
-
-
-def _ordered(lo_hi: tuple[float, float]) -> tuple[float, float]:
-    if lo_hi[0] > lo_hi[1]:
-        raise ValueError(f"the lower bound {lo_hi[0]:g} is above the upper {lo_hi[1]:g}")
-    return lo_hi
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class Ramp(_Model):
-    """On-ramp merge: a one-lane ramp joins an acceleration lane right of the mainline."""
-
-    merge_x_m: Range(50.0, 20000.0) = Field(
-        400.0, description="Where the acceleration lane begins, along the road (x) in metres from its start; "
-        "the acceleration lane must end at least 50 m before `road.length_m`.")
-    accel_lane_length_m: Range(30.0, 2000.0) = Field(
-        150.0, description="Length of the acceleration lane right of the rightmost mainline lane, in metres: "
-        "ramp vehicles merge into the mainline along it.")
-    ramp_length_m: Range(50.0, 2000.0) = Field(
-        200.0, description="Length of the ramp before the acceleration lane begins, in metres.")
-    demand_vph: Range(0.0, 2500.0) = Field(
-        600.0, description="Flow entering from the ramp, in vehicles per hour.")
-
-
-class Bottleneck(_Model):
-    """A reduced-speed zone downstream (a real bottleneck, so that stop-and-go waves form)."""
-
-    start_x_m: Range(0.0, 20000.0) = Field(
-        description="Where the slow zone begins, along the road (x) in metres from its start; must lie on the road.")
-    length_m: Range(10.0, 5000.0) = Field(200.0, description="Length of the slow zone, in metres.")
-    speed_limit_mps: Range(1.0, 45.0) = Field(
-        12.0, description="Speed limit within the zone, in metres per second: demand above the zone's "
-        "capacity builds the queue the ego drives in.")
-
-
-class Road(_Model):
-    """The road: a straight multi-lane freeway, optionally with an on-ramp and a bottleneck."""
-
-    type: Literal["straight", "onramp"] = Field(
-        "straight", description="`straight`: the mainline only; `onramp`: a one-lane on-ramp joins it "
-        "from the right (`road.ramp` is then required).")
-    lanes: Range(1, 8, int) = Field(5, description="Number of mainline lanes, numbered from the left (0 = leftmost).")
-    length_m: Range(200.0, 20000.0) = Field(2000.0, description="Length of the mainline, in metres.")
-    lane_width_m: Range(2.5, 5.0) = Field(3.7, description="Width of every lane, in metres (3.7 m = 12 ft, as on "
-                                          "the NGSIM freeways).")
-    speed_limit_mps: Range(5.0, 45.0) = Field(29.06, description="Mainline speed limit, in metres per second "
-                                              "(29.06 m/s = 65 mph).")
-    ramp: Ramp | None = Field(None, description="The on-ramp: required when `road.type` is `onramp`, "
-                              "not allowed when it is `straight`.")
-    bottleneck: Bottleneck | None = Field(None, description="A reduced-speed zone downstream; unset: none "
-                                          "(congestion needs one: see `traffic.preset`).")
-
-
-class Mix(_Model):
-    """Shares of the vehicle classes (they must sum to 1)."""
-
-    car: Range(0.0, 1.0) = Field(0.9, description="Share of cars, a fraction; car + truck + motorcycle must sum to 1.")
-    truck: Range(0.0, 1.0) = Field(0.07, description="Share of trucks, a fraction.")
-    motorcycle: Range(0.0, 1.0) = Field(0.03, description="Share of motorcycles, a fraction.")
-
-
-class Behaviour(_Model):
-    """Driver model parameters (SUMO Krauss + LC2013; highway-env IDM + MOBIL), NGSIM-like
-    defaults: 1.2-1.5 s time headways, 2.5 m standstill gaps, speed spread 10%."""
-
-    time_headway_s: Range(0.3, 4.0) = Field(
-        1.2, description="The drivers' desired time headway to their leader, in seconds (SUMO tau, IDM T).")
-    min_gap_m: Range(0.5, 10.0) = Field(
-        2.5, description="The drivers' standstill gap to their leader, in metres (SUMO minGap, IDM s0).")
-    accel_mps2: Range(0.3, 5.0) = Field(
-        2.0, description="The drivers' maximum acceleration, in metres per second squared.")
-    decel_mps2: Range(0.5, 9.0) = Field(
-        3.5, description="The drivers' comfortable deceleration, in metres per second squared (a magnitude).")
-    imperfection: Range(0.0, 1.0) = Field(
-        0.5, description="Driver imperfection: SUMO's Krauss sigma (0 drives perfectly); on highway-env the "
-        "scale of a small random acceleration noise.")
-    speed_factor_mean: Range(0.5, 1.5) = Field(
-        1.0, description="Mean of the drivers' desired speed divided by the speed limit (a ratio).")
-    speed_factor_dev: Range(0.0, 0.5) = Field(
-        0.1, description="Standard deviation of that ratio across drivers.")
-    lc_strategic: Range(0.0, 10.0) = Field(
-        1.0, description="SUMO LC2013 lcStrategic: eagerness for lane changes that follow the route "
-        "(higher: earlier).")
-    lc_cooperative: Range(0.0, 1.0) = Field(
-        1.0, description="SUMO LC2013 lcCooperative: willingness to change lanes to let others in (0: none).")
-    lc_speed_gain: Range(0.0, 10.0) = Field(
-        1.0, description="SUMO LC2013 lcSpeedGain: eagerness to change lanes to drive faster.")
-    lc_keep_right: Range(0.0, 10.0) = Field(
-        1.0, description="SUMO LC2013 lcKeepRight: eagerness to return to the right.")
-    lane_change_duration_s: Range(0.5, 10.0) = Field(
-        3.0, description="Duration of the traffic's lane changes, in seconds: smooth lateral motion, "
-        "never one-step jumps.")
-
-
-#: Demand per lane [veh/h] of the congestion presets. Congestion needs a bottleneck too
-#: (`Road.bottleneck`): demand above its capacity builds the queue the ego drives in. Measured in
-#: SUMO with a 8 m/s bottleneck: "moderate" gives about 50 vehicles within +/-150 m of the ego on
-#: 5 lanes at 12 m/s (NGSIM US-101 excerpts: about 45 veh/km/lane at a median 13.7 m/s).
-PRESET_DEMAND_VPH = {"free": 1000.0, "moderate": 2100.0, "congested": 2400.0}
-
-
-class Traffic(_Model):
-    """The other vehicles: demand, classes, driver behaviour and warm-up."""
-
-    preset: Literal["free", "moderate", "congested"] = Field(
-        "moderate", description="The demand per mainline lane when `demand_vph_per_lane` is unset: "
-        + ", ".join(f"`{k}` {v:g}" for k, v in PRESET_DEMAND_VPH.items())
-        + " vehicles per hour per lane (congestion also needs a `road.bottleneck`).")
-    demand_vph_per_lane: list[Range(0.0, 3000.0)] | None = Field(
-        None, description="Explicit demand of each mainline lane, from the left, in vehicles per hour per "
-        "lane: one value per lane (`road.lanes`); overrides the preset's demand.")
-    mix: Mix = Field(Mix(), description="The shares of the vehicle classes.")
-    behaviour: Behaviour = Field(Behaviour(), description="The driver model's parameters.")
-    warmup_s: Range(0.0, 1200.0) = Field(
-        90.0, description="Traffic simulated before the ego is inserted, in seconds (highway-env caps it, "
-        "`epgsim.sim.highway.MAX_WARMUP_S`: its traffic lives in a window around the ego).")
-
-
-class Comfort(_Model):
-    """The ego's acceleration limits: a plan asking for more is clipped (and flagged)."""
-
-    accel_max_mps2: Range(0.1, 5.0) = Field(
-        2.0, description="The ego's maximum acceleration, in metres per second squared.")
-    decel_max_mps2: Range(0.1, 9.0) = Field(
-        4.0, description="The ego's maximum deceleration, in metres per second squared (a magnitude).")
-
-
-class Ego(_Model):
-    """The controlled vehicle: where it starts, its size and its comfort limits."""
-
-    lane: Range(0, 7, int) = Field(
-        2, description="The ego's starting lane, from the left (0 = leftmost); must be below `road.lanes`.")
-    start_x_m: Range(0.0, 20000.0) | None = Field(
-        None, description="The ego's starting position along the road, in metres; unset: 40% of "
-        "`road.length_m`. Must be at least 100 m before the end of the road.")
-    speed_mps: Range(0.0, 45.0) | None = Field(
-        None, description="The ego's starting speed, in metres per second; unset: the speed of the traffic "
-        "around it.")
-    length_m: Range(2.0, 20.0) = Field(4.8, description="The ego's length, in metres.")
-    width_m: Range(1.0, 3.0) = Field(1.9, description="The ego's width, in metres.")
-    comfort: Comfort = Field(Comfort(), description="The ego's acceleration limits.")
 
 
 class Sampling(_Model):
@@ -244,6 +96,30 @@ class PlanSpec(_Model):
         "decelerate_left/right -1.5, accelerate_left/right 1.0, otherwise 0).")
     lane_change_s: Range(1.0, 8.0) = Field(
         3.0, description="Duration of the plan's lane change, in seconds (kinds that change lanes).")
+    target_speed_mps: Range(0.0, 45.0) | None = Field(
+        None, description="The speed the plan's acceleration stops at, in metres per second: it accelerates "
+        "(or brakes) at `accel_mps2` until it reaches this speed, then holds it. Unset: a plan that speeds up "
+        "stops at `road.speed_limit_mps`, one that slows down brakes for all 5 s. A plan that speeds up with a "
+        "target below the ego's speed (or slows down with one above it) holds its speed; not allowed on the "
+        "kinds that hold their speed.")
+
+    @field_validator("target_speed_mps")
+    @classmethod
+    def _target_needs_speed_change(cls, v: float | None, info: ValidationInfo) -> float | None:
+        kind = info.data.get("kind")
+        if v is not None and kind in KIND_SIGN and KIND_SIGN[kind] == 0:
+            raise ValueError(f"kind {kind!r} holds its speed, so a target speed does nothing (leave it unset, "
+                             "or use a kind that speeds up or slows down)")
+        return v
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler):
+        # unset, the target is left out: the scenarios written before it existed keep their
+        # `Scenario.content_hash` (and the datasets made from them stay resumable)
+        out = handler(self)
+        if isinstance(out, dict) and out.get("target_speed_mps") is None:
+            out.pop("target_speed_mps", None)
+        return out
 
 
 def _default_plans() -> list[PlanSpec]:
@@ -360,9 +236,29 @@ class Scenario(_Model):
     def ego_start_x_m(self) -> float:
         return self.ego.start_x_m if self.ego.start_x_m is not None else 0.4 * self.road.length_m
 
+    #: what loading did that the user should know (a SUMO configuration's settings replaced,
+    #: routes repaired); not content
+    _notes: tuple[str, ...] = PrivateAttr(())
+
+    @property
+    def notes(self) -> tuple[str, ...]:
+        """Lines for the terminal about what loading changed or chose (`epgsim.scenario_sumo`)."""
+        return self._notes
+
     def content_hash(self) -> str:
-        """sha256 of the validated content (defaults filled in), independent of formatting."""
+        """sha256 of the validated content (defaults filled in), independent of formatting; a
+        SUMO file counts by its content (sha256), not its path."""
         content = self.model_dump(mode="json")
+        for section, key in _ADDED_LATER:  # at their defaults, left out: older datasets keep their hashes
+            if content[section][key] == type(self).model_fields[section].default.model_dump(mode="json")[key]:
+                del content[section][key]
+        road = content["road"]
+        for key in ("net_file", "sumocfg"):
+            if road.get(key):
+                road[key] = _file_digest(road[key])
+        for key in ("route_files", "additional_files"):
+            if road.get(key):
+                road[key] = [_file_digest(f) for f in road[key]]
         if self.scoring == Scoring():  # added after datasets existed: at its default it is left
             del content["scoring"]  # out, so they keep their hashes (scoring changes no data)
         if self.generation.imperfection_range == Generation().imperfection_range:
@@ -371,36 +267,17 @@ class Scenario(_Model):
         return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _format_loc(loc: tuple) -> str:
-    parts = []
-    for p in loc:
-        if isinstance(p, int):
-            parts.append(f"[{p}]")
-        elif p.startswith(("function-after", "literal[", "function-")):
-            continue
-        else:
-            parts.append(("." if parts else "") + p)
-    return "".join(parts) or "(top level)"
+#: fields added after datasets existed: left out of `Scenario.content_hash` at their defaults
+_ADDED_LATER = (("road", "net_file"), ("road", "route_files"), ("road", "additional_files"), ("road", "sumocfg"),
+                ("road", "route"), ("road", "entry_demand_vph"), ("traffic", "source"),
+                ("traffic", "teleport_after_s"), ("ego", "take_over"))
 
 
-def format_validation_error(err: dict) -> str:
-    """One pydantic error as ``field.path: message`` (the project's wording)."""
-    loc = _format_loc(err["loc"])
-    if not loc.isprintable():  # a key with a line break or a control character: one line all the same
-        loc = repr(loc)
-    kind = err["type"]
-    if kind == "string_pattern_mismatch" and loc == "name":
-        return f"{loc}: must be a plain file name (letters, digits, '_', '-', '.'; starting with a letter or digit)"
-    if kind == "extra_forbidden":
-        return f"{loc}: unknown key"
-    if kind == "missing":
-        return f"{loc}: required"
-    if kind == "literal_error":
-        return f"{loc}: must be one of {err['ctx']['expected']}"
-    msg = err["msg"]
-    if msg.startswith("Value error, "):
-        msg = msg[len("Value error, "):]
-    return f"{loc}: {msg[0].lower() + msg[1:]}"
+def _file_digest(path: str) -> str:
+    try:
+        return "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return path
 
 
 def _kind_contradiction(p: PlanSpec) -> str | None:
@@ -417,13 +294,42 @@ def _kind_contradiction(p: PlanSpec) -> str | None:
     return None
 
 
+#: the files a ``sumo_net`` road may name, and the keys of the generated roads it may not set
+_SUMO_FILES = ("net_file", "route_files", "additional_files", "sumocfg", "route")
+
+
+def _road_checks(s: Scenario) -> list[str]:
+    """The road against its type, and the ego on it."""
+    road, ego, errs = s.road, s.ego, []
+    if road.type == "sumo_net":
+        if s.backend != "sumo":
+            errs.append("backend: road.type 'sumo_net' (a SUMO network) runs on backend 'sumo'")
+        errs += [f"road.{k}: not used with road.type 'sumo_net' (the network has its own)"
+                 for k in ("ramp", "bottleneck") if getattr(road, k) is not None]
+        if ego.take_over is None and not 0.0 <= s.ego_start_x_m <= road.length_m - 10.0:
+            errs.append(f"ego.start_x_m: must lie on the road's route, 0 to {road.length_m - 10.0:g} m "
+                        f"(10 m before its end at {road.length_m:g} m)")
+    else:
+        errs += [f"road.{k}: only with road.type 'sumo_net'" for k in _SUMO_FILES if getattr(road, k) is not None]
+        errs += ["traffic.source: only with road.type 'sumo_net'"] if s.traffic.source is not None else []
+        errs += ["ego.take_over: only with road.type 'sumo_net'"] if ego.take_over is not None else []
+        if road.length_m < 200.0:
+            errs.append("road.length_m: must be in [200, 20000] on a generated road")
+        if s.ego_start_x_m >= road.length_m - 100:
+            errs.append("ego.start_x_m: must be at least 100 m before the end of the road")
+    if ego.speed_mps is not None and ego.speed_mps > road.speed_limit_mps + 1e-9:
+        errs.append(f"ego.speed_mps: {ego.speed_mps:g} m/s is above the road's speed limit "
+                    f"({road.speed_limit_mps:g} m/s, road.speed_limit_mps): the ego could not be inserted at it")
+    return errs
+
+
 def _cross_checks(s: Scenario) -> list[str]:
     errs = []
     mix = s.traffic.mix
     total = mix.car + mix.truck + mix.motorcycle
     if abs(total - 1.0) > 1e-6:
         errs.append(f"traffic.mix: shares must sum to 1 (got {total:g})")
-    if s.ego.lane >= s.road.lanes:
+    if s.ego.lane >= s.road.lanes and s.ego.take_over is None:
         errs.append(f"ego.lane: must be in [0, {s.road.lanes - 1}] for {s.road.lanes} lanes")
     d = s.traffic.demand_vph_per_lane
     if d is not None and len(d) != s.road.lanes:
@@ -434,8 +340,7 @@ def _cross_checks(s: Scenario) -> list[str]:
         errs.append("road.ramp: only allowed when road.type is 'onramp'")
     if s.road.ramp is not None and s.road.ramp.merge_x_m + s.road.ramp.accel_lane_length_m >= s.road.length_m - 50:
         errs.append("road.ramp.merge_x_m: the acceleration lane must end at least 50 m before road.length_m")
-    if s.ego_start_x_m >= s.road.length_m - 100:
-        errs.append("ego.start_x_m: must be at least 100 m before the end of the road")
+    errs += _road_checks(s)
     b = s.road.bottleneck
     if b is not None and b.start_x_m >= s.road.length_m:
         errs.append("road.bottleneck.start_x_m: must lie on the road")
@@ -463,10 +368,23 @@ def _cross_checks(s: Scenario) -> list[str]:
     return errs
 
 
+def _base_dir(path: str | Path) -> Path:
+    p = Path(path)
+    return Path(os.path.abspath(p)).parent if p.name and not str(p).startswith("<") else Path.cwd()
+
+
 def parse_scenario(data: object, path: str | Path = "<scenario>") -> Scenario:
-    """Validate a mapping; raises `ScenarioError` with every problem found."""
+    """Validate a mapping; raises `ScenarioError` with every problem found. A ``sumo_net`` road
+    is resolved first (`epgsim.scenario_sumo`; relative file paths count from ``path``'s folder)."""
     if not isinstance(data, dict):
         raise ScenarioError(path, ["(top level): must be a mapping of keys to values"])
+    notes: list[str] = []
+    if isinstance(data.get("road"), dict) and data["road"].get("type") == "sumo_net":
+        from epgsim.scenario_sumo import resolve_sumo_net
+
+        data, errs, notes = resolve_sumo_net(data, _base_dir(path))
+        if errs:
+            raise ScenarioError(path, errs)
     try:
         # strict types as JSON has them: no bool or string for a number, no number for a string;
         # a YAML value JSON has no type for (a date) goes in as its text, for the field to reject
@@ -476,13 +394,20 @@ def parse_scenario(data: object, path: str | Path = "<scenario>") -> Scenario:
     errs = _cross_checks(s)
     if errs:
         raise ScenarioError(path, errs)
+    s._notes = tuple(notes)
     return s
 
 
 def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
-    """Read and validate a scenario file; ``overrides`` are merged into the top level. The result
-    remembers the file's directory (`Scenario.source_dir`: where `planner` modules are found)."""
+    """Read and validate a scenario file, or build the scenario around a SUMO configuration
+    (``.sumocfg``, ``.sumo.cfg``: `epgsim.scenario_sumo.sumocfg_scenario`); ``overrides`` are
+    merged into the top level. The result remembers the file's directory (`Scenario.source_dir`:
+    where `planner` modules are found)."""
     p = Path(path)
+    from epgsim.scenario_sumo import is_sumocfg
+
+    if is_sumocfg(p):
+        return _load_sumocfg(p, overrides)
     try:
         data = load_yaml(p)
     except InputError as e:
@@ -491,6 +416,25 @@ def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
         data = {**data, **overrides}
     s = parse_scenario(data, p)
     s._source_dir = Path(os.path.abspath(p)).parent  # absolute, symlinks kept: where the user put the file
+    return s
+
+
+def _load_sumocfg(p: Path, overrides: dict | None) -> Scenario:
+    from epgsim.scenario_sumo import cfg_duration_s, sumocfg_scenario, take_over_start
+
+    if not p.is_file():
+        raise ScenarioError(p, ["(file): no such file"])
+    data = {**sumocfg_scenario(p), **(overrides or {})}
+    s = parse_scenario({"duration_s": 60.0, **data}, p)
+    if "duration_s" not in data and s.ego.take_over is not None:
+        start = take_over_start(s)
+        if start is not None:
+            d = cfg_duration_s(start[0], start[1], s.road.length_m)
+            notes = s.notes + (f"duration_s: {d:g} s (until the ego, at its starting speed, is 10 m before the "
+                               f"road's end at {s.road.length_m:g} m; within [8, 60] s)",)
+            s = parse_scenario({**s.model_dump(mode="json"), "duration_s": d}, p)
+            s._notes = notes
+    s._source_dir = Path(os.path.abspath(p)).parent
     return s
 
 

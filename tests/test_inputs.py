@@ -321,19 +321,25 @@ def test_an_ego_past_the_road_end_is_reported():
 
 
 @pytest.mark.slow
-def test_simulate_says_when_the_ego_leaves_the_road_and_a_fast_ego_departs(tmp_path):
-    """An ego 110 m before the road's end at 25 m/s, above the road's 20 m/s limit: SUMO departs it
-    (its departure speed capped at the limit; the ego's own speed stays epgsim's), and the run
-    says when the ego leaves the road."""
+def test_simulate_says_when_the_ego_leaves_the_road_and_a_fast_ego_is_refused(tmp_path):
+    """An ego 110 m before the road's end at the road's 20 m/s limit departs, and the run says
+    when it leaves the road; at 25 m/s, above the limit, validation refuses it, naming the field."""
     road = {**BASE["road"], "speed_limit_mps": 20.0}
     f = tmp_path / "end.yaml"
-    f.write_text(yaml.safe_dump({**BASE, "name": "end", "duration_s": 8, "road": road,
-                                 "traffic": {**BASE["traffic"], "warmup_s": 10, "preset": "free"},
-                                 "ego": {**BASE["ego"], "start_x_m": road["length_m"] - 110, "speed_mps": 25.0}}))
-    out = subprocess.run([sys.executable, "-m", "epgsim.cli", "simulate", str(f), "--out", str(tmp_path / "o")],
-                         capture_output=True, text=True, cwd=ROOT, timeout=300)
+
+    def simulate(speed_mps: float):
+        f.write_text(yaml.safe_dump({**BASE, "name": "end", "duration_s": 8, "road": road,
+                                     "traffic": {**BASE["traffic"], "warmup_s": 10, "preset": "free"},
+                                     "ego": {**BASE["ego"], "start_x_m": road["length_m"] - 110, "speed_mps": speed_mps}}))
+        return subprocess.run([sys.executable, "-m", "epgsim.cli", "simulate", str(f), "--out", str(tmp_path / "o")],
+                              capture_output=True, text=True, cwd=ROOT, timeout=300)
+
+    out = simulate(20.0)
     assert out.returncode == 0, out.stderr
     assert "warning: the ego drove past the road's end" in out.stderr and "Traceback" not in out.stderr
+    out = simulate(25.0)
+    assert out.returncode == 2 and "ego.speed_mps: 25 m/s is above the road's speed limit" in out.stderr
+    assert "Traceback" not in out.stderr
 
 
 def _ngsim(path: Path, vehicles: int, frames: int) -> Path:

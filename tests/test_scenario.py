@@ -31,7 +31,7 @@ MALFORMED = [
     ({"name": "t"}, "backend: required"),
     (with_("road.lanes", 0), "road.lanes: must be in [1, 8]"),
     (with_("road.lane_width_m", 9.0), "road.lane_width_m: must be in [2.5, 5]"),
-    (with_("road.type", "roundabout"), "road.type: must be one of 'straight' or 'onramp'"),
+    (with_("road.type", "roundabout"), "road.type: must be one of 'straight', 'onramp' or 'sumo_net'"),
     (with_("road.type", "onramp"), "road.ramp: required when road.type is 'onramp'"),
     (with_("ego.lane", 5), "ego.lane: must be in [0, 4] for 5 lanes"),
     (with_("traffic.preset", "rush"), "traffic.preset: must be one of 'free', 'moderate' or 'congested'"),

@@ -35,7 +35,7 @@ import numpy as np
 from epgsim.core import KEEP, STEP_S, EgoCommand, Scene
 from epgsim.scenario import Scenario
 from epgsim.sim.ego import EgoLimits, EgoState, RoadGeometry, step_ego
-from epgsim.sim.sumo.network import EGO_TYPE, SIM_STEP_S, sumo_args, write_network, write_routes
+from epgsim.sim.sumo.network import EGO_TYPE, SIM_STEP_S, sumo_args, write_network, write_routes, write_user_files
 from epgsim.sim.sumo.reading import EGO, ReadingMixin, SumoError, _get_position
 
 SUBSTEPS = round(STEP_S / SIM_STEP_S)
@@ -84,6 +84,13 @@ class SumoBackend(ReadingMixin):
         self._own_dir = workdir is None
         self.workdir = Path(tempfile.mkdtemp(prefix="epgsim-sumo-")) if workdir is None else Path(workdir)
         self.net = write_network(scenario, self.workdir)
+        #: the world frame of a user's network (`epgsim.curvilinear`); None: a generated road,
+        #: whose SUMO coordinates are the world frame
+        self.frame = None
+        if scenario.road.type == "sumo_net":
+            from epgsim.sumo_files import summarise_network
+
+            self.frame = summarise_network(scenario.road.net_file, scenario.road.route).frame
         self._shared = {"refs": 1}  # workdir lifetime shared by branches
         self._origin: Path | None = None  # state file this handle's simulation restarts from
         #: since the origin: the ego's placement at each SUMO step (None: a bare step), and the
@@ -131,7 +138,10 @@ class SumoBackend(ReadingMixin):
     # -- lifecycle -----------------------------------------------------------------------
     def reset(self, seed: int) -> Scene:
         routes, ids = write_routes(self.scenario, self.workdir, seed)
-        self._args = sumo_args(self.scenario, self.net, routes, seed, collisions=self.collisions == "all")
+        files, adds, file_ids = write_user_files(self.scenario, self.workdir)
+        ids.update({v: len(ids) + 1 + k for k, v in enumerate(file_ids) if v not in ids})
+        self._args = sumo_args(self.scenario, self.net, [routes] + ([files] if files else []), seed,
+                               collisions=self.collisions == "all", additional=adds)
         if _Process.started:
             libsumo.load(self._args[1:])
         else:
@@ -141,6 +151,11 @@ class SumoBackend(ReadingMixin):
         self._candidates = None
         self._id_of, self._statics = {EGO: 0, **ids}, {}
         warm = round(self.scenario.traffic.warmup_s / SIM_STEP_S)
+        taken = self._taken_over()
+        if taken is not None and taken.depart_s is not None:
+            # the ego departs in the step its vehicle would (with the others of that time: a state
+            # saved before their insertion step would lose them)
+            warm = max(warm, math.ceil(taken.depart_s / SIM_STEP_S - 1e-9))
         for _ in range(warm):
             libsumo.simulationStep()
         self._insert_ego()
@@ -160,6 +175,43 @@ class SumoBackend(ReadingMixin):
             raise SumoError("go_on_in_memory: only right after reset")
         _Process.active = self
 
+    def _taken_over(self):
+        """The route files' vehicle the ego takes over (`epgsim.sumo_routes.RouteVehicle`), or None."""
+        s = self.scenario
+        if s.ego.take_over is None:
+            return None
+        from epgsim.sumo_routes import read_route_files
+
+        files = read_route_files([Path(p) for p in s.road.route_files], Path(s.road.net_file))
+        return next(v for v in files.vehicles if v.id == s.ego.take_over)
+
+    def _world(self, front: np.ndarray) -> np.ndarray:
+        """Network positions (n, 2) [m] in the world frame (a generated road: as they are)."""
+        return front if self.frame is None else self.frame.to_world(front)
+
+    def _insert_taken_over(self, v) -> None:
+        """The ego where the route files' vehicle ``v`` departs, at its speed, on its route."""
+        from epgsim.sumo_files import read_net
+
+        s = self.scenario
+        net = read_net(s.road.net_file)
+        front = v.start_point(net)
+        if front is None:
+            raise SumoError(f"ego.take_over: vehicle {v.id!r} has no numeric departure lane and position")
+        lane = net.getEdge(v.edges[0]).getLanes()[v.depart_lane]
+        wxy = self.frame.to_world(np.array([front]))  # the ego starts along the road (heading 0)
+        L = s.ego.length_m
+        x0, y0 = float(wxy[0, 0] - L / 2.0), float(wxy[0, 1])
+        v0 = min(v.depart_speed_mps or 0.0, lane.getSpeed())
+        libsumo.route.add("r_ego", list(v.edges))
+        libsumo.vehicle.add(EGO, "r_ego", typeID=EGO_TYPE, depart="now", departSpeed=str(v0))
+        ego_lane = int(self.road.lane_of_y(y0))
+        self._ego = EgoState(x_m=x0, y_m=y0, speed_mps=v0, lane=ego_lane, length_m=L, width_m=s.ego.width_m)
+        self._apply_ego_settings()
+        self._place_ego(self._ego)
+        libsumo.simulationStep()
+        self._after_step(self._ego)
+
     def _insert_ego(self) -> None:
         """Add the ego at ``ego.start_x_m`` in its lane. Vehicles of that lane closer to its place
         than the gap a spawned vehicle keeps are removed first, as `epgsim.sim.highway` does:
@@ -170,18 +222,23 @@ class SumoBackend(ReadingMixin):
         Its speed, unless ``ego.speed_mps`` is set, is the mean of that lane's vehicles within
         60 m, those removed included (until 2026-12-17: excluded)."""
         s = self.scenario
+        taken = self._taken_over()
+        if taken is not None:
+            return self._insert_taken_over(taken)
         x0 = s.ego_start_x_m
         y0 = self.road.lane_center_y(s.ego.lane)
         L = s.ego.length_m
         b = s.traffic.behaviour
         in_lane = []  # (id, centre x after the insertion step [m], length [m], speed [m/s])
-        for vid in libsumo.vehicle.getIDList():
-            fx, fy = libsumo.vehicle.getPosition(vid)
+        ids = libsumo.vehicle.getIDList()
+        fronts = self._world(np.array([libsumo.vehicle.getPosition(v) for v in ids], float).reshape(-1, 2))
+        for vid, (fx, fy) in zip(ids, fronts):
             if abs(fy - y0) < self.road.lane_width_m / 2:
                 length, v = libsumo.vehicle.getLength(vid), libsumo.vehicle.getSpeed(vid)
                 in_lane.append((vid, fx - length / 2.0 + v * SIM_STEP_S, length, v))
         speeds = [v for _, cx, _, v in in_lane if abs(cx - x0) < 60.0]
         v0 = s.ego.speed_mps if s.ego.speed_mps is not None else (float(np.mean(speeds)) if speeds else 0.6 * s.road.speed_limit_mps)
+        v0 = min(v0, self._speed_limit_at(x0))  # never above what the road allows there
         ego_req = self.limits.idm_min_gap_m + v0 * self.limits.idm_time_headway_s / 2.0
         for vid, cx, length, v in in_lane:
             gap = abs(cx - x0) - (length + L) / 2.0
@@ -191,12 +248,35 @@ class SumoBackend(ReadingMixin):
         # epgsim's (`EgoState`, placed by moveToXY every step), so the ego may drive faster
         first_edge = libsumo.route.getEdges("r_main")[0]
         depart_speed = min(v0, 45.0, libsumo.lane.getMaxSpeed(f"{first_edge}_0"))
-        libsumo.vehicle.add(EGO, "r_main", typeID=EGO_TYPE, depart="now", departSpeed=str(depart_speed))
+        route = "r_main"
+        if self.frame is not None:  # on a user's network the ego departs on the edge it starts on
+            route = self._route_from(x0, y0)
+        libsumo.vehicle.add(EGO, route, typeID=EGO_TYPE, depart="now", departSpeed=str(depart_speed))
         self._ego = EgoState(x_m=x0, y_m=y0, speed_mps=v0, lane=s.ego.lane, length_m=L, width_m=s.ego.width_m)
         self._apply_ego_settings()
         self._place_ego(self._ego)
         libsumo.simulationStep()
         self._after_step(self._ego)
+
+    def _speed_limit_at(self, x_m: float) -> float:
+        """The speed limit [m/s] of the road at ``x_m`` along it (a generated road's bottleneck
+        included)."""
+        s = self.scenario
+        b = s.road.bottleneck
+        if b is not None and b.start_x_m <= x_m < b.start_x_m + b.length_m:
+            return min(s.road.speed_limit_mps, b.speed_limit_mps)
+        return s.road.speed_limit_mps
+
+    def _route_from(self, x_m: float, y_m: float) -> str:
+        """A route ``r_ego`` along the road's route from the edge under world point (x, y)."""
+        route = list(self.scenario.road.route)
+        X, Y = self.frame.to_network(x_m, y_m)
+        try:
+            edge = libsumo.simulation.convertRoad(X, Y, False, "passenger")[0]
+        except libsumo.TraCIException:
+            edge = route[0]
+        libsumo.route.add("r_ego", route[route.index(edge):] if edge in route else [edge])
+        return "r_ego"
 
     def _apply_ego_settings(self) -> None:
         # TraCI settings are not in SUMO's state files: set again after every (re)load.
@@ -207,6 +287,9 @@ class SumoBackend(ReadingMixin):
         h = e.heading_rad
         fx = e.x_m + e.length_m / 2.0 * math.cos(h)
         fy = e.y_m + e.length_m / 2.0 * math.sin(h)
+        if self.frame is not None:  # world frame -> the network's coordinates
+            h += self.frame.direction_at(fx)
+            fx, fy = self.frame.to_network(fx, fy)
         libsumo.vehicle.moveToXY(EGO, "", -1, fx, fy, 90.0 - math.degrees(h), 2)
         libsumo.vehicle.setSpeed(EGO, e.speed_mps)
 
@@ -288,7 +371,7 @@ class SumoBackend(ReadingMixin):
     def _drop_beyond(self, x_m: float) -> int:
         ids = libsumo.vehicle.getIDList()
         front = np.fromiter(chain.from_iterable(map(_get_position, ids)), float, 2 * len(ids)).reshape(-1, 2)
-        far = np.flatnonzero(front[:, 0] > x_m)
+        far = np.flatnonzero(self._world(front)[:, 0] > x_m)
         for i in far:
             if ids[i] != EGO:
                 libsumo.vehicle.remove(ids[i])

@@ -75,8 +75,12 @@ def _segments(s: Scenario) -> list[tuple[float, float, int, float]]:
 
 
 def write_network(s: Scenario, workdir: Path) -> Path:
-    """Plain XML -> netconvert -> ``net.net.xml``. Returns the network path."""
+    """Plain XML -> netconvert -> ``net.net.xml``. Returns the network path (``sumo_net``: the
+    user's network file itself, which SUMO only reads)."""
     road = s.road
+    if road.type == "sumo_net":
+        workdir.mkdir(parents=True, exist_ok=True)
+        return Path(road.net_file)
     w = road.lane_width_m
     y0 = road.lanes * w
     segs = _segments(s)
@@ -111,7 +115,32 @@ def write_network(s: Scenario, workdir: Path) -> Path:
 
 
 def mainline_edges(s: Scenario) -> list[str]:
+    if s.road.type == "sumo_net":
+        return list(s.road.route)
     return [f"m{i}" for i in range(len(_segments(s)))]
+
+
+def _sumo_net_sources(s: Scenario) -> tuple[list[str], list[tuple[str, str, str, float]]]:
+    """``sumo_net`` with epgsim's traffic: the route of every other entry edge (to the road's
+    last edge, or the nearest exit) and the sources (tag, route id, SUMO lane, flow [veh/h])."""
+    from epgsim.sumo_files import read_net, route_to
+
+    if s.traffic.source == "files":
+        return [], []
+    route = s.road.route
+    sources = [(f"l{lane}", "r_main", str(s.road.lanes - 1 - lane), vph)
+               for lane, vph in enumerate(demand_per_lane_vph(s))]
+    net = read_net(s.road.net_file)
+    exits = (route[-1],) + tuple(sorted(e.getID() for e in net.getEdges() if e.getFunction() == "" and not e.getOutgoing()))
+    from epgsim.sumo_files import summarise_network
+
+    routes = []
+    for i, entry in enumerate(e for e in summarise_network(s.road.net_file, route).entry_edges if e != route[0]):
+        path = route_to(net, entry, exits)
+        if path is not None and s.road.entry_demand_vph > 0:
+            routes.append(f'<route id="r_entry{i}" edges={quoteattr(" ".join(path))}/>')
+            sources.append((f"e{i}", f"r_entry{i}", "best", s.road.entry_demand_vph))
+    return routes, sources
 
 
 def write_routes(s: Scenario, workdir: Path, seed: int) -> tuple[Path, dict[str, int]]:
@@ -146,6 +175,9 @@ def write_routes(s: Scenario, workdir: Path, seed: int) -> tuple[Path, dict[str,
     routes = [f'<route id="r_main" edges={quoteattr(edges)}/>']
     sources = [(f"l{lane}", "r_main", str(s.road.lanes - 1 - lane), vph)
                for lane, vph in enumerate(demand_per_lane_vph(s))]
+    if s.road.type == "sumo_net":
+        extra, sources = _sumo_net_sources(s)
+        routes += extra
     if s.road.ramp is not None:
         ramp_edges = "ramp " + " ".join(mainline_edges(s)[_merge_segment(s):])
         routes.append(f'<route id="r_ramp" edges={quoteattr(ramp_edges)}/>')
@@ -182,7 +214,29 @@ def _merge_segment(s: Scenario) -> int:
     return next(i for i, seg in enumerate(_segments(s)) if abs(seg[0] - s.road.ramp.merge_x_m) < 1e-6)
 
 
-def sumo_args(s: Scenario, net: Path, routes: Path, seed: int, collisions: bool = True) -> list[str]:
+def write_user_files(s: Scenario, workdir: Path) -> tuple[Path | None, Path | None, tuple[str, ...]]:
+    """``sumo_net``: the route files' vehicles, repaired (`epgsim.sumo_routes`; without the one
+    the ego takes over), and the additional files' vehicle types, written into ``workdir``; and
+    the ids of the route files' vehicles in file order. (None, None, ()) when they do not drive."""
+    from xml.etree import ElementTree as ET
+
+    from epgsim.sumo_routes import read_route_files, read_vehicle_types
+
+    road = s.road
+    if road.type != "sumo_net" or s.traffic.source == "epgsim" or not road.route_files:
+        return None, None, ()
+    files = read_route_files([Path(p) for p in road.route_files], Path(road.net_file))
+    routes = files.write(workdir / "files.rou.xml", without=s.ego.take_over)
+    adds = None
+    if road.additional_files:
+        root, _ = read_vehicle_types([Path(p) for p in road.additional_files])
+        adds = workdir / "files.add.xml"
+        ET.ElementTree(root).write(adds, encoding="unicode")
+    return routes, adds, tuple(v.id for v in files.vehicles)
+
+
+def sumo_args(s: Scenario, net: Path, routes: Path | list[Path], seed: int, collisions: bool = True,
+              additional: Path | None = None) -> list[str]:
     """Command line of the simulation. Exact branching relies on ``--save-state.rng`` and a
     full reload (docs/backends.md, "SUMO: exact branching by state reload"); collisions are
     kept ("warn") so they can be reported.
@@ -190,12 +244,14 @@ def sumo_args(s: Scenario, net: Path, routes: Path, seed: int, collisions: bool 
     at 450 vehicles, and the same dynamics (measured: every position equal, 0.0 m, over 20 s
     from one state with "warn" and "none"; a "warn" collision changes nothing in the motion)."""
     return [
-        "sumo", "-n", str(net), "-r", str(routes), "--step-length", str(SIM_STEP_S), "--seed", str(seed),
+        "sumo", "-n", str(net), "-r", ",".join(map(str, routes if isinstance(routes, list) else [routes])),
+        *(["-a", str(additional)] if additional is not None else []),
+        "--step-length", str(SIM_STEP_S), "--seed", str(seed),
         "--lanechange.duration", str(s.traffic.behaviour.lane_change_duration_s),
         "--collision.action", "warn" if collisions else "none", "--collision.check-junctions", "true", "--collision.mingap-factor", "0",
         "--save-state.rng", "true", "--save-state.precision", "17",
         "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
-        "--default.speeddev", "0", "--time-to-teleport", "300", "--max-depart-delay", "5",
+        "--default.speeddev", "0", "--time-to-teleport", f"{s.traffic.teleport_after_s:g}", "--max-depart-delay", "5",
         # read the departures 1 s ahead, not SUMO's 200 s: a saved state then holds only the
         # vehicles about to depart instead of ~250 pending ones, and a reload costs ~40% less
         # (measured 100 -> 60 ms at 380 vehicles); the motion is the same (tested)

@@ -12,6 +12,7 @@ exact `EgoState`, and the ego's collisions by epgsim's own footprint check as we
 from __future__ import annotations
 
 import math
+import zlib
 from itertools import chain
 
 import libsumo
@@ -34,6 +35,10 @@ _get_position = libsumo._libsumo.vehicle_getPosition
 _get_angle = libsumo._libsumo.vehicle_getAngle
 _get_speed = libsumo._libsumo.vehicle_getSpeed
 EGO = "ego"
+#: the category of a user's vehicle type, by its SUMO vehicle class (others: cars)
+VCLASS_CATEGORY = {"truck": Category.TRUCK, "trailer": Category.TRUCK, "bus": Category.TRUCK,
+                   "coach": Category.TRUCK, "delivery": Category.TRUCK, "motorcycle": Category.MOTORCYCLE,
+                   "moped": Category.MOTORCYCLE}
 
 
 class SumoError(RuntimeError):
@@ -80,17 +85,18 @@ class ReadingMixin:
                 return cands, front
         ids = libsumo.vehicle.getIDList()
         front = np.fromiter(chain.from_iterable(map(_get_position, ids)), float, 2 * len(ids)).reshape(-1, 2)
+        along = self._world(front)[:, 0]  # world x of the front bumpers
         if self.prune_behind_m is not None and step % PRUNE_EVERY == 0:
-            behind = front[:, 0] < ego.x_m - self.prune_behind_m  # never the ego: its front is ahead
+            behind = along < ego.x_m - self.prune_behind_m  # never the ego: its front is ahead
             if behind.any():
                 for i in np.flatnonzero(behind):
                     libsumo.vehicle.remove(ids[i])
                 ids = tuple(v for v, b in zip(ids, behind) if not b)
-                front = front[~behind]
+                front, along = front[~behind], along[~behind]
         self._candidates = None
         if self._radius_limited():
             lo, hi = self._scene_span(ego)
-            near = (front[:, 0] >= lo - CANDIDATE_MARGIN_M) & (front[:, 0] <= hi + CANDIDATE_MARGIN_M)
+            near = (along >= lo - CANDIDATE_MARGIN_M) & (along <= hi + CANDIDATE_MARGIN_M)
             self._candidates = (self.scene_radius_m, tuple(v for v, k in zip(ids, near) if k))
         return ids, front
 
@@ -100,7 +106,10 @@ class ReadingMixin:
     def _int_id(self, sumo_id: str) -> int:
         i = self._id_of.get(sumo_id)
         if i is None:
-            raise SumoError(f"vehicle {sumo_id!r} is not one epgsim inserted")
+            if self.frame is None:
+                raise SumoError(f"vehicle {sumo_id!r} is not one epgsim inserted")
+            # a user's flow or trip: an id from its name alone, the same in every branch and process
+            i = self._id_of[sumo_id] = (1 << 32) + zlib.crc32(sumo_id.encode())
         return i
 
     def _read_scene(self, collisions: np.ndarray, teleports: np.ndarray,
@@ -116,10 +125,10 @@ class ReadingMixin:
         if self._radius_limited():  # only the vehicles near the ego (front bumpers)
             lo, hi = self._scene_span(self._ego)
             if front is None:
-                ids = tuple(v for v in ids if lo <= _get_position(v)[0] <= hi)
-            else:
-                near = (front[:, 0] >= lo) & (front[:, 0] <= hi)
-                ids, front = tuple(v for v, k in zip(ids, near) if k), front[near]
+                front = np.fromiter(chain.from_iterable(map(_get_position, ids)), float, 2 * len(ids)).reshape(-1, 2)
+            along = self._world(front)[:, 0]
+            near = (along >= lo) & (along <= hi)
+            ids, front = tuple(v for v, k in zip(ids, near) if k), front[near]
         n = len(ids)
         cached = self._static_cache
         if cached is not None and cached[0] == ids:
@@ -139,6 +148,8 @@ class ReadingMixin:
         angle = np.fromiter(map(_get_angle, ids), float, n)
         speed = np.fromiter(map(_get_speed, ids), float, n)
         heading = np.radians(90.0 - angle)
+        if self.frame is not None:  # a user's network: into the world frame along its route
+            front, heading = self.frame.to_world_pose(front, heading)
         c, s = np.cos(heading), np.sin(heading)
         xy = front - 0.5 * size[:, :1] * np.stack([c, s], axis=1)
         vel = speed[:, None] * np.stack([c, s], axis=1)
@@ -160,9 +171,12 @@ class ReadingMixin:
             cat = Category.CAR
         else:
             cls = TYPE_BY_ID.get(type_id.split("@")[0])
-            if cls is None:
+            if cls is not None:
+                cat = cls.category
+            elif self.frame is not None:  # a user's vehicle type: its category by its class
+                cat = VCLASS_CATEGORY.get(libsumo.vehicle.getVehicleClass(vid), Category.CAR)
+            else:
                 raise SumoError(f"unknown vehicle type {type_id!r} of {vid!r}")
-            cat = cls.category
         return (self._int_id(vid), int(cat), libsumo.vehicle.getLength(vid), libsumo.vehicle.getWidth(vid))
 
     @staticmethod
