@@ -38,3 +38,14 @@ def _seed_list(seeds: str) -> list[int]:
     if not seed_list or any(not 0 <= x < 2**31 for x in seed_list) or len(set(seed_list)) != len(seed_list):
         raise UserError(f"--seeds: distinct integers in [0, 2^31), got {seeds!r}")
     return seed_list
+
+
+def load_scenario_noted(file, overrides: dict | None = None):
+    """`epgsim.scenario.load_scenario`, and each of its notes (what loading a user's SUMO files
+    chose, honoured, replaced or repaired) on the terminal as ``note: ...``."""
+    from epgsim.scenario import load_scenario
+
+    sc = load_scenario(file, overrides=overrides)
+    for line in sc.notes:
+        click.echo(f"note: {line}", err=True)
+    return sc

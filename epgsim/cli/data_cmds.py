@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from epgsim.atomic import check_writable_dir, write_json, write_text
-from epgsim.cli.common import FiniteRange
+from epgsim.cli.common import FiniteRange, load_scenario_noted
 from epgsim.errors import UserError
 from epgsim.scenario import load_scenario
 
@@ -35,7 +35,7 @@ def generate(file, out, episodes, seed, workers, executor, ray_address, duration
     other files, is refused unless --overwrite."""
     from epgsim.data.generate import generate as run
 
-    sc = load_scenario(file, overrides={"duration_s": duration} if duration else None)
+    sc = load_scenario_noted(file, overrides={"duration_s": duration} if duration else None)
     seed = sc.seed if seed is None else seed
     check_writable_dir(out)
     m = run(sc, file, out, episodes, seed, workers=workers, executor=executor, ray_address=ray_address,

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from epgsim.atomic import check_writable_dir, write_json
-from epgsim.cli.common import FiniteRange, _default_out
+from epgsim.cli.common import FiniteRange, _default_out, load_scenario_noted
 from epgsim.scenario import ScenarioError, load_scenario
 
 
@@ -43,8 +43,10 @@ def validate(files: tuple[str, ...]) -> int:
     planner a file names (which runs its code) and loads the checkpoint it names."""
     bad = False
     for f in files:
+        notes: tuple[str, ...] = ()
         try:
-            errors = usable(load_scenario(f))
+            sc = load_scenario(f)
+            errors, notes = usable(sc), sc.notes
         except ScenarioError as e:
             errors = e.errors
         for line in errors:
@@ -52,6 +54,8 @@ def validate(files: tuple[str, ...]) -> int:
         if errors:
             bad = True
         else:
+            for line in notes:
+                click.echo(f"{f}: note: {line}")
             click.echo(f"{f}: ok")
     return 2 if bad else 0
 
@@ -71,7 +75,7 @@ def simulate(file: str, seconds: float | None, seed: int | None, out: str | None
     from epgsim.plots import time_space_diagram
     from epgsim.simulate import SURROUNDINGS_M, run_keep
 
-    sc = load_scenario(file)
+    sc = load_scenario_noted(file)
     seed = sc.seed if seed is None else seed
     seconds = sc.duration_s if seconds is None else seconds
     out_dir = check_writable_dir(Path(out) if out else _default_out(sc, "simulate"))

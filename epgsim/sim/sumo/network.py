@@ -139,7 +139,7 @@ def _sumo_net_sources(s: Scenario) -> tuple[list[str], list[tuple[str, str, str,
         path = route_to(net, entry, exits)
         if path is not None and s.road.entry_demand_vph > 0:
             routes.append(f'<route id="r_entry{i}" edges={quoteattr(" ".join(path))}/>')
-            sources.append((f"e{i}", f"r_entry{i}", "best", s.road.entry_demand_vph))
+            sources.append((f"r{i or ''}", f"r_entry{i}", "best", s.road.entry_demand_vph))  # "r": as a generated ramp
     return routes, sources
 
 
