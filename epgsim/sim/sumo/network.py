@@ -187,6 +187,7 @@ def write_routes(s: Scenario, workdir: Path, seed: int) -> tuple[Path, dict[str,
     shares = shares / shares.sum()
     end_s = s.traffic.warmup_s + s.duration_s + 30.0
     vehicles = []
+    allowed = _allowed_classes(s, routes, sources)
     for tag, route, lane, vph in sources:
         if vph <= 0:
             continue
@@ -194,6 +195,8 @@ def write_routes(s: Scenario, workdir: Path, seed: int) -> tuple[Path, dict[str,
         k = 0
         while t < end_s:
             v = VEHICLE_CLASSES[int(rng.choice(len(VEHICLE_CLASSES), p=shares))]
+            if allowed is not None and v.vclass not in allowed[tag]:
+                v = TYPE_BY_ID["car_mid"]  # a class the user's road forbids there: a car instead
             sf = float(np.clip(rng.normal(b.speed_factor_mean, b.speed_factor_dev), 0.5, 1.6)) * v.speed_factor_scale
             vehicles.append((round(t, 1), f"{tag}.{k}", v.type_id, route, lane, sf))
             k += 1
@@ -208,6 +211,26 @@ def write_routes(s: Scenario, workdir: Path, seed: int) -> tuple[Path, dict[str,
     path = workdir / f"routes-{seed}.rou.xml"
     path.write_text(text)
     return path, {vid: k + 1 for k, (_, vid, *_rest) in enumerate(vehicles)}
+
+
+def _allowed_classes(s: Scenario, routes: list[str], sources: list[tuple[str, str, str, float]]) -> dict | None:
+    """``sumo_net``: per source tag, the SUMO vehicle classes of `VEHICLE_CLASSES` that every
+    edge of its route (and its departure lane) allows; None on a generated road (all of them)."""
+    if s.road.type != "sumo_net":
+        return None
+    import re
+
+    from epgsim.sumo_files import read_net
+
+    net = read_net(s.road.net_file)
+    edges_of = {m.group(1): m.group(2).split() for m in (re.search(r'id="([^"]+)" edges="([^"]*)"', r) for r in routes) if m}
+    out = {}
+    for tag, route, lane, _ in sources:
+        edges = [net.getEdge(e) for e in edges_of[route]]
+        first = edges[0].getLanes()[int(lane)] if lane.isdigit() else None
+        out[tag] = {v.vclass for v in VEHICLE_CLASSES
+                    if all(e.allows(v.vclass) for e in edges) and (first is None or first.allows(v.vclass))}
+    return out
 
 
 def _merge_segment(s: Scenario) -> int:
