@@ -8,6 +8,7 @@ are epgsim's own, `epgsim.sim.ego`, so the path the predictor is given is the pa
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -126,10 +127,11 @@ def realise(plan: Plan, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
     reaches `speed_target` (then holds that speed). With ``traffic`` (the other vehicles now,
     world frame, the ego not among them), the acceleration is also capped, step by step, by IDM
     towards the leader it will have if every other vehicle keeps its current velocity (a plan
-    that follows, rather than drives into, a slower leader). IDM's desired speed is the plan's
-    target while it speeds up, else the largest of the ego's cruise speed, 1 m/s and its speed now, so
-    that no plan is pulled back to the insertion speed on a free road and ``keep`` holds its
-    speed exactly. The result is still one fixed path: its commands carry the accelerations
+    that follows, rather than drives into, a slower leader). IDM's desired speed is unbounded
+    while the plan speeds up (IDM's interaction term alone: the plan itself stops at its
+    target), else the largest of the ego's cruise speed, 1 m/s and its speed now, so that no
+    plan is pulled back to the insertion speed on a free road and ``keep`` holds its speed
+    exactly. The result is still one fixed path: its commands carry the accelerations
     actually used, so the backend drives exactly the path the predictor is given."""
     recipe = plan.commands(n_steps)
     target = speed_target(plan, limits)
@@ -145,7 +147,10 @@ def realise(plan: Plan, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
             gap, v_lead = leader_gap_of(traffic.xy + traffic.velocity * (k * STEP_S), traffic.size, speed_x,
                                         state.x_m, state.y_m, state.length_m, state.width_m)
             speeding_up = (c.acceleration or 0.0) > 0 and target is not None
-            v0 = max(target, state.speed_mps) if speeding_up else max(state.cruise_mps, 1.0, state.speed_mps)
+            # speeding up: IDM's interaction term alone (no free-road term: `_towards` already
+            # stops at the target, and the free-road term would hold every magnitude back alike
+            # near the limit: 0.8 and 2.0 m/s^2 gave the same path at 26 of 30 m/s)
+            v0 = math.inf if speeding_up else max(state.cruise_mps, 1.0, state.speed_mps)
             a = min(a, state.idm_cap(c, limits, gap, v_lead, desired_speed_mps=v0))
         c = replace(c, acceleration=a)
         cmds.append(c)

@@ -45,11 +45,13 @@ def test_accelerate_magnitudes_differ_on_a_free_road_and_both_lead_keep():
     keep = realise(Plan.of("keep"), EGO, ROAD, LIM, traffic=FREE)
     soft = realise(Plan.of("accelerate", accel_mps2=0.8), EGO, ROAD, LIM, traffic=FREE)
     hard = realise(Plan.of("accelerate", accel_mps2=2.0), EGO, ROAD, LIM, traffic=FREE)
-    # IDM towards the road's 30 m/s: free-road term 2 (1 - (24/30)^4) = 1.1808 m/s^2 at first
-    assert _accels(soft)[0] == 0.8
-    assert _accels(hard)[0] == pytest.approx(2.0 * (1.0 - (24.0 / 30.0) ** 4), abs=1e-12)
+    # each at its own magnitude (no IDM free-road term to hold both back near the limit) until
+    # the road's 30 m/s: soft gains 4 m/s in 5 s, hard reaches 30 m/s after 3 s and holds it
+    assert (_accels(soft) == 0.8).all()
+    assert (_accels(hard)[:15] == 2.0).all() and (_accels(hard)[15:] == 0.0).all()
+    np.testing.assert_allclose(soft.speed, 24.0 + 0.8 * T, atol=1e-9)
+    assert hard.speed.max() == pytest.approx(30.0) and hard.speed[-1] == pytest.approx(30.0)
     assert hard.future[-1, 0] > soft.future[-1, 0] + 1.0 > keep.future[-1, 0] + 2.0
-    assert (np.diff(soft.speed) > 0).all() and soft.speed.max() < 30.0 and hard.speed.max() < 30.0
     # the commands carry the accelerations used: a backend replaying them drives the same path
     e, xy = EGO, []
     for c in hard.commands:
@@ -107,3 +109,12 @@ def test_plan_spec_target_speed_validation():
                      ({"name": "a", "kind": "accelerate", "target_speed_mps": 46.0}, "plans[1].target_speed_mps: must be in [0, 45]")):
         with pytest.raises(ScenarioError, match=msg.replace("[", r"\[").replace("]", r"\]")):
             parse_scenario({**BASE, "plans": [*BASE["plans"], bad]})
+
+
+def test_library_planner_realises_the_scenarios_target_speed():
+    from planners.base import LibraryPlanner
+
+    sc = parse_scenario({**BASE, "plans": [*BASE["plans"], {"name": "to25", "kind": "accelerate", "accel_mps2": 2.0,
+                                                             "target_speed_mps": 25.0}]})
+    keep, to25 = LibraryPlanner(sc).propose(None, EGO, ROAD, LIM)
+    assert (keep.speed == 24.0).all() and np.allclose(to25.speed[2:], 25.0, atol=1e-12)

@@ -1,0 +1,18 @@
+# A user's own first road: 3 lanes, straight, free traffic at a 30 m/s limit (108 km/h), no
+# ramp, no bottleneck. The free-flow case of the accuracy matrix; the shipped predictor was not
+# trained on it (the run says so when constant velocity predicts better).
+name: free_flow
+seed: 3
+duration_s: 30
+backend: sumo
+road:
+  type: straight
+  lanes: 3
+  length_m: 3000
+  speed_limit_mps: 30.0
+traffic:
+  preset: free
+  warmup_s: 60
+ego:
+  lane: 1
+  start_x_m: 800
