@@ -12,9 +12,8 @@ from pathlib import Path
 import click
 
 from epgsim.atomic import check_writable_dir, incomplete_until_done, write_json
-from epgsim.cli.common import FiniteRange, _default_out, _seed_list
+from epgsim.cli.common import FiniteRange, _default_out, _seed_list, load_scenario_noted
 from epgsim.errors import UserError
-from epgsim.scenario import load_scenario
 
 
 def loop_predictors(sc, extra: tuple[tuple[str, str], ...] = ()) -> dict:
@@ -125,25 +124,58 @@ def _closed_loop_to(out_dir: Path, file: str, sc, seed: int, planner, predictors
 @click.option("--workers", type=click.IntRange(1, 64), default=None,
               help="simulation jobs (groups of branches) at once (default: one per core, at most 4; "
                    "the result does not depend on it)")
+@click.option("--export-sumo", "export_sumo", type=click.Path(file_okay=False), default=None, metavar="DIR",
+              help="also write the scenario as SUMO files into DIR (an empty folder), with every selector's ego "
+                   "path and replay.py, which replays a closed loop in sumo or sumo-gui (docs/sumo_export.md)")
 @_loop_options
 def run(file: str, out: str | None, seed: int | None, seconds: float | None, workers: int | None,
-        extra: tuple[str, ...], selectors: str) -> int:
+        export_sumo: str | None, extra: tuple[str, ...], selectors: str) -> int:
     """The closed loop: at every decision, predict all candidate plans in one batch, branch the
     simulator to play each for real, score them, let each selector pick; compare selectors."""
     from planners.base import load_planner
 
     extra_p = _extra_predictors(extra)
     sel = _selector_list(selectors, extra_p)
-    sc = load_scenario(file, overrides={"duration_s": seconds} if seconds else None)
+    sc = load_scenario_noted(file, overrides={"duration_s": seconds} if seconds else None)
     seed = sc.seed if seed is None else seed
     out_dir = check_writable_dir(Path(out) if out else Path(sc.output.dir) / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+    replay_dir = _replay_dir(export_sumo, sc)
     planner = load_planner(sc.planner, sc)
     with incomplete_until_done(out_dir, f"epgsim run {file} --seed {seed}"):
         result, summ = _closed_loop_to(out_dir, file, sc, seed, planner, loop_predictor_loader(sc, extra_p), workers,
                                        "run", sel)
         _run_outputs(result, summ, out_dir)
     _run_report(result, summ, sc, out_dir)
+    if replay_dir is not None:
+        _export_replay(replay_dir, sc, seed, result)
     return 0
+
+
+def _replay_dir(path: str | None, sc) -> Path | None:
+    """``--export-sumo DIR``, checked before the run: an empty, writable folder, on a road whose
+    world frame is SUMO's own (not ``sumo_net``)."""
+    if path is None:
+        return None
+    from epgsim.cli.export_cmds import export_dir
+
+    if sc.road.type == "sumo_net":
+        raise UserError("--export-sumo: a sumo_net road's closed loop cannot be replayed yet (its world frame "
+                        "follows the route); `epgsim export` writes its SUMO files")
+    return export_dir(path, False, "--export-sumo")
+
+
+def _export_replay(folder: Path, sc, seed: int, result) -> None:
+    """`epgsim run --export-sumo`: the scenario's SUMO files, every selector's ego path and replay.py."""
+    from epgsim.cli.export_cmds import export_to
+    from epgsim.sim.sumo.export import write_replay
+
+    e = export_to(sc, folder, seed)
+    default = "epg_mgcn" if "epg_mgcn" in result.trajectories else next(iter(result.trajectories))
+    write_replay(e, sc, result.trajectories, default)
+    for note in e.notes:
+        click.echo(f"note: {note}", err=True)
+    click.echo(f"wrote {folder}: SUMO files ({e.config}) and the ego paths of {', '.join(result.trajectories)}; "
+               f"replay {default}'s closed loop with: python {folder / 'replay.py'} --gui")
 
 
 def _run_outputs(result, summ: dict, out_dir: Path) -> None:
@@ -200,7 +232,7 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
     seed_list = _seed_list(seeds)
     extra_p = _extra_predictors(extra)
     sel = _selector_list(selectors, extra_p)
-    sc = load_scenario(file, overrides={"duration_s": seconds} if seconds else None)
+    sc = load_scenario_noted(file, overrides={"duration_s": seconds} if seconds else None)
     planner = load_planner(sc.planner, sc)
     predictors = loop_predictor_loader(sc, extra_p)
     out_dir = check_writable_dir(out)
@@ -309,7 +341,7 @@ def compare(file: str, at_s: float, plans: tuple[str, ...], seed: int | None, ou
     from epgsim.sim import KEEP, STEP_S, backend_class
     from planners.base import load_planner
 
-    sc = _plans_option(plans, load_scenario(file))
+    sc = _plans_option(plans, load_scenario_noted(file))
     seed = sc.seed if seed is None else seed
     planner = load_planner(sc.planner, sc)
     out_dir = check_writable_dir(Path(out) if out else _default_out(sc, "compare"))

@@ -114,8 +114,8 @@ class EgoState:
                 desired_speed_mps: float | None = None) -> float:
         """IDM's acceleration [m/s^2] towards a leader ``gap`` m ahead (bumper to bumper) at
         ``v_lead`` m/s (None: nobody ahead, the free-road term only). IDM's desired speed is
-        ``desired_speed_mps`` where given (a plan's target speed: `planners.library.realise`),
-        else the command's target speed, else the cruise speed (at least 1 m/s): with the
+        ``desired_speed_mps`` where given (`planners.library.realise`; infinity: the interaction
+        term alone), else the command's target speed, else the cruise speed (at least 1 m/s): with the
         cruise speed, a command that asks for more speed is held back to it on a free road."""
         if desired_speed_mps is not None:
             v0 = desired_speed_mps
