@@ -130,3 +130,15 @@ def test_closed_loop_replay_in_plain_sumo(tmp_path):
                 front = s.xy[i] + s.size[i, 0] / 2.0 * np.array([np.cos(h), np.sin(h)])
                 errs.append(np.hypot(*(np.array(fcd[key]) - front)))
     assert errs and np.median(errs) < 1.0, (np.median(errs), np.max(errs))
+
+
+def test_run_export_sumo_refuses_a_full_folder_before_the_run(tmp_path, capsys):
+    from epgsim.cli import main
+
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(TINY))
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "x").write_text("")
+    with pytest.raises(SystemExit) as ex:
+        main(["run", str(f), "--out", str(tmp_path / "run"), "--export-sumo", str(tmp_path / "full")])
+    assert ex.value.code == 2 and "--export-sumo" in capsys.readouterr().err and not (tmp_path / "run").exists()
