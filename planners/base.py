@@ -53,7 +53,7 @@ class LibraryPlanner:
             if unknown:
                 raise UserError(f"--plans: unknown plan(s) {', '.join(unknown)}; the scenario has {', '.join(sorted(known))}")
             specs = [p for p in specs if p.name in names]
-        self.plans = [Plan.of(p.kind, name=p.name, accel_mps2=p.accel_mps2, lane_change_s=p.lane_change_s) for p in specs]
+        self.plans = [Plan.from_spec(p) for p in specs]
 
     def propose(self, window: Window, ego: EgoState, road: RoadGeometry, limits: EgoLimits,
                 traffic: Scene | None = None) -> list[EgoPlan]:
