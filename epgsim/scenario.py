@@ -31,6 +31,7 @@ from pydantic import (
 
 from epgsim.core import NEIGHBOUR_LONGITUDINAL_M
 from epgsim.inputs import InputError, format_validation_error, json_ready, load_yaml  # noqa: F401 (re-exported)
+from epgsim.scenario_family import Variation
 from epgsim.scenario_world import (  # noqa: F401 (re-exported: the schema's names live in epgsim.scenario)
     PRESET_DEMAND_VPH,
     Behaviour,
@@ -222,6 +223,10 @@ class Scenario(_Model):
     predictor: Predictor = Field(Predictor(), description="The trajectory predictor.")
     scoring: Scoring = Field(Scoring(), description="The plan score's options.")
     output: Output = Field(Output(), description="Where results go.")
+    family: list[Variation] | None = Field(
+        None, description="`epgsim generate` only: a scenario family. Each episode draws these fields anew from its "
+        "seed (`epgsim.data.family`, docs/families.md); the rest of the file is every drawn scenario's base. Other "
+        "commands run the base.")
 
     #: the directory of the file the scenario was loaded from (`load_scenario`); not content: it
     #: is in neither `model_dump` nor `content_hash`
@@ -249,6 +254,9 @@ class Scenario(_Model):
         """sha256 of the validated content (defaults filled in), independent of formatting; a
         SUMO file counts by its content (sha256), not its path."""
         content = self.model_dump(mode="json")
+        for key in _ADDED_LATER_TOP:
+            if content[key] is None:
+                del content[key]
         for section, key in _ADDED_LATER:  # at their defaults, left out: older datasets keep their hashes
             if content[section][key] == type(self).model_fields[section].default.model_dump(mode="json")[key]:
                 del content[section][key]
@@ -271,6 +279,8 @@ class Scenario(_Model):
 _ADDED_LATER = (("road", "net_file"), ("road", "route_files"), ("road", "additional_files"), ("road", "sumocfg"),
                 ("road", "route"), ("road", "entry_demand_vph"), ("traffic", "source"),
                 ("traffic", "teleport_after_s"), ("ego", "take_over"))
+#: top-level fields added after datasets existed: left out of the hash at their defaults
+_ADDED_LATER_TOP = ("family",)
 
 
 def _file_digest(path: str) -> str:

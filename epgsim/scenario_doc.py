@@ -120,6 +120,8 @@ def type_text(tp: object, metadata: typing.Sequence[object] = ()) -> str:
         return "[" + ", ".join(type_text(a) for a in typing.get_args(tp)) + "]"
     if isinstance(tp, type) and issubclass(tp, BaseModel):
         return "section"
+    if tp is typing.Any:
+        return "value"
     names = {bool: "boolean", int: "integer", float: "number", str: "string"}
     if tp not in names:
         raise TypeError(f"scenario_doc: no words for the type {tp!r}; add them to type_text")
@@ -158,7 +160,8 @@ def keys(model: type[BaseModel] = Scenario, prefix: str = "") -> list[Key]:
         out.append(Key(path, field, type_text(field.annotation, field.metadata), unit[0] if unit else "",
                        _default_text(field), bool(inner)))
         for sub in inner:
-            is_list = typing.get_origin(field.annotation) is list
+            ann = field.annotation
+            is_list = typing.get_origin(ann) is list or any(typing.get_origin(a) is list for a in typing.get_args(ann))
             out.extend(keys(sub, path + ("[]." if is_list else ".")))
     return out
 

@@ -28,7 +28,9 @@ def _fields(model=Scenario, prefix=""):
         inner = _models_in(field.annotation)
         yield prefix + name, field, not inner
         for m in inner:
-            sep = "[]." if typing.get_origin(field.annotation) is list else "."
+            ann = field.annotation  # a list, or an optional list
+            lists = typing.get_origin(ann) is list or any(typing.get_origin(a) is list for a in typing.get_args(ann))
+            sep = "[]." if lists else "."
             yield from _fields(m, prefix + name + sep)
 
 

@@ -33,6 +33,7 @@ from typing import Sequence
 import numpy as np
 
 from epgsim.branching.forking import collect, fork_call
+from epgsim.data.family import draw_scenario
 from epgsim.data.tracks import Tracks
 from epgsim.data.windows import N_FUTURE, N_HISTORY, Window, cut_windows
 from epgsim.perception import perceived_traffic
@@ -104,7 +105,9 @@ def round_steps(seconds: float) -> int:
 
 
 def run_episode(scenario: Scenario, seed: int) -> list[Window]:
-    """Windows of one episode (module docstring); deterministic in (scenario, seed)."""
+    """Windows of one episode (module docstring); deterministic in (scenario, seed). A scenario
+    family's episode plays the scenario its seed draws (`epgsim.data.family.draw_scenario`)."""
+    scenario = draw_scenario(scenario, seed)[0]
     g = scenario.generation
     rng = np.random.default_rng([seed, 0xE715])
     s = vary_traffic(scenario, rng) if g.vary_traffic else scenario
@@ -221,6 +224,7 @@ def simulated_seconds(scenario: Scenario) -> float:
 def bare_episode(scenario: Scenario, seed: int) -> None:
     """The simulator work of `run_episode` with nothing of epgsim's around it (benchmarks):
     the same warm-up, main-line steps and branches, stepped bare."""
+    scenario = draw_scenario(scenario, seed)[0]
     g = scenario.generation
     rng = np.random.default_rng([seed, 0xE715])
     s = vary_traffic(scenario, rng) if g.vary_traffic else scenario

@@ -351,7 +351,7 @@ def _generate_locked(scenario, scenario_path, out: Path, seeds: list[int], seed:
                                         f"{REPLACE_HINT}")
                     why = f"{path}: made for another scenario, seed or episode function"
                 else:
-                    done[i] = _entry(i, s, info.n_windows, info.n_agents, info.content_hash,
+                    done[i] = _entry(scenario, i, s, info.n_windows, info.n_agents, info.content_hash,
                                      {"agents_by_category": info.agents_by_category,
                                       "windows_by_ego_category": info.windows_by_ego_category,
                                       "windows_by_kind": info.windows_by_kind})
@@ -382,7 +382,7 @@ def _generate_locked(scenario, scenario_path, out: Path, seeds: list[int], seed:
             i, s = r["episode"], r["seed"]
             if r["ok"]:
                 write_bytes(out / SHARDS_DIR / shard_name(i), r["data"])
-                done[i] = _entry(i, s, r["windows"], r["agents"], r["shard_hash"], r["counts"])
+                done[i] = _entry(scenario, i, s, r["windows"], r["agents"], r["shard_hash"], r["counts"])
                 new_windows += r["windows"]
                 total_windows += r["windows"]
             else:
@@ -403,6 +403,13 @@ def _generate_locked(scenario, scenario_path, out: Path, seeds: list[int], seed:
     return manifest
 
 
-def _entry(i: int, s: int, windows: int, agents: int, digest: str, counts: dict) -> dict:
-    return {"episode": i, "seed": s, "shard": f"{SHARDS_DIR}/{shard_name(i)}", "windows": windows,
-            "agents": agents, "shard_hash": digest, "_counts": counts}
+def _entry(scenario: Scenario, i: int, s: int, windows: int, agents: int, digest: str, counts: dict) -> dict:
+    """One episode of the manifest; of a scenario family, with the values its seed drew
+    (``drawn``, by field: part of the content hash, like everything in an entry)."""
+    entry = {"episode": i, "seed": s, "shard": f"{SHARDS_DIR}/{shard_name(i)}", "windows": windows,
+             "agents": agents, "shard_hash": digest, "_counts": counts}
+    if scenario.family:
+        from epgsim.data.family import draw_scenario
+
+        entry["drawn"] = draw_scenario(scenario, s)[1]
+    return entry
