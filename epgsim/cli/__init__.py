@@ -1,7 +1,7 @@
 """The `epgsim` command line: the click group, `main` and its error handling (bad input: one
 message naming the file and field, exit 2, no traceback). The commands live one module per group:
 `scenario_cmds` (validate, simulate), `loop_cmds` (run, seeds, compare), `data_cmds` (generate,
-realism), `model_cmds` (train, eval, tables), `export_cmds` (export) and `bench_cmds` (the bench group)."""
+realism), `model_cmds` (train, eval, tables), `export_cmds` (export), `report_cmds` (report) and `bench_cmds` (the bench group)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,16 @@ import threading
 
 import click
 
-from epgsim.cli import bench_cmds, data_cmds, export_cmds, loop_cmds, model_cmds, scenario_cmds
+from epgsim.cli import (
+    accuracy_cmds,  # noqa: F401 (declares `bench accuracy` on the bench group)
+    bench_cmds,
+    data_cmds,
+    export_cmds,
+    loop_cmds,
+    model_cmds,
+    report_cmds,
+    scenario_cmds,
+)
 from epgsim.errors import UserError
 from epgsim.scenario import ScenarioError
 
@@ -22,7 +31,7 @@ def cli() -> None:
     """epgsim: closed-loop highway simulation with what-if ego planning."""
 
 
-for _module in (scenario_cmds, loop_cmds, data_cmds, model_cmds, export_cmds):
+for _module in (scenario_cmds, loop_cmds, report_cmds, data_cmds, model_cmds, export_cmds):
     for _command in _module.COMMANDS:
         cli.add_command(_command)
 cli.add_command(bench_cmds.bench)
