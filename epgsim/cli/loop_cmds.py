@@ -25,8 +25,12 @@ def loop_predictors(sc, extra: tuple[tuple[str, str], ...] = ()) -> dict:
     from epgsim.predict.checkpoint import CheckpointError
 
     def load(path: str, field: str):
+        from epgsim.predict import checkpoint as ck
+
         try:
-            return load_predictor(path, threads=1)
+            predictor = load_predictor(path, threads=1)
+            click.echo(f"note: {field} {path}: {ck.trained_on(ck.load(ck.resolve(path))[2])}", err=True)
+            return predictor
         except CheckpointError as e:
             raise UserError(f"{field}: {e}") from None
 

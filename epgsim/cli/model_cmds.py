@@ -61,7 +61,9 @@ def eval_cmd(checkpoints, data, json_out, plots, max_windows) -> int:
             model, _cfg, extra = ck.load(ck.resolve(path))
         except ck.CheckpointError as e:
             raise UserError(str(e)) from None
-        predictors[name or extra.get("model_name", Path(path).stem)] = torch_predictor(model)
+        row = name or extra.get("model_name", Path(path).stem)
+        predictors[row] = torch_predictor(model)
+        click.echo(f"{row}: {path}: {ck.trained_on(extra)}")
     windows = subsample(open_windows(data), max_windows, 0)
     if not windows:
         raise UserError(f"{data}: no windows")

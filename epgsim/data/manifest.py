@@ -48,8 +48,9 @@ def _cat_name(code: int) -> str:
 
 def _what(scenario, scenario_path, sc_hash: str, seed: int, seeds: list[int], fn_name: str) -> dict:
     """What a manifest says is being made: the scenario, the seeds and the episode function."""
+    family = {"family": [v.field for v in scenario.family]} if getattr(scenario, "family", None) else {}
     return {"scenario": scenario.name, "scenario_hash": sc_hash, "scenario_path": str(scenario_path),
-            "backend": scenario.backend, "base_seed": seed, "episode_seed_rule": EPISODE_SEED_RULE,
+            "backend": scenario.backend, **family, "base_seed": seed, "episode_seed_rule": EPISODE_SEED_RULE,
             "episodes_requested": len(seeds), "episode_seeds": seeds, "episode_fn": fn_name}
 
 

@@ -140,3 +140,25 @@ DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "checkpoints" / "d
 def resolve(name: str | Path) -> Path:
     """``default`` -> the shipped checkpoint; anything else is a path."""
     return DEFAULT_CHECKPOINT if str(name) == "default" else Path(name)
+
+
+def trained_on(extra: dict, depth: int = 0) -> str:
+    """What a checkpoint was trained on, in one line (its ``extra``, `epgsim.predict.train`): the
+    data's scenario or family, content hash and size, and, for a fine-tune, what it started from."""
+    d = extra.get("data") or {}
+    if d.get("ngsim"):
+        what = f"real NGSIM CSV {d.get('path')}"
+    elif d.get("family"):
+        what = f"family {d.get('scenario')} ({d.get('scenario_path')}: {', '.join(d['family'])})"
+    elif d.get("scenario"):
+        what = f"scenario {d.get('scenario')} ({d.get('scenario_path')})"
+    else:
+        what = str(d.get("path", "unrecorded data"))
+    text = f"{extra.get('model_name', 'a model')} trained on {what}, data {str(d.get('content_hash', '?'))[:12]}"
+    if d.get("windows"):
+        text += f", {d['windows']} windows"
+    init = extra.get("init_record")
+    if init and depth < 3:
+        text += f"; fine-tuned from {trained_on(init, depth + 1)}"
+    return text
+

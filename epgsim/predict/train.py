@@ -117,6 +117,18 @@ def build_model(cfg: TrainConfig):
     return EPGMGCN(mc), mc
 
 
+def data_provenance(path: str) -> dict:
+    """What the training data were made from: a generated dataset's scenario (name, file, content
+    hash, the fields its family varies) or, for NGSIM CSV, ``{"ngsim": True}``."""
+    from epgsim.data.generate import MANIFEST_NAME, load_manifest
+
+    p = Path(path)
+    if p.is_dir() and (p / MANIFEST_NAME).is_file():
+        m = load_manifest(p)
+        return {k: m.get(k) for k in ("scenario", "scenario_path", "scenario_hash", "backend", "family")}
+    return {"ngsim": True}
+
+
 def data_fingerprint(path: str) -> str:
     """The training data's identity: a generated dataset's content hash, or a hash of the NGSIM
     files' bytes."""
@@ -445,7 +457,7 @@ def _meta(cfg, data, fingerprint, pair_fingerprint, windows, train_w, val_w, bes
         "init_record": None if init_info is None else init_info["record"],
         "train_config": cfg.model_dump(mode="json"),
         "data": {"path": str(data), "content_hash": fingerprint, "windows": len(windows),
-                 "train_windows": len(train_w), "val_windows": len(val_w)},
+                 "train_windows": len(train_w), "val_windows": len(val_w), **data_provenance(data)},
         "pair_data": None if pair_fingerprint is None else {"path": cfg.pair_data, "content_hash": pair_fingerprint},
         "val": _best_val(best, history),
         "history": history,
