@@ -15,11 +15,11 @@ from epgsim.atomic import write_bytes  # noqa: E402
 from epgsim.data.tracks import Tracks  # noqa: E402
 
 
-def save_figure(fig, path: str | Path) -> Path:
+def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
     """Write a PNG atomically and close the figure."""
     buf = io.BytesIO()
     try:
-        fig.savefig(buf, dpi=110, format="png")
+        fig.savefig(buf, dpi=dpi, format="png")
     finally:
         plt.close(fig)
     return write_bytes(path, buf.getvalue())

@@ -133,20 +133,26 @@ def compare(synthetic: dict[str, np.ndarray], real: dict[str, np.ndarray]) -> di
     return report
 
 
-def plot_distributions(synthetic: dict, real: dict, path, title: str = "") -> None:
+def plot_distributions(synthetic: dict, real: dict, path, title: str = "", synthetic_label: str = "synthetic",
+                       reference_label: str = "reference") -> None:
+    """One histogram (density) per quantity of both sides, values outside the shown range
+    counted at its edges; ``reference_label`` names the real data (e.g. its folder), so the
+    figure says what it was compared against."""
     from epgsim.plots import plt, save_figure
 
-    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7.4))
     clip = {"speed": (0, 35), "acceleration": (-4, 4), "time_headway": (0, 6), "space_headway": (0, 80),
             "lane_change_rate": (0, 20), "lateral_speed": (0, 1.5)}
     for ax, q in zip(axes.flat, QUANTITIES):
         lo, hi = clip[q]
         bins = np.linspace(lo, hi, 40)
-        for d, label, color in ((real, "real NGSIM", "k"), (synthetic, "synthetic", "tab:orange")):
+        for d, label, color in ((real, f"{reference_label} (real, n = {real[q].size})", "k"),
+                                (synthetic, f"{synthetic_label} (n = {synthetic[q].size})", "tab:orange")):
             ax.hist(np.clip(d[q], lo, hi), bins=bins, density=True, histtype="step", lw=1.6, color=color, label=label)
-        ax.set_xlabel(f"{q} [{UNITS[q]}]")
-    axes.flat[0].legend()
-    fig.suptitle(title)
+        ax.set_xlabel(f"{q.replace('_', ' ')} [{UNITS[q]}] (clipped to {lo:g} ... {hi:g})")
+        ax.set_ylabel(f"density [1/({UNITS[q]})]")
+        ax.legend(fontsize=7)
+    fig.suptitle(title or f"{synthetic_label} against {reference_label}: distributions of the windows' agents")
     fig.tight_layout()
     save_figure(fig, path)
 

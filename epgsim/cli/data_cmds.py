@@ -103,7 +103,8 @@ def realism(data: str, reference: str, out: str, episodes: int, seed: int | None
         reports[label] = rep
         sub = out_dir if len(runs) == 1 or label == "tuned" else out_dir / label
         write_json(sub / "realism.json", rep)
-        R.plot_distributions(syn, real, sub / "realism.png", f"{label} vs real NGSIM US-101")
+        R.plot_distributions(syn, real, sub / "realism.png", synthetic_label=label,
+                             reference_label=Path(reference).resolve().name)
     click.echo(R.format_table(reports))
     if len(reports) > 1:
         write_text(out_dir / "realism.md", R.format_table(reports, markdown=True) + "\n")

@@ -19,6 +19,7 @@ import numpy as np
 
 from epgsim.branching import BranchRunner
 from epgsim.closedloop.predicted import plan_scores, predicted_safety
+from epgsim.closedloop.surroundings import Surroundings, surroundings_of
 from epgsim.core import N_FUTURE, N_HISTORY, STEP_S, Scene
 from epgsim.data.tracks import Tracks
 from epgsim.data.windows import Window, neighbours, to_local
@@ -91,7 +92,8 @@ class Decision:
 
     plans_local (K, F, 2); true (K, N, F, 2) and true_valid (K, N, F); predicted[name]
     (K, N, F, 2); safety[source][k] a `epgsim.evaluate.safety.PlanSafety`;
-    scores[source] (K,), source in predictors + "true"; chosen[selector] = plan name.
+    scores[source] (K,), source in predictors + "true"; chosen[selector] = plan name;
+    surroundings: the vehicles the safety checks judged that are not window agents (for figures).
     """
 
     t_s: float
@@ -109,6 +111,7 @@ class Decision:
     ego_path_deviation_m: float  # largest distance between a plan's path and the ego's driven path
     commands: dict[str, tuple]  # plan name -> its EgoCommands
     chosen: dict[str, str] = field(default_factory=dict)
+    surroundings: Surroundings | None = None
 
 
 def counterfactual_step(backend, scenes: list[Scene], scenario: Scenario, planner: Planner, planner_name: str,
@@ -232,11 +235,13 @@ def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local
     M = len(near)
     near_xy = np.zeros((K, M, N_FUTURE, 2))
     near_valid = np.zeros((K, M, N_FUTURE), bool)
+    branch_tracks = []
     for k, (plan, future) in enumerate(zip(plans, futures)):
         events[k] = any((s.collisions == scene0.ego_id).any() for s in future)
         driven = np.array([s.xy[s.ego_index] for s in future])
         deviation = max(deviation, float(np.linalg.norm(driven - plan.future, axis=1).max()))
         tk = Tracks.from_scenes(future, STEP_S)
+        branch_tracks.append(tk)
         col = {int(v): i for i, v in enumerate(tk.ids)}
         for j, vid in enumerate(window.ids):
             c = col.get(int(vid))
@@ -255,7 +260,8 @@ def _score_step(window: Window, scene0: Scene, plans: list[EgoPlan], plans_local
     scores = plan_scores(safety, ttc_soft_s)
     flags = plan_flags(plans, comforts)
     return Decision(window.t_s, selectors, window, names, plans_local, flags, true, true_valid, predicted, safety,
-                    scores, events, deviation, {p.name: p.commands for p in plans})
+                    scores, events, deviation, {p.name: p.commands for p in plans},
+                    surroundings=surroundings_of(window, scene0, near, perceived_traffic(scene0), branch_tracks))
 
 
 @dataclass(frozen=True)
