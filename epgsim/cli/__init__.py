@@ -14,6 +14,7 @@ import click
 from epgsim.cli import (
     accuracy_cmds,  # noqa: F401 (declares `bench accuracy` on the bench group)
     bench_cmds,
+    calibrate_cmds,
     data_cmds,
     export_cmds,
     loop_cmds,
@@ -31,7 +32,7 @@ def cli() -> None:
     """epgsim: closed-loop highway simulation with what-if ego planning."""
 
 
-for _module in (scenario_cmds, loop_cmds, report_cmds, data_cmds, model_cmds, export_cmds):
+for _module in (scenario_cmds, loop_cmds, report_cmds, data_cmds, calibrate_cmds, model_cmds, export_cmds):
     for _command in _module.COMMANDS:
         cli.add_command(_command)
 cli.add_command(bench_cmds.bench)
