@@ -209,3 +209,21 @@ def test_realism_figure_names_its_reference_and_labels_every_axis(monkeypatch):
     assert all(ax.get_ylabel().startswith("density") for ax in fig.axes)
     assert "i80_dev (real, n = 50)" in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     P.plt.close(fig)
+
+
+def test_animation_as_mp4_where_ffmpeg_is_installed(tmp_path):
+    import shutil
+    import subprocess
+
+    from matplotlib import animation as A
+
+    from epgsim.closedloop.animation import what_if_animation
+
+    if not A.writers.is_available("ffmpeg") or shutil.which("ffprobe") is None:
+        pytest.skip("no ffmpeg/ffprobe: the animation is a GIF only")
+    a = what_if_animation(_decision(), tmp_path / "a.gif", road=ROAD, width_in=5.0, dpi=40)
+    assert a.mp4 == tmp_path / "a.mp4"
+    out = subprocess.run(["ffprobe", "-v", "error", "-count_frames", "-show_entries",
+                          "stream=nb_read_frames,width,height,r_frame_rate", "-of", "default=nw=1", str(a.mp4)],
+                         capture_output=True, text=True, check=True).stdout.split()
+    assert f"nb_read_frames={a.frames}" in out and "r_frame_rate=5/1" in out and "width=200" in out

@@ -282,7 +282,14 @@ def panel_title(d: Decision, k: int, pred_name: str) -> str:
     if "cv" in d.scores and pred_name != "cv":
         parts.append(f"cv {d.scores['cv'][k]:.2f}")
     chosen = [sel for sel, p in d.chosen.items() if p == name]
-    head = f"{name}: " + ", ".join(parts) + (f"  [chosen by {', '.join(chosen)}]" if chosen else "")
+    flags = d.plan_flags[k] if k < len(d.plan_flags) else None
+    notes = [n for n, on in (("a lane change beyond the road, not executed", flags and flags.leaves_road),
+                             ("outside the comfort bounds", flags and flags.breaks_comfort)) if on]
+    same = [d.plan_names[j] for j in range(k) if np.abs(d.plans_local[j] - d.plans_local[k]).max() < 0.01]
+    if same:
+        notes.append(f"the same path as {same[0]}")
+    head = (f"{name}: " + ", ".join(parts) + (f"  [chosen by {', '.join(chosen)}]" if chosen else "")
+            + (f"  ({'; '.join(notes)})" if notes else ""))
     return head + "\n" + worst_event(d.safety["true"][k], "true") + "; " + worst_event(d.safety[pred_name][k], pred_name)
 
 

@@ -252,11 +252,12 @@ def event_decisions(decisions: list[Decision]) -> list[Decision]:
     return sorted(bad, key=worst_key)[:EVENT_WHAT_IFS]
 
 
-def run_figures(result: RunResult, out_dir: Path, road: B.RoadView | None = None, title: str = "",
+def run_figures(result: RunResult, out_dir: Path, road: B.RoadView | None = None, label: str = "",
                 what_if: tuple[str, ...] = (), animate: str | None = None) -> dict:
     """Every figure of a run into ``out_dir``: ``what_if.png`` (the typical decision),
     ``what_if/<decision>.png`` for `event_decisions` and for each of ``what_if`` (``all``,
-    ``worst``, ``typical`` or times [s]), ``safety_timeline.png``, ``error_vs_horizon.png``, with
+    ``worst``, ``typical`` or times [s]), ``safety_timeline.png``, ``error_vs_horizon.png`` (their
+    titles led by ``label``, e.g. the scenario and seed), with
     ``animate`` (as `pick_decision` names one) ``animation.gif`` (and ``.mp4`` with ffmpeg), and
     ``figures.json``: each file, the decision it shows and its caption. Returns that index."""
     from epgsim.atomic import write_json
@@ -280,9 +281,13 @@ def run_figures(result: RunResult, out_dir: Path, road: B.RoadView | None = None
         rel = f"what_if/{decision_label(e)}.png"
         what_if_figure(e, out_dir / rel, road=road, dpi=80)
         index[rel] = {"decision": decision_label(e), "caption": f"What-if at t = {e.t_s:.1f} s ({', '.join(e.selectors)})"}
-    safety_timeline_figure(result, out_dir / "safety_timeline.png", title)
+    lead = f"{label}: " if label else ""
+    safety_timeline_figure(result, out_dir / "safety_timeline.png",
+                           f"{lead}time to collision of each selector's chosen plan, on its true branch (5 s)")
     index["safety_timeline.png"] = {"caption": "True min TTC of each selector's chosen plan at every decision"}
-    error_horizon_figure(result.decisions, out_dir / "error_vs_horizon.png")
+    error_horizon_figure(result.decisions, out_dir / "error_vs_horizon.png",
+                         f"{lead}counterfactual error of the neighbours' forecasts\n(every plan of "
+                         f"{len(result.decisions)} decisions, against each plan's true branch)")
     index["error_vs_horizon.png"] = {"caption": "Counterfactual displacement error against the horizon, per predictor"}
     if animate is not None:
         index.update(animation_files(pick_decision(result.decisions, animate), out_dir, road, what_if_animation))
@@ -299,3 +304,39 @@ def animation_files(d: Decision, out_dir: Path, road, animate_fn) -> dict:
     if a.mp4 is not None:
         out["animation.mp4"] = {"decision": decision_label(d), "caption": cap}
     return out
+
+
+def compare_figures(d: Decision, out_dir: Path, road: B.RoadView | None = None, animate: bool = False) -> dict:
+    """`epgsim compare`'s figures: ``what_if.png`` of its one decision, with ``animate`` its
+    animation, and ``figures.json``. Returns that index."""
+    from epgsim.atomic import write_json
+    from epgsim.closedloop.animation import what_if_animation
+
+    out_dir = Path(out_dir)
+    what_if_figure(d, out_dir / "what_if.png", road=road)
+    index = {"what_if.png": {"decision": decision_label(d), "caption": f"What-if at t = {d.t_s:.1f} s: every plan's "
+                             "true and predicted futures"}}
+    if animate:
+        index.update(animation_files(d, out_dir, road, what_if_animation))
+    write_json(out_dir / "figures.json", index)
+    return index
+
+
+def check_choice(text: str, option: str, allow_all: bool = False) -> tuple[str, ...]:
+    """``--animate`` / ``--what-if`` values (comma-separated where ``allow_all``): each
+    ``typical``, ``worst``, a time in seconds, or (``allow_all``) ``all``; ValueError naming the
+    option otherwise."""
+    items = tuple(x.strip() for x in text.split(",") if x.strip()) if allow_all else (text.strip(),)
+    for x in items:
+        if x in ("typical", "worst") or (allow_all and x == "all"):
+            continue
+        try:
+            ok = math.isfinite(float(x))
+        except ValueError:
+            ok = False
+        if not ok:
+            names = "typical, worst, all or a time in seconds" if allow_all else "typical, worst or a time in seconds"
+            raise ValueError(f"{option}: {names}, got {x!r}")
+    if not items:
+        raise ValueError(f"{option}: name at least one decision")
+    return items
