@@ -202,10 +202,14 @@ def road_span(road: RoadView | None, d: Decision, xlim: tuple[float, float]) -> 
     and the ramp's last part when in view, the labels above)."""
     if road is None:
         return (0.0, 0.0)
-    lo = 0.0
-    if road.ramp is not None and _ramp_in_view(road, float(d.window.origin[0]), xlim):
-        lo = -2.5 * road.lane_width_m if road.ramp[3] == "angled" else -road.lane_width_m
-    return (lo - 0.3, road.lanes * road.lane_width_m + 1.4)
+    lo, x0 = 0.0, float(d.window.origin[0])
+    if road.ramp is not None and _ramp_in_view(road, x0, xlim):
+        # SUMO's ramp comes in at an angle: its last part below the acceleration lane when in view
+        angled = road.ramp[3] == "angled" and road.ramp[0] - x0 > xlim[0]
+        lo = -2.5 * road.lane_width_m if angled else -road.lane_width_m
+    labels = road.length_m - x0 < xlim[1] or (road.bottleneck is not None and road.bottleneck[0] - x0 < xlim[1]
+                                               and road.bottleneck[0] + road.bottleneck[1] - x0 > xlim[0])
+    return (lo - 0.3, road.lanes * road.lane_width_m + (1.4 if labels else 0.3))
 
 
 def draw_road(ax, road: RoadView | None, d: Decision, xlim: tuple[float, float]) -> None:
@@ -266,13 +270,17 @@ def draw_box(ax, xy, heading_rad, size, fc, ec="0.15", lw=0.6, z=4, ls="-", gid=
     return p
 
 
-def draw_path(ax, path, valid, colour, ls="-", lw=1.3, z=3, marks=True):
-    """A future path with a dot every second (`MARK_EVERY` steps)."""
-    pts = np.where(np.asarray(valid)[:, None], path, np.nan)
-    ax.plot(pts[:, 0], pts[:, 1], color=colour, ls=ls, lw=lw, zorder=z)
+def draw_paths(ax, paths: list[np.ndarray], colour, ls="-", lw=1.3, z=3, marks=True) -> None:
+    """Many paths (each (F, 2), NaN where invalid) of one style as one line and one set of
+    time marks (a dot every second): one artist each, however many vehicles."""
+    if not paths:
+        return
+    gap = np.full((1, 2), np.nan)
+    line = np.concatenate([np.concatenate([p, gap]) for p in paths])
+    ax.plot(line[:, 0], line[:, 1], color=colour, ls=ls, lw=lw, zorder=z)
     if marks:
-        m = pts[MARK_EVERY - 1::MARK_EVERY]
-        ax.plot(m[:, 0], m[:, 1], "o", color=colour, ms=2.6, zorder=z + 0.1)
+        dots = np.concatenate([p[MARK_EVERY - 1::MARK_EVERY] for p in paths if len(p) >= MARK_EVERY] or [gap])
+        ax.plot(dots[:, 0], dots[:, 1], "o", color=colour, ms=2.6, zorder=z + 0.1)
 
 
 def panel_title(d: Decision, k: int, pred_name: str) -> str:

@@ -70,20 +70,17 @@ def what_if_drawing(d: Decision, road: B.RoadView | None = None, predictor: str 
 def _what_if_panel(ax, d: Decision, k: int, road, pred: str, xlim, ylim) -> None:
     B.draw_road(ax, road, d, xlim)
     ego = B.ego_actor(d, k)
-    if ego.history is not None and len(ego.history):
-        ax.plot(ego.history[:, 0], ego.history[:, 1], color="0.6", lw=1.0, zorder=2)
-    B.draw_path(ax, ego.true, ego.true_valid, B.PLAN_COLOUR, lw=2.2, z=5)
-    for a in B.plan_actors(d, k, pred):
-        if a.history is not None and len(a.history):
-            ax.plot(a.history[:, 0], a.history[:, 1], color="0.6", lw=1.0, zorder=2)
-        B.draw_path(ax, a.true, a.true_valid, B.TRUE_COLOUR)
-        if a.predicted is not None:
-            B.draw_path(ax, a.predicted, np.ones(N_FUTURE, bool), B.PRED_COLOUR, ls="--")
-        if a.cv is not None:
-            B.draw_path(ax, a.cv, np.ones(N_FUTURE, bool), B.CV_COLOUR, ls=":", lw=1.0)
+    actors = B.plan_actors(d, k, pred)
+    history = [a.history for a in [ego, *actors] if a.history is not None and len(a.history) > 1]
+    B.draw_paths(ax, history, "0.6", lw=1.0, z=2, marks=False)
+    B.draw_paths(ax, [np.where(a.true_valid[:, None], a.true, np.nan) for a in actors], B.TRUE_COLOUR)
+    B.draw_paths(ax, [a.predicted for a in actors if a.predicted is not None], B.PRED_COLOUR, ls="--")
+    B.draw_paths(ax, [a.cv for a in actors if a.cv is not None], B.CV_COLOUR, ls=":", lw=1.0)
+    B.draw_paths(ax, [ego.true], B.PLAN_COLOUR, lw=2.2, z=5)
+    for a in actors:
         B.draw_box(ax, a.xy0, a.heading_rad, a.size, B.CATEGORY_COLOURS.get(a.category, "#9fb3c8"),
                    ec=B.HIT_COLOUR if a.hit else "0.15", lw=1.8 if a.hit else 0.6, gid=f"vehicle-{a.vid}")
-    _draw_collision(ax, d, k, ego, B.plan_actors(d, k, pred))
+    _draw_collision(ax, d, k, ego, actors)
     end = B.heading_along(ego.true, N_FUTURE - 1, ego.heading_rad)
     B.draw_box(ax, ego.true[-1], end, ego.size, "none", ec=B.EGO_COLOUR, lw=1.0, ls="--", z=5)
     B.draw_box(ax, ego.xy0, ego.heading_rad, ego.size, B.EGO_COLOUR, z=6, gid=f"vehicle-{ego.vid}")

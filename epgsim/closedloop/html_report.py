@@ -134,7 +134,17 @@ def _scenario_section(folder: Path, name: str, seed) -> str:
     return "<h2 id=\"scenario\">Scenario</h2>\n" + _table(["", ""], [[k, v] for k, v in facts], "scenario")
 
 
+#: the terminal's order of the selectors and predictors (JSON files hold them sorted by name)
+_ORDER = ("oracle", "epg_mgcn", "cv", "keep")
+
+
+def _ordered(d: dict) -> dict:
+    return dict(sorted(d.items(), key=lambda kv: (_ORDER.index(kv[0]) if kv[0] in _ORDER else len(_ORDER), kv[0])))
+
+
 def _selectors_section(selectors: dict, regret: dict | None, warnings: list) -> str:
+    selectors = _ordered(selectors)
+    regret = _ordered(regret) if regret else regret
     rows = [[escape(s), _num(o.get("collisions"), "d"), _num(o.get("ttc_violations"), "d"),
              _num(o.get("ttc_violations_avoidable"), "d"), _num(o.get("min_gap_m"), ".2f"),
              _num(o.get("progress_m"), ".1f"), _num(o.get("regret"), ".2f"), _num(o.get("regret_score"), ".3f")]
@@ -160,6 +170,7 @@ def _selectors_section(selectors: dict, regret: dict | None, warnings: list) -> 
 
 
 def _counterfactual_section(cf: dict) -> str:
+    cf = _ordered(cf)
     rows = [[escape(p), _num(c.get("ade"), ".2f"), _num(c.get("fde"), ".2f"), _num(c.get("plan_effect_error"), ".2f"),
              _num(c.get("true_plan_effect"), ".2f"), _num(c.get("plan_effect_error_behind"), ".2f"),
              _num(c.get("true_plan_effect_behind"), ".2f")] for p, c in cf.items()]
