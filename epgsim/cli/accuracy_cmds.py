@@ -33,7 +33,7 @@ def _predictors(checkpoints: tuple[str, ...]) -> dict:
 
 @bench_command(
     "accuracy", "accuracy_matrix.json",
-    click.option("--checkpoint", "checkpoints", multiple=True, metavar="NAME=PATH",
+    click.option("--checkpoint", "checkpoints", multiple=True, default=(), metavar="NAME=PATH",
                  help="a row (repeat; PATH or 'default'); default: epg_mgcn=default; cv is always a row"),
     click.option("--scenarios", default="scenarios/*.yaml", show_default=True,
                  help="the scenario columns: a glob or comma-separated files"),
