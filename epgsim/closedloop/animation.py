@@ -38,7 +38,7 @@ class Animation:
 
 
 def what_if_animation(d: Decision, path: str | Path, road: B.RoadView | None = None, predictor: str = "epg_mgcn",
-                      width_in: float = 9.0, dpi: int = 72, mp4: bool | None = None) -> Animation:
+                      width_in: float = 9.0, dpi: int = 80, mp4: bool | None = None) -> Animation:
     """Write the decision's animation to ``path`` (a ``.gif``; atomically) and, when ``mp4``
     (default: whenever matplotlib finds ffmpeg), the same frames to ``path`` with ``.mp4``."""
     from matplotlib import animation as A

@@ -131,7 +131,7 @@ def _scenario_section(folder: Path, name: str, seed) -> str:
         facts.append(("predictor", escape(str(s.get("predictor", {}).get("checkpoint")))))
     else:
         facts.append(("details", '<span class="dim">no scenario.json in this folder</span>'))
-    return "<h2 id=\"scenario\">Scenario</h2>\n" + _table(["", ""], [[k, v] for k, v in facts], "scenario")
+    return "<h2 id=\"scenario\">Scenario</h2>\n" + _table(["field", "value"], [[k, v] for k, v in facts], "scenario")
 
 
 #: the terminal's order of the selectors and predictors (JSON files hold them sorted by name)
@@ -300,7 +300,7 @@ def _seeds_body(folder: Path) -> tuple[str, list[str]]:
     agg = _load_json(folder / "selectors.json")
     seeds = agg.get("seeds", [])
     title = f"epgsim seeds: {agg.get('scenario')}, seeds {', '.join(map(str, seeds))}"
-    cf = agg.get("counterfactual", {})
+    cf = _ordered(agg.get("counterfactual", {}))
     rows = [[escape(p), _num(c.get("ade"), ".3f"), _num(c.get("fde"), ".3f"), _num(c.get("plan_effect_share"), ".3f"),
              _num(c.get("plan_effect_share_behind"), ".3f")] for p, c in cf.items()]
     per = []
@@ -309,8 +309,8 @@ def _seeds_body(folder: Path) -> tuple[str, list[str]]:
         sub = folder / f"seed-{seed}"
         link = (f'<a href="seed-{seed}/{REPORT}">report</a>' if (sub / REPORT).is_file() else '<span class="dim">-</span>')
         per.append([_num(seed, "d")] + [f"{_num(v.get('collisions'), 'd')} / {_num(v.get('ttc_violations'), 'd')}"
-                                        for k, v in run.items() if k != "seed"] + [link])
-    sels = [k for k in (agg.get("per_run") or [{}])[0] if k != "seed"]
+                                        for k, v in _ordered(run).items() if k != "seed"] + [link])
+    sels = [k for k in _ordered((agg.get("per_run") or [{}])[0]) if k != "seed"]
     return title, [_scenario_section(folder, agg.get("scenario"), ", ".join(map(str, seeds))),
                    _selectors_section(agg.get("selectors", {}), agg.get("regret_all_states"), agg.get("warnings", [])),
                    "<h2 id=\"counterfactual\">Counterfactual errors over the seeds</h2>"
