@@ -219,8 +219,8 @@ def safety_timeline_figure(result: RunResult, path: Path, title: str = "") -> Pa
         lines = [f"{t_s:.0f} s {sel}: {'collision' if hit else f'TTC {v:.2f} s'}" for t_s, v, sel, hit in events]
         more = len(lines) - EVENT_LINES
         text = "\n".join(lines[:EVENT_LINES]) + (f"\n... {more} more" if more > 0 else "")
-        ax.text(1.01, 0.0, "events of chosen plans:\n" + text, transform=ax.transAxes, fontsize=7, color="r",
-                va="bottom", ha="left")
+        ax.text(1.01, 0.0, "events on chosen plans'\ntrue 5 s branches:\n" + text, transform=ax.transAxes,
+                fontsize=7, color="r", va="bottom", ha="left")
     if not any(np.isfinite(d.safety["true"][d.plan_names.index(p)].min_ttc_s)
                and d.safety["true"][d.plan_names.index(p)].min_ttc_s < TTC_CAP_S
                for d in result.decisions for p in d.chosen.values()):
