@@ -16,7 +16,8 @@ SCENARIO = "scenarios/us101_onramp.yaml"
 BENCH = {
     "sim": [("quick", False), ("json_out", "results/bench/sim.json")],
     "generate": [("quick", False), ("json_out", "results/bench/generate.json")],
-    "run": [("file", SCENARIO), ("repeats", 3), ("workers", None), ("json_out", "results/bench/run.json")],
+    "run": [("file", SCENARIO), ("repeats", 3), ("workers", None), ("backends", None), ("seconds", None),
+            ("json_out", "results/bench/run.json")],
     "tail": [("file", SCENARIO), ("seeds", "101,102"), ("every_s", 2.0), ("json_out", "results/bench/branch_tail.json")],
     "noise": [("file", SCENARIO), ("seeds", "101,102,103"), ("every_s", 5.0),
               ("json_out", "results/bench/plan_effect_noise.json")],

@@ -150,40 +150,138 @@ def bench_generate(quick: bool = False, log: Callable[[str], None] = print, work
     return out
 
 
-def bench_run(scenario: str | Path, repeats: int = 3, workers: int | None = None,
-              log: Callable[[str], None] = print) -> dict:
-    """Wall time of the whole ``epgsim run FILE`` command (a fresh process each time: start-up,
-    checkpoint, warm-up, closed loop, figures), ``repeats`` times; medians, and whether every
-    repeat wrote the same summary (wall times aside)."""
+def _run_once(scenario: str | Path, out: Path, workers: int | None, seconds: float | None) -> tuple[float, dict]:
+    """One fresh ``epgsim run`` process: (its wall time [s], its summary.json, with ``cpu_s``: the
+    CPU time, user + system, of that process and every process it waited for)."""
     import json
+    import resource
     import subprocess
     import sys
+
+    cmd = [sys.executable, "-m", "epgsim.cli", "run", str(scenario), "--out", str(out)]
+    if workers is not None:
+        cmd += ["--workers", str(workers)]
+    if seconds is not None:
+        cmd += ["--seconds", f"{seconds:g}"]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    total = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if p.returncode != 0:
+        raise RuntimeError(f"epgsim run failed ({p.returncode}):\n{p.stderr[-2000:]}")
+    summary = json.loads((out / "summary.json").read_text())
+    summary["cpu_s"] = round(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime, 2)
+    return total, summary
+
+
+def _medians(totals: list[float], loops: list[float], summaries: list[dict]) -> dict:
+    cpu = [s.pop("cpu_s") for s in summaries if "cpu_s" in s]
+    out = {
+        "wall_s": [round(t, 2) for t in totals], "median_wall_s": round(statistics.median(totals), 2),
+        "closed_loop_s": loops, "median_closed_loop_s": round(statistics.median(loops), 2),
+    }
+    if cpu:
+        out.update(cpu_s=cpu, median_cpu_s=round(statistics.median(cpu), 2))
+    out.update(decisions=summaries[0]["decisions"], identical_summaries=all(s == summaries[0] for s in summaries))
+    return out
+
+
+def _machine() -> dict:
+    return {"machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+            "python": platform.python_version()}
+
+
+def backend_twin(scenario: str | Path, backend: str) -> Path:
+    """A copy of the scenario file with its ``backend`` set, next to it (hidden, ``.NAME.BACKEND-PID.yaml``,
+    so that what the scenario names relative to its directory stays found); the caller removes it."""
+    import yaml
+
+    from epgsim.inputs import load_yaml
+
+    src = Path(scenario)
+    data = load_yaml(src)
+    data["backend"] = backend
+    twin = src.parent / f".{src.stem}.{backend}-{os.getpid()}.yaml"
+    twin.write_text(yaml.safe_dump(data, sort_keys=False))
+    return twin
+
+
+def bench_run(scenario: str | Path, repeats: int = 3, workers: int | None = None,
+              log: Callable[[str], None] = print, backends: list[str] | None = None,
+              seconds: float | None = None) -> dict:
+    """Wall time of the whole ``epgsim run FILE`` command (a fresh process each time: start-up,
+    checkpoint, warm-up, closed loop, figures), ``repeats`` times; medians, and whether every
+    repeat wrote the same summary (wall times aside). ``seconds``: ``epgsim run --seconds``.
+
+    ``backends`` (names of `epgsim.sim.BACKENDS`): the same scenario on each backend (its
+    ``backend`` field set, `backend_twin`), played in turns (A, B, A, B, ...: the host's slow and
+    fast moments fall on all alike); medians per backend under ``backends`` and, for each backend
+    after the first, its medians divided by the first one's under ``ratios`` ("B/A")."""
     import tempfile
 
+    if backends:
+        return _bench_backends(scenario, repeats, workers, log, backends, seconds)
     totals, loops, summaries = [], [], []
     with tempfile.TemporaryDirectory(prefix="epgsim-bench-run-") as tmp:
         for i in range(repeats):
-            out = Path(tmp) / f"run{i}"
-            cmd = [sys.executable, "-m", "epgsim.cli", "run", str(scenario), "--out", str(out)]
-            if workers is not None:
-                cmd += ["--workers", str(workers)]
-            t0 = time.perf_counter()
-            p = subprocess.run(cmd, capture_output=True, text=True)
-            total = time.perf_counter() - t0
-            if p.returncode != 0:
-                raise RuntimeError(f"epgsim run failed ({p.returncode}):\n{p.stderr[-2000:]}")
-            s = json.loads((out / "summary.json").read_text())
+            total, s = _run_once(scenario, Path(tmp) / f"run{i}", workers, seconds)
             totals.append(total)
             loops.append(s.pop("wall_s"))
             summaries.append(s)
             log(f"run {i + 1}/{repeats}: {total:.1f} s wall ({loops[-1]:.1f} s in the closed loop), "
                 f"{s['decisions']} decisions")
-    return {
-        "scenario": str(scenario), "repeats": repeats, "workers": workers,
-        "wall_s": [round(t, 2) for t in totals], "median_wall_s": round(statistics.median(totals), 2),
-        "closed_loop_s": loops, "median_closed_loop_s": round(statistics.median(loops), 2),
-        "decisions": summaries[0]["decisions"], "duration_s": load_scenario(scenario).duration_s,
-        "identical_summaries": all(s == summaries[0] for s in summaries),
-        "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
-        "python": platform.python_version(),
-    }
+    m = _medians(totals, loops, summaries)
+    duration = seconds if seconds is not None else load_scenario(scenario).duration_s
+    return {"scenario": str(scenario), "repeats": repeats, "workers": workers, "wall_s": m["wall_s"],
+            "median_wall_s": m["median_wall_s"], "closed_loop_s": loops,
+            "median_closed_loop_s": m["median_closed_loop_s"], "decisions": m["decisions"], "duration_s": duration,
+            "identical_summaries": m["identical_summaries"], **_machine()}
+
+
+def _bench_backends(scenario: str | Path, repeats: int, workers: int | None, log: Callable[[str], None],
+                    backends: list[str], seconds: float | None) -> dict:
+    import tempfile
+
+    load_before = _load_average()
+    runs: dict[str, tuple[list, list, list]] = {b: ([], [], []) for b in backends}
+    order: list[str] = []
+    twins = {}
+    try:
+        for b in backends:
+            twins[b] = backend_twin(scenario, b)
+        with tempfile.TemporaryDirectory(prefix="epgsim-bench-run-") as tmp:
+            for i in range(repeats):
+                for b in backends:
+                    total, s = _run_once(twins[b], Path(tmp) / f"{b}-{i}", workers, seconds)
+                    totals, loops, summaries = runs[b]
+                    totals.append(total)
+                    loops.append(s.pop("wall_s"))
+                    summaries.append(s)
+                    order.append(b)
+                    log(f"{b} run {i + 1}/{repeats}: {total:.1f} s wall ({loops[-1]:.1f} s in the closed loop, "
+                        f"{s.get('cpu_s', float('nan')):.1f} s CPU), {s['decisions']} decisions")
+    finally:
+        for twin in twins.values():
+            twin.unlink(missing_ok=True)
+    per = {b: _medians(*runs[b]) for b in backends}
+    first = backends[0]
+    ratios = {f"{b}/{first}": {
+        "median_wall_s": round(per[b]["median_wall_s"] / per[first]["median_wall_s"], 3),
+        "median_closed_loop_s": round(per[b]["median_closed_loop_s"] / per[first]["median_closed_loop_s"], 3),
+        **({"median_cpu_s": round(per[b]["median_cpu_s"] / per[first]["median_cpu_s"], 3)}
+           if "median_cpu_s" in per[b] and "median_cpu_s" in per[first] else {}),
+        "decisions": round(per[b]["decisions"] / per[first]["decisions"], 3),
+    } for b in backends[1:]}
+    duration = seconds if seconds is not None else load_scenario(scenario).duration_s
+    return {"scenario": str(scenario), "repeats": repeats, "workers": workers, "duration_s": duration,
+            "order": order, "backends": per, "ratios": ratios,
+            "host_load_average_1min": {"before": load_before, "after": _load_average()}, **_machine()}
+
+
+def _load_average() -> float | None:
+    """The host's 1-minute load average (runnable processes; this machine's cores: `os.cpu_count`)."""
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:
+        return None

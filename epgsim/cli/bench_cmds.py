@@ -10,6 +10,7 @@ import click
 
 from epgsim.atomic import check_writable_file, write_json
 from epgsim.cli.common import FiniteRange, _seed_list
+from epgsim.errors import UserError
 from epgsim.scenario import load_scenario
 
 #: FILE of the benchmarks that play a scenario, when none is given
@@ -96,18 +97,48 @@ def bench_generate(quick: bool, log) -> dict:
 
 
 def _run_summary(r: dict) -> str:
+    if "backends" in r:
+        lines = [f"{b}: median {m['median_wall_s']:.1f} s wall ({m['median_closed_loop_s']:.1f} s in the closed loop), "
+                 f"{m['decisions']} decisions; identical summaries: {m['identical_summaries']}"
+                 for b, m in r["backends"].items()]
+        lines += [f"{name}: {q['median_wall_s']:.2f} x the wall time for {r['duration_s']:.0f} s of scenario"
+                  for name, q in r["ratios"].items()]
+        return "\n".join(lines)
     return (f"median {r['median_wall_s']:.1f} s wall for {r['duration_s']:.0f} s of scenario; "
             f"identical summaries: {r['identical_summaries']}")
 
 
+def _backend_list(text: str | None, file: str) -> list[str] | None:
+    """``--backends``: distinct names of `epgsim.sim.BACKENDS`, comma-separated, each able to play
+    FILE (the scenario loads with its ``backend`` set to it); or one clear error."""
+    if text is None:
+        return None
+    from epgsim.sim import BACKENDS
+
+    names = [x.strip() for x in text.split(",") if x.strip()]
+    if not names or len(set(names)) != len(names) or any(n not in BACKENDS for n in names):
+        raise UserError(f"--backends: distinct comma-separated names of {', '.join(BACKENDS)}, got {text!r}")
+    for n in names:
+        load_scenario(file, overrides={"backend": n})  # a scenario one backend cannot play: its clear error
+    return names
+
+
 @bench_command("run", "run.json", _repeats(3),
                click.option("--workers", type=click.IntRange(1, 64), default=None, help="passed to epgsim run"),
+               click.option("--backends", default=None,
+                            help="comma-separated, e.g. sumo,highway_env: the scenario on each (its backend set), "
+                                 "run in turns; medians per backend and their ratios to the first"),
+               click.option("--seconds", type=FiniteRange(5, 3600), default=None,
+                            help="passed to epgsim run (the scenario's duration otherwise)"),
                scenario=True, steal=True, summary=_run_summary)
-def bench_run(file: str, repeats: int, workers: int | None, log) -> dict:
+def bench_run(file: str, repeats: int, workers: int | None, backends: str | None, seconds: float | None,
+              log) -> dict:
     """Wall time of the whole `epgsim run FILE` command, median of several fresh runs."""
     from epgsim.bench import bench_run as measure
 
-    return measure(file, repeats=repeats, workers=workers, log=log)
+    names = _backend_list(backends, file)
+    more = {k: v for k, v in (("backends", names), ("seconds", seconds)) if v is not None}
+    return measure(file, repeats=repeats, workers=workers, log=log, **more)
 
 
 def _tail_summary(r: dict) -> str:

@@ -48,8 +48,8 @@ class Backend(Protocol):
     #: Class attribute. True: a branch may be played in a forked child of the process that
     #: holds the live simulation (the child's copy is that simulation bit for bit), and handles
     #: are sent to worker processes (pickled at their `origin_file`) to play there: libsumo, one
-    #: simulation per process. False: branches are `branch` copies played in this process
-    #: (highway-env's deep copies).
+    #: simulation per process. False: branches are `branch` copies, played in this process or
+    #: pickled to worker processes (highway-env's deep copies, `epgsim.branching.copies`).
     forks_live: bool
     #: Scenes hold at least every vehicle whose centre is within this distance [m] along the
     #: road of the ego's (math.inf: every vehicle the backend simulates). Only what is read:

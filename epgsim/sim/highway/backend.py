@@ -1,5 +1,6 @@
 """highway-env backend, `HighwayBackend`: its lifecycle (reset, the ego's insertion, stepping),
-exact branching by deep copy, and the `epgsim.sim.base.Backend` abilities of the closed loop.
+exact branching by deep copy (one copy shared by the branches of an unchanged state until each is
+first used), and the `epgsim.sim.base.Backend` abilities of the closed loop.
 
 The traffic (`epgsim.sim.highway.traffic`) and the Scenes (`epgsim.sim.highway.scene`) are
 mixins of `HighwayBackend`; the road is `epgsim.sim.highway.road`, the vehicles
@@ -52,6 +53,22 @@ _ST_SHARED = frozenset({"next_vid", "step", "ego_state", "scene", "ramp_next_t",
                         "noise_key"})
 
 
+class _Frozen:
+    """A deep copy of a backend state that nobody steps, shared by the handles that `branch`
+    made from one unchanged state until each needs its own (`HighwayBackend._st`): the last of
+    them takes it as it is, the others copy it. ``users``: the handles (and the branching
+    handle's cache) holding it."""
+
+    __slots__ = ("state", "users", "copy")
+
+    def __init__(self, state: dict, copy_state):
+        self.state, self.users, self.copy = state, 0, copy_state
+
+    def take(self) -> dict:
+        self.users -= 1
+        return self.state if self.users == 0 else self.copy(self.state)
+
+
 class HighwayBackend(TrafficMixin, SceneMixin):
     """`Backend` on highway-env (`epgsim.sim.highway`). Construct with a validated `Scenario`.
 
@@ -59,7 +76,8 @@ class HighwayBackend(TrafficMixin, SceneMixin):
     """
 
     name = "highway_env"
-    #: branches are deep copies (`branch`) played in this process, never forked
+    #: branches are deep copies (`branch`), never forks of a live simulation; the closed loop plays
+    #: them in worker processes, pickled (`epgsim.branching.copies`), or in this process
     forks_live = False
     #: Scenes hold the whole moving window (`WINDOW_BACK_M` behind to `WINDOW_FRONT_M` ahead of
     #: the ego) whatever this is set to: highway-env simulates no more than that
@@ -95,9 +113,50 @@ class HighwayBackend(TrafficMixin, SceneMixin):
         self._x_lo = -ROAD_RUN_IN_M
         self._x_hi = s.road.length_m + ROAD_RUN_OUT_M
         self._env = None
-        self._st: dict | None = None  # everything a branch copies (see branch())
+        self._state: dict | None = None  # everything a branch copies (see branch()), via `_st`
+        self._frozen: _Frozen | None = None  # a branch's state until it is first needed
+        self._template: _Frozen | None = None  # the copy that branches of the present state share
         self._closed = False
         self.env  # build the holder now (headless): fails early if highway-env is broken
+
+    # -- the state ----------------------------------------------------------------------------
+    @property
+    def _st(self) -> dict | None:
+        """The simulation's mutable state; a branch gets its own copy the first time it needs it.
+        Whoever reads it may change it: the copy that branches of the present state share is
+        dropped (`branch`)."""
+        self._drop_template()
+        frozen = self._frozen
+        if frozen is not None:
+            self._frozen = None
+            self._state = frozen.take()
+        return self._state
+
+    @_st.setter
+    def _st(self, value: dict | None) -> None:
+        self._drop_template()
+        if self._frozen is not None:
+            self._frozen.users -= 1
+            self._frozen = None
+        self._state = value
+
+    def _peek(self) -> dict | None:
+        """The state, to read only (a branch's shared copy is not taken)."""
+        return self._frozen.state if self._frozen is not None else self._state
+
+    def _drop_template(self) -> None:
+        template = self._template
+        if template is not None:
+            self._template = None
+            template.users -= 1
+
+    def __getstate__(self) -> dict:
+        """Pickled with its state: a branch's shared copy as its own."""
+        d = dict(self.__dict__)
+        if d["_frozen"] is not None:
+            d["_state"] = d["_frozen"].state
+        d["_frozen"] = d["_template"] = None
+        return d
 
     # -- construction -----------------------------------------------------------------------
     @property
@@ -226,10 +285,25 @@ class HighwayBackend(TrafficMixin, SceneMixin):
     def branch(self) -> "HighwayBackend":
         """An exact, independent copy: the road (vehicles, their drivers, ``road.np_random``),
         the ego, the spawn RNG and the spawn bookkeeping are copied; the lane network (never
-        mutated), the last Scene, the ego's state and the drawn specs (immutable) are shared."""
-        st = self._st
-        if st is None:
-            raise RuntimeError("reset() first")
+        mutated), the last Scene, the ego's state and the drawn specs (immutable) are shared.
+        Branches of one unchanged state share one copy (`_Frozen`) until each is first used: K
+        branches that are only sent to other processes (`epgsim.branching.copies`) cost one copy."""
+        frozen = self._frozen or self._template
+        if frozen is None:
+            if self._state is None:
+                raise RuntimeError("reset() first")
+            frozen = self._template = _Frozen(self._copy_state(self._state), self._copy_state)
+            frozen.users += 1  # held by this handle until its state is next read
+        child = object.__new__(HighwayBackend)
+        child.__dict__.update(self.__dict__)
+        child._state, child._frozen, child._template = None, frozen, None
+        frozen.users += 1
+        child._env = None
+        child._closed = False
+        return child
+
+    def _copy_state(self, st: dict) -> dict:
+        """An exact, independent copy of a state (`branch`)."""
         memo = {id(self.network): self.network}
         for lane in self.network.lanes_list():
             memo[id(lane)] = lane
@@ -242,12 +316,7 @@ class HighwayBackend(TrafficMixin, SceneMixin):
         new["pending"] = dict(st["pending"])
         new["reported"] = set(st["reported"])
         assert set(new) == _ST_COPIED | _ST_SHARED, "branch(): classify every state entry"
-        child = object.__new__(HighwayBackend)
-        child.__dict__.update(self.__dict__)
-        child._st = new
-        child._env = None
-        child._closed = False
-        return child
+        return new
 
     def snapshot(self) -> "HighwayBackend":
         """`branch`: a deep copy leaves this handle undisturbed."""
@@ -265,11 +334,11 @@ class HighwayBackend(TrafficMixin, SceneMixin):
 
     def adopt(self, other: "HighwayBackend") -> None:
         """Take over the simulation of ``other``, a copy of this handle's world (`branch`,
-        `snapshot`); ``other`` may then be closed. Never needed by epgsim's runners here
-        (`forks_live` is False: no handle goes to another process), stated for the protocol."""
+        `snapshot`); ``other`` may then be closed. Never needed by epgsim's runners here (the
+        closed loop goes on from a snapshot itself, `continue_from`), stated for the protocol."""
         if self._closed:
             raise RuntimeError("this highway-env backend was closed")
-        if other.network is not self.network or other._st is None:
+        if other.network is not self.network or other.ego_state is None:
             raise ValueError("adopt: not a simulation of this handle's world")
         self._st = other._st
         if self._env is not None:
@@ -300,7 +369,8 @@ class HighwayBackend(TrafficMixin, SceneMixin):
     # -- reading --------------------------------------------------------------------------
     @property
     def vehicle_count(self) -> int:
-        return len(self._st["road"].vehicles) if self._st is not None else 0
+        st = self._peek()
+        return len(st["road"].vehicles) if st is not None else 0
 
     @property
     def road(self) -> Road:
@@ -313,7 +383,8 @@ class HighwayBackend(TrafficMixin, SceneMixin):
     @property
     def ego_state(self) -> EgoState:
         """The ego's exact kinematic state (what plans are realised from); None before reset."""
-        return self._st["ego_state"] if self._st is not None else None
+        st = self._peek()
+        return st["ego_state"] if st is not None else None
 
     @property
     def road_geometry(self) -> RoadGeometry:

@@ -110,7 +110,7 @@ class SpeedZone(NamedTuple):
 class _NeighbourIndex:
     """Per-lane sorted positions of every road object, valid while positions do not change."""
 
-    __slots__ = ("items", "slot", "x", "y", "lanes")
+    __slots__ = ("items", "slot", "x", "y", "lanes", "motions")
 
     def __init__(self, road: Road):
         self.items = [o for o in road.vehicles + road.objects if not isinstance(o, Landmark)]
@@ -118,6 +118,15 @@ class _NeighbourIndex:
         pos = np.array([o.position for o in self.items], dtype=float).reshape(-1, 2)
         self.x, self.y = pos[:, 0], pos[:, 1]
         self.lanes: dict = {}
+        self.motions: dict = {}
+
+    def motion(self, obj):
+        """(``obj.velocity``, ``obj.direction``), computed once while the index is valid."""
+        entry = self.motions.get(id(obj))
+        if entry is None:
+            direction = obj.direction
+            entry = self.motions[id(obj)] = (obj.speed * direction, direction)
+        return entry
 
     def lane(self, lane: AbstractLane):
         entry = self.lanes.get(id(lane))
@@ -135,6 +144,37 @@ class _NeighbourIndex:
         return entry
 
 
+#: [m] how clearly `_separated` footprints must be apart: far above the rounding of highway-env's
+#: own test (about 1e-8 m at positions of a few km), far below anything physical
+SEPARATION_MARGIN_M = 1e-4
+
+
+def _separated(vehicles: list, i: np.ndarray, j: np.ndarray, dt: float) -> np.ndarray:
+    """For pairs (i[k], j[k]): whether the footprints of the two vehicles, the first one's swept
+    over ``dt`` relative to the second's, are apart along the first one's own lateral or
+    longitudinal axis by more than `SEPARATION_MARGIN_M`. Those axes are edge normals that
+    highway-env's separating-axis test (``utils.are_polygons_intersecting``) checks, and an axis
+    on which both the footprints and the swept ones are apart makes it answer (not intersecting,
+    not about to, no translation): ``handle_collisions`` then changes nothing, so such a pair
+    need not be checked. A bound, not highway-env's arithmetic: the margin absorbs the rounding.
+    Typically the cars side by side in adjacent lanes that the distance pre-check lets through."""
+    heading = np.array([v.heading for v in vehicles], dtype=float)
+    pos = np.array([v.position for v in vehicles], dtype=float).reshape(-1, 2)
+    length = np.array([v.LENGTH for v in vehicles], dtype=float)
+    width = np.array([v.WIDTH for v in vehicles], dtype=float)
+    step = np.array([v.speed for v in vehicles], dtype=float) * dt
+    c, s = np.cos(heading[i]), np.sin(heading[i])
+    dx, dy = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1]
+    rel = heading[j] - heading[i]
+    cr, sr = np.abs(np.cos(rel)), np.abs(np.sin(rel))
+    # lateral axis of the first vehicle: its own sweep has no component there
+    lat = np.abs(c * dy - s * dx) - width[i] / 2 - (length[j] * sr + width[j] * cr) / 2 - np.abs(step[j] * sr)
+    # longitudinal axis of the first vehicle
+    lon = (np.abs(c * dx + s * dy) - length[i] / 2 - (length[j] * cr + width[j] * sr) / 2
+           - np.abs(step[i]) - np.abs(step[j]))
+    return (lat > SEPARATION_MARGIN_M) | (lon > SEPARATION_MARGIN_M)
+
+
 class FastRoad(Road):
     """A highway-env `Road` computing exactly what the stock one computes, faster.
 
@@ -147,6 +187,7 @@ class FastRoad(Road):
         self.fast = fast
         self.contacts: list[tuple[int, int]] = []
         self._index: _NeighbourIndex | None = None
+        self._shapes: dict | None = None
         lanes = []
         for _from, tos in network.graph.items():
             for _to, group in tos.items():
@@ -157,6 +198,13 @@ class FastRoad(Road):
                         raise ValueError("FastRoad needs straight lanes along +x")
                     lanes.append(((_from, _to, i), float(lane.start[0]), float(lane.start[1]), float(lane.length)))
         self.lane_table = tuple(lanes)
+        # lane_rows[k]: the lanes, in lane_table's order, whose centre line is within 1.5 widths
+        # of any y in [k W, (k + 1) W) (W the widest lane; rows beyond the last clipped to it)
+        width = max(network.get_lane(entry[0]).width for entry in lanes)
+        top = max(entry[2] for entry in lanes)
+        self.row_width = float(width)
+        self.lane_rows = tuple(tuple(e for e in lanes if k * width - 1.5 * width <= e[2] <= (k + 1) * width + 1.5 * width)
+                               for k in range(int(top // width) + 1))
 
     def act(self) -> None:
         if not self.fast:
@@ -205,11 +253,16 @@ class FastRoad(Road):
         return (items[front] if front is not None else None), (items[rear] if rear is not None else None)
 
     def closest_lane_index(self, position: np.ndarray, heading: float):
-        """`RoadNetwork.get_closest_lane_index` for straight lanes along +x, in closed form."""
+        """`RoadNetwork.get_closest_lane_index` for straight lanes along +x, in closed form. Only
+        the lanes whose centre line is within 1.5 lane widths of ``position`` (`lane_rows`) can be
+        the closest: every other is at least a lane width further (same length and start) and
+        loses in highway-env's comparison too; those are compared in highway-env's order."""
         x, y = float(position[0]), float(position[1])
         angle = abs((float(heading) + math.pi) % (2 * math.pi) - math.pi)
         best, best_d = None, math.inf
-        for lane_index, sx, sy, length in self.lane_table:
+        rows = self.lane_rows
+        k = min(max(int(y // self.row_width), 0), len(rows) - 1)
+        for lane_index, sx, sy, length in rows[k]:
             s = x - sx
             d = abs(y - sy) + max(s - length, 0.0) + max(0.0 - s, 0.0) + angle
             if d < best_d:
@@ -229,29 +282,56 @@ class FastRoad(Road):
             return
         n = len(vehicles)
         objects = self.objects
+        if n == 0:
+            return
+        p = np.array([v.position for v in vehicles], dtype=float).reshape(n, 2)
+        diag = np.array([v.diagonal for v in vehicles], dtype=float)
+        speed = np.array([v.speed for v in vehicles], dtype=float)
+        # Supersets of the pairs that pass highway-env's own pre-check (norm <= reach):
+        # handle_collisions() repeats that check, so the outcome is the stock one.
         if n < 2:
             pairs_i = pairs_j = ()
         else:
-            p = np.array([v.position for v in vehicles], dtype=float)
-            diag = np.array([v.diagonal for v in vehicles], dtype=float)
-            speed = np.array([v.speed for v in vehicles], dtype=float)
             dx = p[:, None, 0] - p[None, :, 0]
             dy = p[:, None, 1] - p[None, :, 1]
-            # Superset of the pairs that pass highway-env's own pre-check (norm <= reach):
-            # handle_collisions() repeats that check, so the outcome is the stock one.
             reach = (diag[:, None] + diag[None, :]) / 2 + speed[:, None] * dt + 1e-6
             close = np.triu(dx * dx + dy * dy <= reach * reach * (1 + 1e-9), 1)
             pairs_i, pairs_j = np.nonzero(close)
+            if pairs_i.size:
+                keep = ~_separated(vehicles, pairs_i, pairs_j, dt)
+                pairs_i, pairs_j = pairs_i[keep], pairs_j[keep]
             pairs_i, pairs_j = pairs_i.tolist(), pairs_j.tolist()
-        if not objects:
-            for i, j in zip(pairs_i, pairs_j):
-                vehicles[i].handle_collisions(vehicles[j], dt)
-            return
-        m, q = len(pairs_i), 0
-        for i, vehicle in enumerate(vehicles):  # stock order: pairs (i, j > i), then objects
-            while q < m and pairs_i[q] == i:
-                vehicle.handle_collisions(vehicles[pairs_j[q]], dt)
-                q += 1
-            for other in objects:
-                vehicle.handle_collisions(other, dt)
+        self._shapes = {}  # footprints and displacements of this frame (`shape`)
+        try:
+            if not objects:
+                for i, j in zip(pairs_i, pairs_j):
+                    vehicles[i].handle_collisions(vehicles[j], dt)
+                return
+            q = np.array([o.position for o in objects], dtype=float).reshape(-1, 2)
+            o_diag = np.array([o.diagonal for o in objects], dtype=float)
+            ox = p[:, None, 0] - q[None, :, 0]
+            oy = p[:, None, 1] - q[None, :, 1]
+            o_reach = (diag[:, None] + o_diag[None, :]) / 2 + speed[:, None] * dt + 1e-6
+            near = (ox * ox + oy * oy <= o_reach * o_reach * (1 + 1e-9)).tolist()
+            m, k = len(pairs_i), 0
+            for i, vehicle in enumerate(vehicles):  # stock order: pairs (i, j > i), then objects
+                while k < m and pairs_i[k] == i:
+                    vehicle.handle_collisions(vehicles[pairs_j[k]], dt)
+                    k += 1
+                for other, hit in zip(objects, near[i]):
+                    if hit:
+                        vehicle.handle_collisions(other, dt)
+        finally:
+            self._shapes = None
 
+    def shape(self, obj, dt: float):
+        """(footprint polygon, displacement in ``dt``) of a road object, as highway-env's
+        ``_is_colliding`` computes them (``obj.polygon()``, ``obj.velocity * dt``), once per
+        frame: during the collision checks of `step` nothing moves. None outside them."""
+        shapes = self._shapes
+        if shapes is None:
+            return None
+        entry = shapes.get(id(obj))
+        if entry is None:
+            entry = shapes[id(obj)] = (obj.polygon(), obj.velocity * dt)
+        return entry

@@ -57,6 +57,7 @@ TRUCK_LANE_CHANGE_FACTOR = 1.5
 ACC_LIMIT_MPS2 = 8.0  # highway-env's ACC_MAX (6) clips braking too: allow emergency braking
 MIN_IDM_GAP_M = 0.1  # bumper gap floor in the IDM interaction term
 MIN_MERGE_SPEED_MPS = 3.0
+_QUARTER_PI = np.pi / 4
 
 
 _IMMUTABLE = frozenset({float, int, bool, str, type(None), np.float64, np.int64, np.bool_})
@@ -102,7 +103,14 @@ class _Tracked:
         self.diagonal = math.sqrt(self.LENGTH**2 + self.WIDTH**2)  # cached by highway-env
 
     def _is_colliding(self, other, dt):
-        result = super()._is_colliding(other, dt)
+        shape = getattr(self.road, "shape", None)
+        if shape is None or shape(self, dt) is None:
+            result = super()._is_colliding(other, dt)
+        elif np.linalg.norm(other.position - self.position) > (self.diagonal + other.diagonal) / 2 + self.speed * dt:
+            result = (False, False, np.zeros(2))  # highway-env's spherical pre-check, as there
+        else:  # highway-env's exact test on the footprints of this frame (`FastRoad.shape`)
+            (poly_a, disp_a), (poly_b, disp_b) = shape(self, dt), shape(other, dt)
+            result = hw_utils.are_polygons_intersecting(poly_a, poly_b, disp_a, disp_b)
         if result[0]:
             other_id = getattr(other, "vid", -1)
             if other_id >= 0:
@@ -188,7 +196,11 @@ class TrafficVehicle(_Tracked, IDMVehicle):
         a = p.COMFORT_ACC_MAX * (1.0 - (v / abs(hw_utils.not_zero(v0))) ** p.DELTA)
         if front_vehicle:
             half = (ego_vehicle.LENGTH + front_vehicle.LENGTH) / 2.0
-            gap = ego_vehicle.lane_distance_to(front_vehicle) - half
+            if getattr(self.road, "fast", False):  # lane_distance_to on a straight lane along +x
+                x0 = ego_vehicle.lane.start[0]
+                gap = float(front_vehicle.position[0] - x0) - float(ego_vehicle.position[0] - x0) - half
+            else:
+                gap = ego_vehicle.lane_distance_to(front_vehicle) - half
             s_star = self.desired_gap(ego_vehicle, front_vehicle) - half
             a -= p.COMFORT_ACC_MAX * (s_star / max(gap, MIN_IDM_GAP_M)) ** 2
         return a
@@ -200,15 +212,26 @@ class TrafficVehicle(_Tracked, IDMVehicle):
         p = ego_vehicle if isinstance(ego_vehicle, TrafficVehicle) else self
         d0 = p.DISTANCE_WANTED - HW_BAKED_LENGTH_M + (ego_vehicle.LENGTH + front_vehicle.LENGTH) / 2.0
         ab = -p.COMFORT_ACC_MAX * p.COMFORT_ACC_MIN
-        if projected:
-            dv = float(np.dot(ego_vehicle.velocity - front_vehicle.velocity, ego_vehicle.direction))
+        if projected and ego_vehicle.heading == 0.0 and front_vehicle.heading == 0.0:
+            # both along +x: highway-env's dot product below is exactly the speed difference
+            dv = float(ego_vehicle.speed * 1.0 - front_vehicle.speed * 1.0)
+        elif projected:
+            index = getattr(self.road, "_index", None)
+            if index is not None:  # during FastRoad.act: velocities and directions once per frame
+                velocity, direction = index.motion(ego_vehicle)
+                dv = float(np.dot(velocity - index.motion(front_vehicle)[0], direction))
+            else:
+                dv = float(np.dot(ego_vehicle.velocity - front_vehicle.velocity, ego_vehicle.direction))
         else:
             dv = ego_vehicle.speed - front_vehicle.speed
         v = ego_vehicle.speed
         return d0 + max(0.0, v * p.TIME_WANTED + v * dv / (2.0 * math.sqrt(ab)))
 
     def act(self, action=None) -> None:
-        super().act(action)
+        if getattr(self.road, "fast", False):
+            self._idm_act()
+        else:
+            super().act(action)
         if self.crashed:
             return
         ramp = self.ramp
@@ -220,6 +243,46 @@ class TrafficVehicle(_Tracked, IDMVehicle):
         if self.noise:
             a = float(self.action["acceleration"]) + self.noise
             self.action["acceleration"] = min(max(a, -self.ACC_MAX), self.ACC_MAX)
+
+    # -- highway-env's IDMVehicle.act, steering and stepping with the same arithmetic, less Python
+    # (on a `FastRoad`: straight lanes along +x, where a lane's local coordinates of a position
+    # are its differences from the lane's start, exactly as highway-env's dot products give them;
+    # NumPy's functions are kept wherever they could round differently from `math`'s).
+    def _idm_act(self) -> None:
+        """`IDMVehicle.act`: MOBIL, steering to the target lane, IDM in the current (and target) lane."""
+        if self.crashed:
+            return
+        lane = self.road.network.get_lane(self.target_lane_index)
+        if float(self.position[0] - lane.start[0]) > lane.length - lane.VEHICLE_LENGTH / 2:
+            self.follow_road()  # the end of a lane (highway-env's own test repeated there)
+        if self.enable_lane_change:
+            self.change_lane_policy()
+        steering = min(max(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE),
+                       self.MAX_STEERING_ANGLE)
+        front, rear = self.road.neighbour_vehicles(self, self.lane_index)
+        acceleration = self.acceleration(ego_vehicle=self, front_vehicle=front, rear_vehicle=rear)
+        if self.lane_index != self.target_lane_index:
+            front, rear = self.road.neighbour_vehicles(self, self.target_lane_index)
+            acceleration = min(acceleration, self.acceleration(ego_vehicle=self, front_vehicle=front,
+                                                                rear_vehicle=rear))
+        self.action = {"steering": steering,
+                       "acceleration": min(max(acceleration, -self.ACC_MAX), self.ACC_MAX)}
+
+    def steering_control(self, target_lane_index) -> float:
+        """`ControlledVehicle.steering_control` (the same operations; see `_idm_act`)."""
+        if not getattr(self.road, "fast", False):
+            return super().steering_control(target_lane_index)
+        lane = self.road.network.get_lane(target_lane_index)
+        lateral = float(self.position[1] - lane.start[1])
+        if lateral == 0.0 and self.heading == 0.0 and lane.heading == 0.0 and self.speed >= 0.0:
+            return 0.0  # on the lane's centre line along it: every term below is zero
+        speed = hw_utils.not_zero(self.speed)
+        heading_command = np.arcsin(min(max(-self.KP_LATERAL * lateral / speed, -1), 1))
+        heading_ref = lane.heading + min(max(heading_command, -_QUARTER_PI), _QUARTER_PI)
+        heading_rate_command = self.KP_HEADING * hw_utils.wrap_to_pi(heading_ref - self.heading)
+        slip_angle = np.arcsin(min(max(self.LENGTH / 2 / speed * heading_rate_command, -1), 1))
+        steering_angle = np.arctan(2 * np.tan(slip_angle))
+        return float(min(max(steering_angle, -self.MAX_STEERING_ANGLE), self.MAX_STEERING_ANGLE))
 
     def _yield_to_merger(self, ramp: "RampRule") -> None:
         x = float(self.position[0])
@@ -246,9 +309,35 @@ class TrafficVehicle(_Tracked, IDMVehicle):
             self.action["acceleration"] = min(self.action["acceleration"], a)
 
     def step(self, dt: float) -> None:
-        super().step(dt)
+        if getattr(self.road, "fast", False):
+            self.timer += dt
+            self._kinematic_step(dt)
+        else:
+            super().step(dt)
         if self.speed < 0.0:  # IDM asks for negative speeds when a vehicle stops too close
             self.speed = 0.0
+
+    def _kinematic_step(self, dt: float) -> None:
+        """`Vehicle.step` (the bicycle model), the same operations element by element."""
+        self.clip_actions()
+        steering = self.action["steering"]
+        if steering == 0.0 and self.heading == 0.0 and math.copysign(1.0, steering) > 0.0:
+            cos_d, sin_d, sin_beta = 1.0, 0.0, 0.0  # beta = +0: the angles below are all zero
+        else:
+            beta = np.arctan(1 / 2 * np.tan(steering))
+            direction = self.heading + beta
+            cos_d, sin_d, sin_beta = np.cos(direction), np.sin(direction), np.sin(beta)
+        speed = self.speed
+        position = self.position
+        position[0] += speed * cos_d * dt
+        position[1] += speed * sin_d * dt
+        if self.impact is not None:
+            self.position += self.impact
+            self.crashed = True
+            self.impact = None
+        self.heading += speed * sin_beta / (self.LENGTH / 2) * dt
+        self.speed += self.action["acceleration"] * dt
+        self.on_state_update()
 
     # -- lateral (MOBIL, ramp merging) ----------------------------------------------------
     def change_lane_policy(self) -> None:
