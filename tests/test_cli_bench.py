@@ -24,6 +24,10 @@ BENCH = {
     "reload": [("file", SCENARIO), ("seeds", "101,102"), ("seconds", 30.0), ("every_s", 1.0),
                ("json_out", "results/bench/reload_lane_changes.json")],
     "predict": [("checkpoint", "default"), ("calls", 60), ("repeats", 5), ("json_out", "results/bench/predict.json")],
+    "accuracy": [("checkpoints", ()), ("scenarios", "scenarios/*.yaml"), ("ngsim", "../shared/data/ngsim_us101_dev"),
+                 ("scenes", "../shared/data/sumo_us101_scenes"), ("episodes", 2), ("seed", 9000),
+                 ("data_dir", "data/matrix"), ("workers", 2), ("markdown", "results/benchmarks/accuracy_matrix.md"),
+                 ("json_out", "results/bench/accuracy_matrix.json")],
 }
 
 
