@@ -131,15 +131,22 @@ def _closed_loop_to(out_dir: Path, file: str, sc, seed: int, planner, predictors
 @click.option("--export-sumo", "export_sumo", type=click.Path(file_okay=False), default=None, metavar="DIR",
               help="also write the scenario as SUMO files into DIR (an empty folder), with every selector's ego "
                    "path and replay.py, which replays a closed loop in sumo or sumo-gui (docs/sumo_export.md)")
+@click.option("--animate", is_flag=False, flag_value="typical", default=None, metavar="[DECISION]",
+              help="also write animation.gif (and .mp4 where ffmpeg is installed) of one decision's plans: typical "
+                   "(the default: what_if.png's decision), worst, or a time in seconds")
+@click.option("--what-if", "what_if", default="", metavar="LIST",
+              help="also write what_if/<decision>.png for these decisions: all, worst, typical or times in seconds, "
+                   "comma-separated (those with a TTC violation or collision of a chosen plan are always written)")
 @_loop_options
 def run(file: str, out: str | None, seed: int | None, seconds: float | None, workers: int | None,
-        export_sumo: str | None, extra: tuple[str, ...], selectors: str) -> int:
+        export_sumo: str | None, animate: str | None, what_if: str, extra: tuple[str, ...], selectors: str) -> int:
     """The closed loop: at every decision, predict all candidate plans in one batch, branch the
     simulator to play each for real, score them, let each selector pick; compare selectors."""
     from planners.base import load_planner
 
     extra_p = _extra_predictors(extra)
     sel = _selector_list(selectors, extra_p)
+    animate, what_ifs = _figure_choices(animate, what_if)
     sc = load_scenario_noted(file, overrides={"duration_s": seconds} if seconds else None)
     seed = sc.seed if seed is None else seed
     out_dir = check_writable_dir(Path(out) if out else Path(sc.output.dir) / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}")
@@ -148,7 +155,7 @@ def run(file: str, out: str | None, seed: int | None, seconds: float | None, wor
     with incomplete_until_done(out_dir, f"epgsim run {file} --seed {seed}"):
         result, summ = _closed_loop_to(out_dir, file, sc, seed, planner, loop_predictor_loader(sc, extra_p), workers,
                                        "run", sel)
-        _run_outputs(result, summ, out_dir)
+        _run_outputs(result, summ, out_dir, sc, seed, what_ifs, animate)
     _run_report(result, summ, sc, out_dir)
     if replay_dir is not None:
         _export_replay(replay_dir, sc, seed, result)
@@ -182,14 +189,27 @@ def _export_replay(folder: Path, sc, seed: int, result) -> None:
                f"replay {default}'s closed loop with: python {folder / 'replay.py'} --gui")
 
 
-def _run_outputs(result, summ: dict, out_dir: Path) -> None:
-    """`epgsim run`'s figures (its summary.json and decisions.csv are written by `_closed_loop_to`)."""
+def _run_outputs(result, summ: dict, out_dir: Path, sc, seed: int, what_if: tuple[str, ...] = (),
+                 animate: str | None = None) -> None:
+    """`epgsim run`'s figures, figures.json and report.html (its summary.json and decisions.csv
+    are written by `_closed_loop_to`)."""
     from epgsim.closedloop import figures as F
-    from epgsim.closedloop import report as R
+    from epgsim.closedloop.birdseye import RoadView
+    from epgsim.closedloop.html_report import write_report
 
-    F.what_if_figure(R.typical_decision(result.decisions), out_dir / "what_if.png")
-    F.error_horizon_figure(result.decisions, out_dir / "error_vs_horizon.png")
-    F.safety_timeline_figure(result, out_dir / "safety_timeline.png")
+    F.run_figures(result, out_dir, RoadView.of(sc), f"{sc.name}, seed {seed}", what_if, animate)
+    write_report(out_dir, sc.model_copy(update={"seed": seed}))
+
+
+def _figure_choices(animate: str | None, what_if: str) -> tuple[str | None, tuple[str, ...]]:
+    """``--animate`` and ``--what-if``, checked before the run (`figures.check_choice`)."""
+    from epgsim.closedloop.figures import check_choice
+
+    try:
+        return (check_choice(animate, "--animate")[0] if animate is not None else None,
+                check_choice(what_if, "--what-if", allow_all=True) if what_if.strip() else ())
+    except ValueError as e:
+        raise UserError(str(e)) from None
 
 
 def _run_report(result, summ: dict, sc, out_dir: Path) -> None:
@@ -229,8 +249,10 @@ def _run_report(result, summ: dict, sc, out_dir: Path) -> None:
 def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int | None,
           extra: tuple[str, ...], selectors: str) -> int:
     """The closed loop of `epgsim run` on several seeds: per seed summary.json and decisions.csv
-    in OUT/seed-<n>/, and OUT/selectors.json with the selector outcomes over all of them."""
+    in OUT/seed-<n>/, and OUT/selectors.json with the selector outcomes over all of them; a
+    report.html in each."""
     from epgsim.closedloop import report as R
+    from epgsim.closedloop.html_report import write_report
     from planners.base import load_planner
 
     seed_list = _seed_list(seeds)
@@ -245,11 +267,13 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
         for seed in seed_list:
             _, summ = _closed_loop_to(out_dir / f"seed-{seed}", file, sc, seed, planner, predictors, workers,
                                       f"seed {seed}", sel)
+            write_report(out_dir / f"seed-{seed}", sc.model_copy(update={"seed": seed}))
             summaries.append(summ)
             click.echo(f"seed {seed}: {summ['decisions']} decisions in {summ['wall_s']:.1f} s")
         agg = R.aggregate_summaries(summaries)
         agg["scenario"] = sc.name
         write_json(out_dir / "selectors.json", agg)
+        write_report(out_dir, sc)
     click.echo("")
     click.echo(f"over {len(seed_list)} seeds ({', '.join(map(str, seed_list))}):")
     click.echo(R.selectors_table(agg["selectors"]))
@@ -335,13 +359,17 @@ def _plans_option(values: tuple[str, ...], sc):
 @click.option("--out", type=click.Path(file_okay=False), default=None)
 @click.option("--workers", type=click.IntRange(1, 64), default=None,
               help="simulation jobs at once (default: one per core, at most 4)")
+@click.option("--animate", is_flag=True, help="also write animation.gif (and .mp4 where ffmpeg is installed) of "
+                                              "the plans")
 def compare(file: str, at_s: float, plans: tuple[str, ...], seed: int | None, out: str | None,
-            workers: int | None) -> int:
+            workers: int | None, animate: bool) -> int:
     """The what-if at one moment: drive with `keep` until --at, then predict and play every plan."""
     from epgsim.branching import make_runner
     from epgsim.closedloop import counterfactual_step, run_backend
     from epgsim.closedloop import figures as F
     from epgsim.closedloop import report as R
+    from epgsim.closedloop.birdseye import RoadView
+    from epgsim.closedloop.html_report import write_report
     from epgsim.sim import KEEP, STEP_S, backend_class
     from planners.base import load_planner
 
@@ -363,12 +391,13 @@ def compare(file: str, at_s: float, plans: tuple[str, ...], seed: int | None, ou
     finally:
         runner.close()
         backend.close()
-    F.what_if_figure(d, out_dir / "what_if.png")
+    F.compare_figures(d, out_dir, RoadView.of(sc), animate)
     R.write_decisions_csv([d], out_dir / "plans.csv")
+    write_report(out_dir, sc.model_copy(update={"seed": seed}))
     click.echo(R.plans_table(d))
     for line in R.warning_lines(R.predictor_warnings(R.counterfactual_errors([d]))):
         click.echo(line, err=True)
-    click.echo(f"wrote {out_dir}/what_if.png, plans.csv")
+    click.echo(f"wrote {out_dir}/what_if.png, plans.csv, report.html" + (", animation.gif" if animate else ""))
     return 0
 
 
