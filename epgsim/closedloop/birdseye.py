@@ -163,13 +163,20 @@ def box_corners(xy: np.ndarray, heading_rad: float, size: np.ndarray) -> np.ndar
     return local @ np.array([[c, s], [-s, c]]) + np.asarray(xy, float)
 
 
+#: the largest angle [rad] to the road a box drawn along its motion takes: a vehicle that
+#: creeps sideways in a queue (a lane change at walking speed) would otherwise stand across it
+MAX_DRAWN_HEADING_RAD = 0.35
+
+
 def heading_along(path: np.ndarray, i: int, fallback: float) -> float:
-    """The direction of motion at step ``i`` of ``path`` (F, 2), or ``fallback`` when it stands."""
+    """The direction of motion at step ``i`` of ``path`` (F, 2), within +/-`MAX_DRAWN_HEADING_RAD`
+    of the road, or ``fallback`` when it stands."""
     a = path[i - 1] if i > 0 else None
     b = path[i]
     if a is None or not np.isfinite(a).all() or np.linalg.norm(b - a) < 0.05:
         return fallback
-    return float(np.arctan2(b[1] - a[1], b[0] - a[0]))
+    h = float(np.arctan2(b[1] - a[1], b[0] - a[0]))
+    return float(np.clip(h, -MAX_DRAWN_HEADING_RAD, MAX_DRAWN_HEADING_RAD)) if abs(h) < np.pi / 2 else fallback
 
 
 def extent(d: Decision, pred_name: str) -> tuple[tuple[float, float], tuple[float, float]]:
