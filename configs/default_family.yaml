@@ -1,4 +1,4 @@
-# The default checkpoint fine-tuned on the family of roads (scenarios/families/default.yaml):
+# The shipped `family` checkpoint (epgsim/checkpoints/family.pt): the default fine-tuned on the family of roads (scenarios/families/default.yaml):
 # from the previous default (configs/default_stage1.yaml then configs/default.yaml, trained on
 # the default scenario alone), two epochs at a tenth of stage 1's rate then a third of it, with
 # the plan-effect loss of stage 2. One thread: the baselines train beside it.

@@ -180,9 +180,10 @@ class Scoring(_Model):
 class Predictor(_Model):
     """The trajectory predictor of the closed loop."""
 
-    checkpoint: str = Field("default", description="The predictor's checkpoint: `default` (the shipped one) "
-                            "or a path to a checkpoint file (relative to the working directory); "
-                            "`epgsim validate` loads it.")
+    checkpoint: str = Field("default", description="The predictor's checkpoint: `default` (the shipped one), "
+                            "`family` (the shipped one fine-tuned on a family of roads: better on free flow and "
+                            "highway-env, results/benchmarks/accuracy_matrix.md) or a path to a checkpoint file "
+                            "(relative to the working directory); `epgsim validate` loads it.")
 
 
 class Output(_Model):

@@ -33,3 +33,13 @@ def test_data_provenance_reads_the_manifest(tmp_path):
     assert data_provenance(str(tmp_path)) == {"scenario": "fam", "scenario_path": "f.yaml", "scenario_hash": "s",
                                               "backend": "sumo", "family": ["road.lanes"]}
     assert data_provenance(str(tmp_path / "x.csv")) == {"ngsim": True}
+
+
+def test_the_shipped_family_checkpoint_says_it_was_trained_on_the_family():
+    from epgsim.predict import checkpoint as ck
+
+    _, _, extra = ck.load(ck.resolve("family"))
+    text = trained_on(extra)
+    assert text.startswith("epg_mgcn_plan_decoder trained on family default_family (scenarios/families/default.yaml:")
+    assert "fine-tuned from epg_mgcn_plan_decoder trained on data/train_us101_lib" in text
+    assert ck.resolve("default").name == "default.pt" and ck.resolve("x/family.pt").as_posix() == "x/family.pt"

@@ -264,7 +264,8 @@ def predictor_warnings(counterfactual: dict, reference: str = REFERENCE_PREDICTO
                     "ratio": ade / ref,
                     "advice": f"its checkpoint does not fit this road's traffic: generate data for this scenario "
                               f"and train on it (epgsim generate FILE --out DATA, then epgsim train --data DATA "
-                              f"--out CKPT, and set {where} to CKPT), or use another checkpoint ({where})"})
+                              f"--out CKPT, and set {where} to CKPT), or use another checkpoint ({where}; the shipped "
+                              f"`family` was trained on many roads)"})
     return out
 
 

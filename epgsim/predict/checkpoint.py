@@ -135,11 +135,16 @@ def load(path: str | Path, map_location: str | torch.device = "cpu"):
 
 #: The trained checkpoint that ships with epgsim (``--checkpoint default``).
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "checkpoints" / "default.pt"
+#: the shipped checkpoints by name: ``default``, and ``family`` (the default fine-tuned on the
+#: family of roads scenarios/families/default.yaml: better on free flow and highway-env, a little
+#: worse on the default scenario; results/benchmarks/accuracy_matrix.md)
+SHIPPED = {"default": DEFAULT_CHECKPOINT, "family": DEFAULT_CHECKPOINT.parent / "family.pt"}
 
 
 def resolve(name: str | Path) -> Path:
-    """``default`` -> the shipped checkpoint; anything else is a path."""
-    return DEFAULT_CHECKPOINT if str(name) == "default" else Path(name)
+    """A shipped checkpoint's name (`SHIPPED`: ``default``, ``family``) -> its file; anything else
+    is a path."""
+    return SHIPPED.get(str(name), Path(name))
 
 
 def trained_on(extra: dict, depth: int = 0) -> str:

@@ -39,7 +39,7 @@ def main() -> None:
         backend.close()
     print(f"seed 101, decision at {d.t_s:.1f} s: the flagged plans' comfort (`safety.comfort` of the plan's path)")
     for name, c, f in zip(d.plan_names, plan_comfort(d.plans_local, np.zeros(2), 0.2), d.plan_flags):
-        if f["breaks_comfort"]:
+        if f.breaks_comfort:
             print(f"  {name:<16}", {k: round(v, 2) for k, v in c.items() if k != "comfortable"})
 
 

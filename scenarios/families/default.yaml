@@ -1,4 +1,4 @@
-# The family of roads the default checkpoint is fine-tuned on (docs/families.md): every episode
+# The family of roads the shipped `family` checkpoint is fine-tuned on (docs/families.md): every episode
 # of `epgsim generate` draws its own road, traffic and backend from the `family` section by its
 # seed; the rest of the file is each drawn scenario's base (the default scenario's traffic, tuned
 # to US-101). Free flow to stop-and-go, 2 to 6 lanes, straight or with an on-ramp, 22 to 36 m/s
