@@ -12,6 +12,9 @@ The Python API (docs/python_api.md), imported lazily so that ``import epgsim`` s
     generate             NGSIM-like training windows (shards and a manifest)
     load_windows         the windows of a dataset directory or NGSIM CSV
     train                train a predictor on windows
+
+It also registers the gymnasium environment ``epgsim/PlanSelect-v0`` (`epgsim.gym_env`): plan
+selection for learning agents.
 """
 
 from __future__ import annotations
@@ -24,6 +27,19 @@ _API = ("load_scenario", "make_backend", "load_predictor", "load_planner", "defa
         "counterfactual_step", "closed_loop", "generate", "load_windows", "train")
 
 __all__ = [*_API, "__version__"]
+
+
+def _register_environments() -> None:
+    """``epgsim/PlanSelect-v0`` with gymnasium (`epgsim.gym_env`), when gymnasium is installed."""
+    try:
+        import gymnasium
+    except ImportError:  # pragma: no cover - a dependency; only a broken install lacks it
+        return
+    if "epgsim/PlanSelect-v0" not in gymnasium.registry:
+        gymnasium.register(id="epgsim/PlanSelect-v0", entry_point="epgsim.gym_env:PlanSelectEnv")
+
+
+_register_environments()
 
 
 def __getattr__(name: str):
