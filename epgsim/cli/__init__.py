@@ -21,6 +21,7 @@ from epgsim.cli import (
     model_cmds,
     report_cmds,
     scenario_cmds,
+    verdict_cmds,
 )
 from epgsim.errors import UserError
 from epgsim.scenario import ScenarioError
@@ -32,7 +33,8 @@ def cli() -> None:
     """epgsim: closed-loop highway simulation with what-if ego planning."""
 
 
-for _module in (scenario_cmds, loop_cmds, report_cmds, data_cmds, calibrate_cmds, model_cmds, export_cmds):
+for _module in (scenario_cmds, loop_cmds, verdict_cmds, report_cmds, data_cmds, calibrate_cmds, model_cmds,
+                export_cmds):
     for _command in _module.COMMANDS:
         cli.add_command(_command)
 cli.add_command(bench_cmds.bench)
