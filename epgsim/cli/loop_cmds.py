@@ -3,6 +3,7 @@ the what-if at one moment; the predictors they load and the options they share."
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -262,16 +263,34 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
     planner = load_planner(sc.planner, sc)
     predictors = loop_predictor_loader(sc, extra_p)
     out_dir = check_writable_dir(out)
-    summaries = []
+    summaries, failed = [], []
     with incomplete_until_done(out_dir, f"epgsim seeds {file} --seeds {seeds}"):
         for seed in seed_list:
-            _, summ = _closed_loop_to(out_dir / f"seed-{seed}", file, sc, seed, planner, predictors, workers,
-                                      f"seed {seed}", sel)
-            write_report(out_dir / f"seed-{seed}", sc.model_copy(update={"seed": seed}))
+            run_dir = out_dir / f"seed-{seed}"
+            key = _run_key(sc, seed, sel, extra_p)
+            kept = _kept_run(run_dir, key)
+            if kept is not None:
+                summaries.append(kept)
+                click.echo(f"seed {seed}: kept from an earlier run of the same settings ({run_dir})")
+                continue
+            try:
+                _, summ = _closed_loop_to(run_dir, file, sc, seed, planner, predictors, workers, f"seed {seed}", sel)
+                write_report(run_dir, sc.model_copy(update={"seed": seed}))
+            except (UserError, KeyboardInterrupt):
+                raise
+            except Exception as e:  # one seed's failure: reported, the others go on
+                failed.append({"seed": seed, "error": f"{type(e).__name__}: {e}"})
+                click.echo(f"seed {seed} failed: {type(e).__name__}: {e}", err=True)
+                continue
+            write_json(run_dir / RUN_KEY, key)  # last: a seed killed before it is run again
             summaries.append(summ)
             click.echo(f"seed {seed}: {summ['decisions']} decisions in {summ['wall_s']:.1f} s")
+        if not summaries:
+            raise UserError(f"{file}: every seed failed ({failed[0]['error']} first)")
         agg = R.aggregate_summaries(summaries)
         agg["scenario"] = sc.name
+        if failed:
+            agg["failed"] = failed
         write_json(out_dir / "selectors.json", agg)
         write_report(out_dir, sc)
     click.echo("")
@@ -283,7 +302,55 @@ def seeds(file: str, seeds: str, out: str, seconds: float | None, workers: int |
     for line in R.warning_lines(agg.get("warnings", [])):
         click.echo(line, err=True)
     click.echo(f"wrote {out_dir / 'selectors.json'}")
+    if failed:
+        click.echo(f"{len(failed)} of {len(seed_list)} seeds failed ({', '.join(str(f['seed']) for f in failed)}): "
+                   f"listed in selectors.json; rerun the same command to retry them", err=True)
+        return 1
     return 0
+
+
+#: a finished seed's settings, written last into its folder (`seeds` keeps such a seed on a rerun)
+RUN_KEY = "run_key.json"
+
+
+def _run_key(sc, seed: int, selectors: tuple[str, ...], extra: tuple[tuple[str, str], ...]) -> dict:
+    """What makes a seed's run the same run: the scenario's content, the seed, the selectors and
+    the predictors (the checkpoints' files by their content)."""
+    import hashlib
+
+    from epgsim.predict import checkpoint as ck
+
+    def digest(path: str) -> str:
+        try:
+            return hashlib.sha256(ck.resolve(path).read_bytes()).hexdigest()
+        except OSError:
+            return str(path)
+
+    return {"scenario_hash": sc.content_hash(), "seed": seed, "selectors": list(selectors),
+            "checkpoint": digest(sc.predictor.checkpoint), "extra": {n: digest(p) for n, p in extra}}
+
+
+def _kept_run(run_dir: Path, key: dict) -> dict | None:
+    """A finished run of the same settings in ``run_dir``: its summary (JSON's nulls back to the
+    numbers they stand for: an infinite ``min_gap_m``, NaN elsewhere), or None."""
+    from epgsim.inputs import InputError, load_json
+
+    try:
+        if load_json(run_dir / RUN_KEY) != json.loads(json.dumps(key)):
+            return None
+        return _revive(load_json(run_dir / "summary.json"))
+    except (InputError, OSError):
+        return None
+
+
+def _revive(value, key: str = ""):
+    if isinstance(value, dict):
+        return {k: _revive(v, k) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_revive(v) for v in value]
+    if value is None:
+        return float("inf") if key == "min_gap_m" else float("nan")
+    return value
 
 
 def _plan_spec_of(text: str):
