@@ -74,5 +74,5 @@ def test_a_failing_seed_is_reported_and_the_others_go_on(tmp_path, stubbed):
     assert agg["seeds"] == [11, 12]
     assert agg["failed"] == [{"seed": 13, "error": "RuntimeError: a simulator gave up"}]
     assert "1 of 3 seeds failed (13)" in result.output
-    again = _seeds(tmp_path, "11,13,12")  # a rerun retries only the failed seed
-    assert stubbed[3:] == [13]
+    again = _seeds(tmp_path, "11,13,12")  # a rerun retries only the failed seed (which fails again)
+    assert stubbed[3:] == [13] and again.return_value == 1
