@@ -19,9 +19,10 @@ from pathlib import Path
 from epgsim.sumo_files import SumoFilesError, read_net, read_sumocfg, summarise_network
 from epgsim.sumo_routes import read_route_files
 
-#: the configuration's settings that epgsim honours, and the scenario field each one sets
-HONOURED = {"lanechange.duration": ("traffic", "behaviour", "lane_change_duration_s"),
-            "time-to-teleport": ("traffic", "teleport_after_s")}
+#: the configuration's settings that epgsim honours: the ``traffic`` field each sets (inside
+#: ``traffic.behaviour`` or ``traffic`` itself), and the value's lower bound
+HONOURED = {"lanechange.duration": ("behaviour", "lane_change_duration_s", 0.0),
+            "time-to-teleport": (None, "teleport_after_s", -1.0)}
 #: why epgsim replaces the configuration's other settings that change a simulation
 REPLACED = {"step-length": "epgsim steps SUMO at 0.2 s (the ego is driven and recorded at 5 Hz)",
             "begin": "epgsim starts at 0 s", "end": "epgsim runs for the scenario's duration_s",
@@ -123,13 +124,16 @@ def _honour(settings: dict[str, str], traffic: dict, cfg_name: str) -> list[str]
             except ValueError:
                 unused.append(key)
                 continue
-            *path, last = HONOURED[key]
-            target = traffic
-            for p in path[1:]:
-                target[p] = dict(target[p]) if isinstance(target.get(p), dict) else {} if p not in target else target[p]
-                target = target[p] if isinstance(target[p], dict) else {}
-            if last not in target:
-                target[last] = max(v, -1.0) if last == "teleport_after_s" else v
+            section, field, lo = HONOURED[key]
+            if section is not None:  # a copy: the caller's mapping is not changed
+                if not isinstance(traffic.get(section, {}), dict):
+                    continue  # a malformed section: validation reports it
+                traffic[section] = dict(traffic.get(section, {}))
+            target = traffic if section is None else traffic[section]
+            if field in target:
+                notes.append(f"{cfg_name}: {key} {value} not used: the scenario sets {field}")
+            else:
+                target[field] = max(v, lo)
                 notes.append(f"{cfg_name}: {key} {value} honoured")
         elif key == "begin" and value.strip() in ("0", "0.0", "0.00"):
             continue

@@ -158,7 +158,10 @@ class SumoBackend(ReadingMixin):
             warm = max(warm, math.ceil(taken.depart_s / SIM_STEP_S - 1e-9))
         for _ in range(warm):
             libsumo.simulationStep()
-        self._insert_ego()
+        if taken is not None:
+            self._insert_taken_over(taken)
+        else:
+            self._insert_ego()
         self._origin, self._log = self._save_state(), []
         _Process.active = None  # restart from the origin too, as every branch will
         _Process.fresh = self  # what is loaded is this handle's warm-up (`go_on_in_memory`)
@@ -222,9 +225,6 @@ class SumoBackend(ReadingMixin):
         Its speed, unless ``ego.speed_mps`` is set, is the mean of that lane's vehicles within
         60 m, those removed included (until 2026-12-17: excluded)."""
         s = self.scenario
-        taken = self._taken_over()
-        if taken is not None:
-            return self._insert_taken_over(taken)
         x0 = s.ego_start_x_m
         y0 = self.road.lane_center_y(s.ego.lane)
         L = s.ego.length_m

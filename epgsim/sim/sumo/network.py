@@ -120,27 +120,20 @@ def mainline_edges(s: Scenario) -> list[str]:
     return [f"m{i}" for i in range(len(_segments(s)))]
 
 
-def _sumo_net_sources(s: Scenario) -> tuple[list[str], list[tuple[str, str, str, float]]]:
-    """``sumo_net`` with epgsim's traffic: the route of every other entry edge (to the road's
-    last edge, or the nearest exit) and the sources (tag, route id, SUMO lane, flow [veh/h])."""
-    from epgsim.sumo_files import read_net, route_to
+def _entry_routes(s: Scenario) -> dict[str, list[str]]:
+    """``sumo_net``: a route (id -> edges) from every entry edge other than the road's first, to
+    the road's last edge or else the nearest exit (`epgsim.sumo_files.route_to`)."""
+    from epgsim.sumo_files import read_net, route_to, summarise_network
 
-    if s.traffic.source == "files":
-        return [], []
     route = s.road.route
-    sources = [(f"l{lane}", "r_main", str(s.road.lanes - 1 - lane), vph)
-               for lane, vph in enumerate(demand_per_lane_vph(s))]
     net = read_net(s.road.net_file)
     exits = (route[-1],) + tuple(sorted(e.getID() for e in net.getEdges() if e.getFunction() == "" and not e.getOutgoing()))
-    from epgsim.sumo_files import summarise_network
-
-    routes = []
+    out = {}
     for i, entry in enumerate(e for e in summarise_network(s.road.net_file, route).entry_edges if e != route[0]):
         path = route_to(net, entry, exits)
-        if path is not None and s.road.entry_demand_vph > 0:
-            routes.append(f'<route id="r_entry{i}" edges={quoteattr(" ".join(path))}/>')
-            sources.append((f"r{i or ''}", f"r_entry{i}", "best", s.road.entry_demand_vph))  # "r": as a generated ramp
-    return routes, sources
+        if path is not None:
+            out[f"r_entry{i}"] = list(path)
+    return out
 
 
 def write_routes(s: Scenario, workdir: Path, seed: int) -> tuple[Path, dict[str, int]]:
@@ -171,23 +164,26 @@ def write_routes(s: Scenario, workdir: Path, seed: int) -> tuple[Path, dict[str,
         f'accel="{ego.comfort.accel_max_mps2}" decel="{ego.comfort.decel_max_mps2}" emergencyDecel="9.0" sigma="0" '
         f'maxSpeed="50" speedFactor="1" speedDev="0"/>'
     )
-    edges = " ".join(mainline_edges(s))
-    routes = [f'<route id="r_main" edges={quoteattr(edges)}/>']
+    route_edges = {"r_main": mainline_edges(s)}  # route id -> its edges
     sources = [(f"l{lane}", "r_main", str(s.road.lanes - 1 - lane), vph)
                for lane, vph in enumerate(demand_per_lane_vph(s))]
     if s.road.type == "sumo_net":
-        extra, sources = _sumo_net_sources(s)
-        routes += extra
+        if s.traffic.source == "files":
+            sources = []  # only the route files' vehicles drive (the ego still needs r_main)
+        elif s.road.entry_demand_vph > 0:
+            for i, (rid, path) in enumerate(_entry_routes(s).items()):
+                route_edges[rid] = path  # "r": tagged as a generated ramp's vehicles
+                sources.append((f"r{i or ''}", rid, "best", s.road.entry_demand_vph))
     if s.road.ramp is not None:
-        ramp_edges = "ramp " + " ".join(mainline_edges(s)[_merge_segment(s):])
-        routes.append(f'<route id="r_ramp" edges={quoteattr(ramp_edges)}/>')
+        route_edges["r_ramp"] = ["ramp", *mainline_edges(s)[_merge_segment(s):]]
         sources.append(("r", "r_ramp", "0", s.road.ramp.demand_vph))
+    routes = [f'<route id="{rid}" edges={quoteattr(" ".join(e))}/>' for rid, e in route_edges.items()]
     rng = np.random.default_rng([seed, 0x5EED])
     shares = np.array([mix[v.category] * v.share for v in VEHICLE_CLASSES])
     shares = shares / shares.sum()
     end_s = s.traffic.warmup_s + s.duration_s + 30.0
     vehicles = []
-    allowed = _allowed_classes(s, routes, sources)
+    allowed = _allowed_classes(s, route_edges, sources)
     for tag, route, lane, vph in sources:
         if vph <= 0:
             continue
@@ -213,20 +209,18 @@ def write_routes(s: Scenario, workdir: Path, seed: int) -> tuple[Path, dict[str,
     return path, {vid: k + 1 for k, (_, vid, *_rest) in enumerate(vehicles)}
 
 
-def _allowed_classes(s: Scenario, routes: list[str], sources: list[tuple[str, str, str, float]]) -> dict | None:
+def _allowed_classes(s: Scenario, route_edges: dict[str, list[str]],
+                     sources: list[tuple[str, str, str, float]]) -> dict | None:
     """``sumo_net``: per source tag, the SUMO vehicle classes of `VEHICLE_CLASSES` that every
     edge of its route (and its departure lane) allows; None on a generated road (all of them)."""
     if s.road.type != "sumo_net":
         return None
-    import re
-
     from epgsim.sumo_files import read_net
 
     net = read_net(s.road.net_file)
-    edges_of = {m.group(1): m.group(2).split() for m in (re.search(r'id="([^"]+)" edges="([^"]*)"', r) for r in routes) if m}
     out = {}
     for tag, route, lane, _ in sources:
-        edges = [net.getEdge(e) for e in edges_of[route]]
+        edges = [net.getEdge(e) for e in route_edges[route]]
         first = edges[0].getLanes()[int(lane)] if lane.isdigit() else None
         out[tag] = {v.vclass for v in VEHICLE_CLASSES
                     if all(e.allows(v.vclass) for e in edges) and (first is None or first.allows(v.vclass))}
